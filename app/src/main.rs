@@ -1,0 +1,36 @@
+//! `rgmp`: the command-line entry point. Each subcommand lives in its own module under
+//! `cmd/`; this file only parses arguments and dispatches.
+
+use anyhow::Result;
+use clap::{Parser, Subcommand};
+
+mod cmd;
+
+/// RGMP: geometric-prior skill selection + ARGN + GMM for robot manipulation.
+#[derive(Parser, Debug)]
+#[command(name = "rgmp", version, about, long_about = None)]
+struct Cli {
+    /// Never open a window (headless; for CI and machines without a display).
+    #[arg(long, global = true)]
+    no_window: bool,
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand, Debug)]
+enum Command {
+    /// Render a simulated tabletop scene to PNG (+ JSON with ground truth).
+    Scene(cmd::scene::Args),
+}
+
+fn main() {
+    let cli = Cli::parse();
+    let _ = cli.no_window;
+    let result: Result<()> = match cli.command {
+        Command::Scene(args) => cmd::scene::run(args),
+    };
+    if let Err(err) = result {
+        eprintln!("error: {err:#}");
+        std::process::exit(1);
+    }
+}
