@@ -1,1 +1,82 @@
-//! placeholder
+//! Helpers for rgmp's end-to-end tests: locate (and if needed build) the `rgmp` binary and run it.
+//!
+//! The binary lives in the same target directory as the test executable
+//! (`target/<profile>/rgmp`). `cargo test --workspace` does not build another package's binary,
+//! so the first call builds it with the same profile.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+use std::sync::OnceLock;
+
+/// Path to the `rgmp` binary, built on first use.
+pub fn rgmp_bin() -> &'static Path {
+    static BIN: OnceLock<PathBuf> = OnceLock::new();
+    BIN.get_or_init(|| {
+        let exe = std::env::current_exe().expect("test executable path");
+        // target/<profile>/deps/<test-exe>
+        let profile_dir = exe
+            .parent()
+            .and_then(Path::parent)
+            .expect("test executable lives in target/<profile>/deps")
+            .to_path_buf();
+        let bin = profile_dir.join(format!("rgmp{}", std::env::consts::EXE_SUFFIX));
+        let profile = profile_dir
+            .file_name()
+            .and_then(|s| s.to_str())
+            .unwrap_or("debug")
+            .to_string();
+        let target_dir = profile_dir.parent().expect("target dir").to_path_buf();
+        let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
+        let manifest = Path::new(env!("CARGO_MANIFEST_DIR")).join("../Cargo.toml");
+        let mut cmd = Command::new(cargo);
+        cmd.args(["build", "--quiet", "-p", "rgmp-app", "--bin", "rgmp"])
+            .arg("--manifest-path")
+            .arg(&manifest)
+            .arg("--target-dir")
+            .arg(&target_dir);
+        match profile.as_str() {
+            "debug" => {}
+            "release" => {
+                cmd.arg("--release");
+            }
+            other => {
+                cmd.args(["--profile", other]);
+            }
+        }
+        let status = cmd.status().expect("run cargo build for the rgmp binary");
+        assert!(status.success(), "building the rgmp binary failed");
+        assert!(bin.exists(), "rgmp binary not found at {}", bin.display());
+        bin
+    })
+}
+
+/// A command for the `rgmp` binary, run in `dir`.
+pub fn rgmp(dir: &Path) -> Command {
+    let mut cmd = Command::new(rgmp_bin());
+    cmd.current_dir(dir);
+    cmd
+}
+
+/// Run `rgmp ARGS` in `dir`; panics with both streams if it does not exit 0.
+pub fn run_ok(dir: &Path, args: &[&str]) -> Output {
+    let out = rgmp(dir).args(args).output().expect("spawn rgmp");
+    assert!(
+        out.status.success(),
+        "rgmp {args:?} failed ({}):\nstdout:\n{}\nstderr:\n{}",
+        out.status,
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    out
+}
+
+/// Run `rgmp ARGS` in `dir` and expect a failure; returns stderr.
+pub fn run_err(dir: &Path, args: &[&str]) -> String {
+    let out = rgmp(dir).args(args).output().expect("spawn rgmp");
+    assert!(
+        !out.status.success(),
+        "rgmp {args:?} unexpectedly succeeded:\nstdout:\n{}",
+        String::from_utf8_lossy(&out.stdout)
+    );
+    String::from_utf8_lossy(&out.stderr).into_owned()
+}
