@@ -9,7 +9,7 @@
 //! let robot = Robot::default_arm().unwrap();
 //! let scene = Scene::generate(&SceneConfig::new(7, &["fanta", "tissue"]), &robot).unwrap();
 //! assert_eq!(scene.objects.len(), 2);
-//! ```ignore
+//! ```
 
 pub mod eval;
 pub mod expert;
