@@ -1,0 +1,174 @@
+//! Unit tests of loading, FK, Jacobian, IK and collisions.
+
+use super::*;
+use crate::types::JointTarget;
+use k::nalgebra::{Point3, UnitQuaternion};
+use rand::{Rng, SeedableRng};
+
+fn arm() -> Robot {
+    Robot::default_arm().expect("embedded arm loads")
+}
+
+#[test]
+fn loads_six_named_joints_and_links() {
+    let r = arm();
+    assert_eq!(
+        r.joint_names().clone(),
+        ["shoulder_pan", "shoulder_lift", "elbow", "wrist_roll", "wrist_pitch", "tool_roll"].map(String::from)
+    );
+    assert!(r.links().iter().any(|l| l.name == "left_finger" && l.is_finger));
+    assert!((r.gripper_max_opening() - 0.10).abs() < 1e-12);
+    // reach: 0.30 + 0.12 + 0.16 + 0.06 + 0.105
+    assert!((r.max_reach() - 0.745).abs() < 1e-9, "reach {}", r.max_reach());
+}
+
+#[test]
+fn fk_matches_hand_computed_poses() {
+    let r = arm();
+    // Zero: straight up. Base 0.08 + 0.06 + 0.30 + 0.12 + 0.16 + 0.06 + 0.105.
+    let p = r.tcp(&JointTarget::default()).translation.vector;
+    assert!((p - k::nalgebra::Vector3::new(0.0, 0.0, 0.885)).norm() < 1e-9, "{p}");
+    // Shoulder lift +90°: everything above the shoulder (z = 0.14) points along +x.
+    let p = r.tcp(&JointTarget([0.0, std::f64::consts::FRAC_PI_2, 0.0, 0.0, 0.0, 0.0])).translation.vector;
+    assert!((p - k::nalgebra::Vector3::new(0.745, 0.0, 0.14)).norm() < 1e-9, "{p}");
+    // Pan +90° then lift +90°: along +y.
+    let q = JointTarget([std::f64::consts::FRAC_PI_2, std::f64::consts::FRAC_PI_2, 0.0, 0.0, 0.0, 0.0]);
+    let p = r.tcp(&q).translation.vector;
+    assert!((p - k::nalgebra::Vector3::new(0.0, 0.745, 0.14)).norm() < 1e-9, "{p}");
+    // Elbow +90°: upper arm up to z = 0.44, forearm and tool along +x.
+    let q = JointTarget([0.0, 0.0, std::f64::consts::FRAC_PI_2, 0.0, 0.0, 0.0]);
+    let p = r.tcp(&q).translation.vector;
+    assert!((p - k::nalgebra::Vector3::new(0.445, 0.0, 0.44)).norm() < 1e-9, "{p}");
+}
+
+#[test]
+fn jacobian_matches_finite_differences() {
+    let r = arm();
+    let q = JointTarget([0.3, 0.4, 0.9, -0.5, 0.7, 0.2]);
+    let (t0, j) = r.tcp_and_jacobian(&q);
+    let h = 1e-6;
+    for c in 0..DOF {
+        let mut qp = q;
+        qp.0[c] += h;
+        let t1 = r.tcp(&qp);
+        let e = ik::pose_error(&t0, &t1) / h;
+        for row in 0..6 {
+            assert!((e[row] - j[(row, c)]).abs() < 1e-4, "J[{row},{c}] {} vs {}", j[(row, c)], e[row]);
+        }
+    }
+}
+
+#[test]
+fn ik_round_trip_on_1000_random_reachable_poses() {
+    let r = arm();
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+    let opts = IkOptions::default();
+    let mut ok = 0;
+    let n = 1000;
+    for _ in 0..n {
+        let mut q = JointTarget::default();
+        for i in 0..DOF {
+            let l = r.limits()[i];
+            q.0[i] = rng.gen_range(l.lower..l.upper);
+        }
+        let target = r.tcp(&q);
+        if let Ok(sol) = r.ik(&target, &r.home(), &opts) {
+            let got = r.tcp(&sol.joints);
+            let e = ik::pose_error(&got, &target);
+            assert!(r.within_limits(&sol.joints, 1e-12));
+            if e.fixed_rows::<3>(0).norm() < 1e-3 && e.fixed_rows::<3>(3).norm() < 0.5f64.to_radians() {
+                ok += 1;
+            }
+        }
+    }
+    assert!(ok as f64 >= 0.99 * n as f64, "converged {ok}/{n}");
+}
+
+#[test]
+fn ik_says_out_of_reach() {
+    let r = arm();
+    let target = Isometry3::translation(1.5, 0.0, 0.2);
+    match r.ik(&target, &r.home(), &IkOptions::default()) {
+        Err(e @ IkError::OutOfReach { .. }) => assert!(e.to_string().contains("beyond the arm's reach")),
+        other => panic!("expected OutOfReach, got {other:?}"),
+    }
+    // Reachable distance, impossible orientation near the base: must fail with NotConverged
+    // (the TCP cannot sit inside the base pointing up).
+    let target = Isometry3::from_parts(
+        k::nalgebra::Translation3::new(0.0, 0.0, 0.02),
+        UnitQuaternion::identity(),
+    );
+    let err = r.ik(&target, &r.home(), &IkOptions::default()).unwrap_err();
+    assert!(err.to_string().contains("unreachable"), "{err}");
+}
+
+#[test]
+fn home_pose_is_collision_free_and_within_limits() {
+    let r = arm();
+    let world = CollisionWorld {
+        table_z: 0.0,
+        table_extent: ([-0.4, 1.0], [-0.7, 0.7]),
+        obstacles: vec![],
+        contact_tolerance: 0.002,
+    };
+    assert!(r.within_limits(&r.home(), 0.0));
+    let c = r.collisions(&r.fk(&r.home(), 0.05), &world, None);
+    assert!(c.is_empty(), "{c:?}");
+    // Arm folded straight down into the table: collides with the table.
+    let q = JointTarget([0.0, 2.0, 1.0, 0.0, 0.0, 0.0]);
+    let c = r.collisions(&r.fk(&q, 0.05), &world, None);
+    assert!(c.iter().any(|c| matches!(c, Collision::Table { .. })), "{c:?}");
+}
+
+#[test]
+fn object_collision_is_found() {
+    let r = arm();
+    let q = JointTarget([0.0, 1.0, 0.8, 0.0, 0.6, 0.0]);
+    let fk = r.fk(&q, 0.05);
+    let tcp = Point3::from(fk.world_from_tcp.translation.vector);
+    let block = crate::geometry::Shape::new(
+        crate::geometry::ShapeKind::Sphere { r: 0.02 },
+        Isometry3::translation(tcp.x, tcp.y, tcp.z) * Isometry3::translation(0.0, 0.0, 0.0),
+    );
+    // Put the sphere where the gripper base is (5 cm behind the TCP along the tool axis).
+    let behind = fk.world_from_tcp * Point3::new(0.0, 0.0, -0.07);
+    let block = crate::geometry::Shape::new(block.kind, Isometry3::translation(behind.x, behind.y, behind.z));
+    let world = CollisionWorld {
+        table_z: -1.0,
+        table_extent: ([-0.4, 1.0], [-0.7, 0.7]),
+        obstacles: vec![Obstacle::new(0, "ball", vec![block])],
+        contact_tolerance: 0.002,
+    };
+    let c = r.collisions(&fk, &world, None);
+    assert!(c.iter().any(|c| matches!(c, Collision::Object { name, .. } if name == "ball")), "{c:?}");
+}
+
+#[test]
+fn dual_arm_loads_both_sides() {
+    let left = Robot::dual_arm("left").unwrap();
+    let right = Robot::dual_arm("right").unwrap();
+    let pl = left.tcp(&JointTarget::default()).translation.vector;
+    let pr = right.tcp(&JointTarget::default()).translation.vector;
+    assert!((pl.y - 0.22).abs() < 1e-9 && (pr.y + 0.22).abs() < 1e-9);
+    assert!(matches!(Robot::dual_arm("middle"), Err(RobotError::MissingLink { .. })));
+}
+
+#[test]
+fn bad_urdfs_are_clear_errors() {
+    // A joint removed: the forearm has no parent.
+    let broken = ARM6_URDF.replace(
+        "<joint name=\"elbow\" type=\"revolute\">",
+        "<joint name=\"elbow_removed\" type=\"revolute\"><!-- -->",
+    );
+    assert!(Robot::from_urdf_str(&broken, "t", "tcp").is_ok(), "renaming keeps the tree");
+    let start = ARM6_URDF.find("<joint name=\"elbow\"").unwrap();
+    let end = start + ARM6_URDF[start..].find("</joint>").unwrap() + "</joint>".len();
+    let missing = format!("{}{}", &ARM6_URDF[..start], &ARM6_URDF[end..]);
+    let err = Robot::from_urdf_str(&missing, "missing.urdf", "tcp").unwrap_err();
+    let msg = err.to_string();
+    assert!(msg.contains("missing.urdf") && msg.contains("forearm_link"), "{msg}");
+    let err = Robot::from_urdf_str("<robot", "junk.urdf", "tcp").unwrap_err();
+    assert!(err.to_string().contains("junk.urdf"));
+    let err = Robot::from_urdf_str(ARM6_URDF, "a.urdf", "wrist2_link").unwrap_err();
+    assert!(matches!(err, RobotError::WrongDof { found: 5, .. }), "{err}");
+}
