@@ -1,0 +1,249 @@
+//! The scripted expert: for a scene, a target object and a skill, the 6-DoF joint target that
+//! performs the skill. The grasp pose comes from the object's geometry (side approach at
+//! mid-height for `side_grasp`, overhead for `lift_up` and `top_pinch`); IK gives the joints,
+//! which must be within limits and collision-free against the table and the other objects.
+
+use crate::robot::{IkOptions, Robot};
+use crate::scene::{Approach, GraspSpec, Scene};
+use crate::types::{JointTarget, Skill};
+use k::nalgebra::{Isometry3, Matrix3, Point3, Rotation3, Translation3, UnitQuaternion, Vector3};
+
+/// Distance from the wrist-pitch joint to the TCP along the tool axis (the default arm).
+const WRIST_TO_TCP: f64 = 0.165;
+const UPPER_ARM: f64 = 0.30;
+const FOREARM: f64 = 0.28;
+
+/// A planned grasp.
+#[derive(Debug, Clone)]
+pub struct ExpertPlan {
+    pub object: usize,
+    pub skill: Skill,
+    /// The joint target (the demonstration's label).
+    pub joints: JointTarget,
+    /// The TCP pose the joints reach.
+    pub world_from_tcp: Isometry3<f64>,
+    /// Gripper opening for the skill, metres.
+    pub opening: f64,
+    /// How far the approach was turned from the nominal direction to avoid a collision, degrees.
+    pub yaw_offset_deg: f64,
+}
+
+/// Why the expert could not plan.
+#[derive(Debug, Clone, thiserror::Error)]
+pub enum ExpertError {
+    #[error("object index {index} out of range (the scene has {count} objects)")]
+    NoSuchObject { index: usize, count: usize },
+    #[error("cannot {skill} the {object}: {reason}")]
+    Infeasible {
+        object: String,
+        skill: Skill,
+        reason: String,
+    },
+}
+
+/// The grasp spec a skill uses on an object: the object's own when the skill is its
+/// ground-truth skill, a generic one otherwise (side grasp at half height; overhead at the top).
+pub fn grasp_spec(scene: &Scene, object: usize, skill: Skill) -> GraspSpec {
+    let o = &scene.objects[object];
+    if o.grasp.skill == skill {
+        return o.grasp;
+    }
+    let top = o
+        .parts
+        .iter()
+        .flat_map(|p| p.shape.corners())
+        .map(|c| c.z)
+        .fold(0.0, f64::max);
+    match skill {
+        Skill::SideGrasp => GraspSpec {
+            skill,
+            point: Point3::new(0.0, 0.0, top / 2.0),
+            approach: Approach::Radial,
+            close_across: None,
+            opening: 0.09,
+        },
+        Skill::LiftUp | Skill::TopPinch => GraspSpec {
+            skill,
+            point: Point3::new(0.0, 0.0, (top - 0.01).max(0.02)),
+            approach: Approach::Down,
+            close_across: None,
+            opening: if skill == Skill::LiftUp { 0.098 } else { 0.03 },
+        },
+    }
+}
+
+/// Nominal horizontal approach direction of a side grasp (world frame).
+pub fn nominal_approach(scene: &Scene, object: usize, spec: &GraspSpec) -> Vector3<f64> {
+    let o = &scene.objects[object];
+    let p = o.position();
+    let radial = Vector3::new(p.x, p.y, 0.0).normalize();
+    match spec.approach {
+        Approach::Radial | Approach::Down => radial,
+        Approach::Fixed(dir) => {
+            let d = o.world_from_object.rotation * dir;
+            Vector3::new(d.x, d.y, 0.0).normalize()
+        }
+        Approach::Faces => {
+            let r = o.world_from_object.rotation;
+            [Vector3::x(), -Vector3::x(), Vector3::y(), -Vector3::y()]
+                .into_iter()
+                .map(|a| r * a)
+                .max_by(|a, b| a.dot(&radial).total_cmp(&b.dot(&radial)))
+                .expect("four faces")
+        }
+    }
+}
+
+/// A TCP frame with tool axis `z` and closing axis `y`.
+fn frame(p: Point3<f64>, z: Vector3<f64>, y: Vector3<f64>) -> Isometry3<f64> {
+    let z = z.normalize();
+    let y = (y - z * y.dot(&z)).normalize();
+    let x = y.cross(&z);
+    let rot = Rotation3::from_matrix_unchecked(Matrix3::from_columns(&[x, y, z]));
+    Isometry3::from_parts(
+        Translation3::from(p.coords),
+        UnitQuaternion::from_rotation_matrix(&rot),
+    )
+}
+
+/// Candidate TCP frames for a grasp, best first, each with its yaw offset in degrees.
+pub fn candidate_frames(
+    scene: &Scene,
+    object: usize,
+    spec: &GraspSpec,
+) -> Vec<(Isometry3<f64>, f64)> {
+    let o = &scene.objects[object];
+    let p = o.world_from_object * spec.point;
+    let mut out = Vec::new();
+    match spec.approach {
+        Approach::Down => {
+            let down = -Vector3::z();
+            let closings: Vec<(Vector3<f64>, f64)> = match spec.close_across {
+                Some(axis) => {
+                    let a = o.world_from_object.rotation * axis;
+                    let c = Vector3::z().cross(&a).normalize();
+                    vec![(c, 0.0), (-c, 0.0)]
+                }
+                None => {
+                    let b = p.y.atan2(p.x);
+                    [0.0f64, 30.0, -30.0, 60.0, -60.0, 90.0]
+                        .iter()
+                        .map(|d| {
+                            let t = b + std::f64::consts::FRAC_PI_2 + d.to_radians();
+                            (Vector3::new(t.cos(), t.sin(), 0.0), *d)
+                        })
+                        .collect()
+                }
+            };
+            for (c, d) in closings {
+                out.push((frame(p, down, c), d));
+            }
+        }
+        _ => {
+            let nominal = nominal_approach(scene, object, spec);
+            let offsets: &[f64] = match spec.approach {
+                Approach::Fixed(_) => &[0.0, 8.0, -8.0],
+                _ => &[0.0, 10.0, -10.0, 20.0, -20.0, 30.0, -30.0],
+            };
+            for &d in offsets {
+                let a =
+                    UnitQuaternion::from_axis_angle(&Vector3::z_axis(), d.to_radians()) * nominal;
+                let c = Vector3::z().cross(&a);
+                out.push((frame(p, a, c), d));
+                out.push((frame(p, a, -c), d));
+            }
+        }
+    }
+    out
+}
+
+/// An analytic elbow-up seed for a TCP frame (exact for the default arm's planar cases).
+pub fn seed_for(robot: &Robot, tcp: &Isometry3<f64>) -> JointTarget {
+    let z = tcp.rotation * Vector3::z();
+    let w = tcp.translation.vector - z * WRIST_TO_TCP;
+    let s = robot.shoulder();
+    let q1 = w.y.atan2(w.x);
+    let r = (w.x * w.x + w.y * w.y).sqrt();
+    let h = w.z - s.z;
+    let d = ((r * r + h * h - UPPER_ARM * UPPER_ARM - FOREARM * FOREARM)
+        / (2.0 * UPPER_ARM * FOREARM))
+        .clamp(-1.0, 1.0);
+    let q3 = d.acos();
+    let q2 = r.atan2(h) - (FOREARM * q3.sin()).atan2(UPPER_ARM + FOREARM * q3.cos());
+    // Tool direction angle from vertical in the arm's plane.
+    let radial = Vector3::new(q1.cos(), q1.sin(), 0.0);
+    let tool_angle = z.dot(&radial).atan2(z.z);
+    let q5 = tool_angle - q2 - q3;
+    // Tool roll: rotate the default closing axis (-sin q1, cos q1, 0) onto the wanted one.
+    let y_default = Vector3::new(-q1.sin(), q1.cos(), 0.0);
+    let y_want = tcp.rotation * Vector3::y();
+    let q6 = -(y_default.cross(&y_want).dot(&z)).atan2(y_default.dot(&y_want));
+    robot.clamp(&JointTarget([q1, q2, q3, 0.0, q5, wrap(q6)]))
+}
+
+fn wrap(a: f64) -> f64 {
+    (a + std::f64::consts::PI).rem_euclid(2.0 * std::f64::consts::PI) - std::f64::consts::PI
+}
+
+/// Plan the joint target for `skill` on object `object`.
+///
+/// ```
+/// use rgmp::{expert, robot::Robot, scene::{Scene, SceneConfig}, Skill};
+/// let robot = Robot::default_arm().unwrap();
+/// let scene = Scene::generate(&SceneConfig::new(3, &["fanta"]), &robot).unwrap();
+/// let plan = expert::plan(&scene, &robot, 0, Skill::SideGrasp).unwrap();
+/// assert!(robot.within_limits(&plan.joints, 0.0));
+/// ```
+pub fn plan(
+    scene: &Scene,
+    robot: &Robot,
+    object: usize,
+    skill: Skill,
+) -> Result<ExpertPlan, ExpertError> {
+    let count = scene.objects.len();
+    if object >= count {
+        return Err(ExpertError::NoSuchObject {
+            index: object,
+            count,
+        });
+    }
+    let spec = grasp_spec(scene, object, skill);
+    let world = scene.collision_world();
+    let mut last_reason = String::from("no candidate grasp pose");
+    for (tcp, yaw_offset_deg) in candidate_frames(scene, object, &spec) {
+        let seed = seed_for(robot, &tcp);
+        for attempt in 0..2u64 {
+            let opts = IkOptions {
+                restarts: if attempt == 0 { 0 } else { 8 },
+                rng_seed: attempt,
+                ..IkOptions::default()
+            };
+            let sol = match robot.ik(&tcp, &seed, &opts) {
+                Ok(s) => s,
+                Err(e) => {
+                    last_reason = e.to_string();
+                    continue;
+                }
+            };
+            let poses = robot.fk(&sol.joints, spec.opening);
+            let collisions = robot.collisions(&poses, &world, Some(object));
+            if let Some(c) = collisions.first() {
+                last_reason = c.to_string();
+                continue;
+            }
+            return Ok(ExpertPlan {
+                object,
+                skill,
+                joints: sol.joints,
+                world_from_tcp: poses.world_from_tcp,
+                opening: spec.opening,
+                yaw_offset_deg,
+            });
+        }
+    }
+    Err(ExpertError::Infeasible {
+        object: scene.objects[object].name.clone(),
+        skill,
+        reason: last_reason,
+    })
+}

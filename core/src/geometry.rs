@@ -96,7 +96,9 @@ impl ShapeKind {
                 let t = if -b - s > t_min { -b - s } else { -b + s };
                 (t > t_min && t < t_max).then(|| (t, (o.coords + d * t) / r))
             }
-            ShapeKind::Cylinder { rx, ry, half_len } => ray_cylinder(o, d, rx, ry, half_len, t_min, t_max),
+            ShapeKind::Cylinder { rx, ry, half_len } => {
+                ray_cylinder(o, d, rx, ry, half_len, t_min, t_max)
+            }
         }
     }
 
@@ -223,7 +225,10 @@ impl Shape {
 
     /// Lowest z of the shape (parent frame) — exact for spheres and boxes, bounding for cylinders.
     pub fn min_z(&self) -> f64 {
-        self.corners().iter().map(|c| c.z).fold(f64::INFINITY, f64::min)
+        self.corners()
+            .iter()
+            .map(|c| c.z)
+            .fold(f64::INFINITY, f64::min)
     }
 }
 
@@ -346,7 +351,8 @@ mod tests {
             for i in 0..200 {
                 let a = i as f64 * 0.37;
                 let o = Point3::new(0.3 + a.cos(), -0.1 + a.sin(), 0.2 + (a * 0.3).sin() * 0.5);
-                let target = s.center() + Vector3::new((a * 1.7).sin(), (a * 2.3).cos(), a.sin()) * 0.08;
+                let target =
+                    s.center() + Vector3::new((a * 1.7).sin(), (a * 2.3).cos(), a.sin()) * 0.08;
                 let d = (target - o).normalize();
                 if let Some(h) = s.ray(&o, &d, 0.0, 10.0) {
                     hits += 1;

@@ -4,7 +4,7 @@
 //! geometric-prior skill selector picks a skill; ARGN regresses a joint target; the GMM
 //! refines it; views read the resulting trace. This crate holds everything but the GUI.
 //!
-//! ```ignore
+//! ```
 //! use rgmp::{robot::Robot, scene::{Scene, SceneConfig}};
 //! let robot = Robot::default_arm().unwrap();
 //! let scene = Scene::generate(&SceneConfig::new(7, &["fanta", "tissue"]), &robot).unwrap();

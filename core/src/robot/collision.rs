@@ -22,7 +22,10 @@ pub struct Obstacle {
 
 impl Obstacle {
     pub fn new(object: usize, name: &str, shapes: Vec<Shape>) -> Self {
-        let samples = shapes.iter().flat_map(|s| s.surface_points(0.006)).collect();
+        let samples = shapes
+            .iter()
+            .flat_map(|s| s.surface_points(0.006))
+            .collect();
         Obstacle {
             object,
             name: name.to_string(),
@@ -32,7 +35,10 @@ impl Obstacle {
     }
 
     fn sdf(&self, p: &Point3<f64>) -> f64 {
-        self.shapes.iter().map(|s| s.sdf(p)).fold(f64::INFINITY, f64::min)
+        self.shapes
+            .iter()
+            .map(|s| s.sdf(p))
+            .fold(f64::INFINITY, f64::min)
     }
 }
 
@@ -51,22 +57,48 @@ pub struct CollisionWorld {
 /// What a link hit.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Collision {
-    Table { link: String, depth: f64 },
-    Object { link: String, object: usize, name: String, depth: f64 },
-    SelfCollision { link: String, other: String, depth: f64 },
+    Table {
+        link: String,
+        depth: f64,
+    },
+    Object {
+        link: String,
+        object: usize,
+        name: String,
+        depth: f64,
+    },
+    SelfCollision {
+        link: String,
+        other: String,
+        depth: f64,
+    },
 }
 
 impl std::fmt::Display for Collision {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {
             Collision::Table { link, depth } => {
-                write!(f, "collision: {link} is {:.1} mm into the table", depth * 1e3)
+                write!(
+                    f,
+                    "collision: {link} is {:.1} mm into the table",
+                    depth * 1e3
+                )
             }
-            Collision::Object { link, name, depth, .. } => {
-                write!(f, "collision: {link} is {:.1} mm inside {name}", depth * 1e3)
+            Collision::Object {
+                link, name, depth, ..
+            } => {
+                write!(
+                    f,
+                    "collision: {link} is {:.1} mm inside {name}",
+                    depth * 1e3
+                )
             }
             Collision::SelfCollision { link, other, depth } => {
-                write!(f, "collision: {link} is {:.1} mm inside {other}", depth * 1e3)
+                write!(
+                    f,
+                    "collision: {link} is {:.1} mm inside {other}",
+                    depth * 1e3
+                )
             }
         }
     }
@@ -75,7 +107,12 @@ impl std::fmt::Display for Collision {
 impl Robot {
     /// Every collision of the arm at `poses`. Links in `fingers_may_touch` (the gripper
     /// fingers) are allowed to touch object number `grasped` (the target being grasped).
-    pub fn collisions(&self, poses: &LinkPoses, world: &CollisionWorld, grasped: Option<usize>) -> Vec<Collision> {
+    pub fn collisions(
+        &self,
+        poses: &LinkPoses,
+        world: &CollisionWorld,
+        grasped: Option<usize>,
+    ) -> Vec<Collision> {
         let tol = world.contact_tolerance;
         let links = self.links();
         let shapes: Vec<Vec<Shape>> = links
@@ -89,7 +126,12 @@ impl Robot {
             .map(|(l, pose)| l.samples.iter().map(|p| pose * p).collect())
             .collect();
         let spheres: Vec<(Point3<f64>, f64)> = shapes.iter().map(|s| bounding_sphere(s)).collect();
-        let link_sdf = |i: usize, p: &Point3<f64>| shapes[i].iter().map(|s| s.sdf(p)).fold(f64::INFINITY, f64::min);
+        let link_sdf = |i: usize, p: &Point3<f64>| {
+            shapes[i]
+                .iter()
+                .map(|s| s.sdf(p))
+                .fold(f64::INFINITY, f64::min)
+        };
         let mut out = Vec::new();
 
         // Table: only links the arm moves (the base stands on the table).
@@ -121,8 +163,15 @@ impl Robot {
                 if (spheres[i].0 - ob_sphere.0).norm() > spheres[i].1 + ob_sphere.1 {
                     continue;
                 }
-                let d1 = samples[i].iter().map(|p| -ob.sdf(p)).fold(f64::NEG_INFINITY, f64::max);
-                let d2 = ob.samples.iter().map(|p| -link_sdf(i, p)).fold(f64::NEG_INFINITY, f64::max);
+                let d1 = samples[i]
+                    .iter()
+                    .map(|p| -ob.sdf(p))
+                    .fold(f64::NEG_INFINITY, f64::max);
+                let d2 = ob
+                    .samples
+                    .iter()
+                    .map(|p| -link_sdf(i, p))
+                    .fold(f64::NEG_INFINITY, f64::max);
                 let depth = d1.max(d2);
                 if depth > tol {
                     out.push(Collision::Object {
@@ -140,8 +189,14 @@ impl Robot {
             if (spheres[a].0 - spheres[b].0).norm() > spheres[a].1 + spheres[b].1 {
                 continue;
             }
-            let d1 = samples[a].iter().map(|p| -link_sdf(b, p)).fold(f64::NEG_INFINITY, f64::max);
-            let d2 = samples[b].iter().map(|p| -link_sdf(a, p)).fold(f64::NEG_INFINITY, f64::max);
+            let d1 = samples[a]
+                .iter()
+                .map(|p| -link_sdf(b, p))
+                .fold(f64::NEG_INFINITY, f64::max);
+            let d2 = samples[b]
+                .iter()
+                .map(|p| -link_sdf(a, p))
+                .fold(f64::NEG_INFINITY, f64::max);
             let depth = d1.max(d2);
             if depth > tol {
                 out.push(Collision::SelfCollision {
@@ -160,7 +215,13 @@ fn bounding_sphere(shapes: &[Shape]) -> (Point3<f64>, f64) {
         return (Point3::origin(), 0.0);
     }
     let n = shapes.len() as f64;
-    let c = Point3::from(shapes.iter().map(|s| s.center().coords).sum::<k::nalgebra::Vector3<f64>>() / n);
+    let c = Point3::from(
+        shapes
+            .iter()
+            .map(|s| s.center().coords)
+            .sum::<k::nalgebra::Vector3<f64>>()
+            / n,
+    );
     let r = shapes
         .iter()
         .map(|s| (s.center() - c).norm() + s.kind.bounding_radius())

@@ -92,9 +92,15 @@ impl Robot {
     /// let sol = robot.ik(&target, &robot.home(), &IkOptions::default()).unwrap();
     /// assert!(sol.position_error < 1e-3);
     /// ```
-    pub fn ik(&self, target: &Isometry3<f64>, seed: &JointTarget, opts: &IkOptions) -> Result<IkSolution, IkError> {
+    pub fn ik(
+        &self,
+        target: &Isometry3<f64>,
+        seed: &JointTarget,
+        opts: &IkOptions,
+    ) -> Result<IkSolution, IkError> {
         let t = target.translation.vector;
-        if !t.iter().all(|v| v.is_finite()) || !target.rotation.coords.iter().all(|v| v.is_finite()) {
+        if !t.iter().all(|v| v.is_finite()) || !target.rotation.coords.iter().all(|v| v.is_finite())
+        {
             return Err(IkError::NonFinite);
         }
         let distance = (t - self.shoulder).norm();
@@ -177,7 +183,11 @@ impl Robot {
                 continue;
             };
             let max_step = step.amax();
-            let step = if max_step > 0.4 { step * (0.4 / max_step) } else { step };
+            let step = if max_step > 0.4 {
+                step * (0.4 / max_step)
+            } else {
+                step
+            };
             let mut cand = q;
             for i in 0..DOF {
                 cand.0[i] += step[i];

@@ -26,7 +26,10 @@ pub const DUAL_ARM_URDF: &str = include_str!("../../../robots/dual_arm.urdf");
 #[derive(Debug, thiserror::Error)]
 pub enum RobotError {
     #[error("cannot parse URDF {source_name}: {message}")]
-    Parse { source_name: String, message: String },
+    Parse {
+        source_name: String,
+        message: String,
+    },
     #[error("URDF {source_name}: no link named {link:?} (the tool frame)")]
     MissingLink { source_name: String, link: String },
     #[error(
@@ -45,7 +48,9 @@ pub enum RobotError {
         joint: String,
         problem: String,
     },
-    #[error("URDF {source_name}: link {link:?} uses a mesh; rgmp's collision model needs primitives")]
+    #[error(
+        "URDF {source_name}: link {link:?} uses a mesh; rgmp's collision model needs primitives"
+    )]
     MeshGeometry { source_name: String, link: String },
 }
 
@@ -148,14 +153,19 @@ impl Robot {
     }
 
     /// Load from URDF text; `source_name` names it in errors.
-    pub fn from_urdf_str(text: &str, source_name: &str, tool_link: &str) -> Result<Robot, RobotError> {
+    pub fn from_urdf_str(
+        text: &str,
+        source_name: &str,
+        tool_link: &str,
+    ) -> Result<Robot, RobotError> {
         let sn = || source_name.to_string();
         let urdf = urdf_rs::read_from_string(text).map_err(|e| RobotError::Parse {
             source_name: sn(),
             message: e.to_string(),
         })?;
         // Every joint must name links that exist; k would silently drop them.
-        let link_names: std::collections::HashSet<&str> = urdf.links.iter().map(|l| l.name.as_str()).collect();
+        let link_names: std::collections::HashSet<&str> =
+            urdf.links.iter().map(|l| l.name.as_str()).collect();
         for j in &urdf.joints {
             for (role, l) in [("parent", &j.parent.link), ("child", &j.child.link)] {
                 if !link_names.contains(l.as_str()) {
@@ -168,7 +178,8 @@ impl Robot {
             }
         }
         // Every link but the root must be some joint's child (a "missing joint").
-        let children: std::collections::HashSet<&str> = urdf.joints.iter().map(|j| j.child.link.as_str()).collect();
+        let children: std::collections::HashSet<&str> =
+            urdf.joints.iter().map(|j| j.child.link.as_str()).collect();
         let roots: Vec<&str> = urdf
             .links
             .iter()
@@ -188,9 +199,12 @@ impl Robot {
             .materials
             .iter()
             .filter_map(|m| {
-                m.color
-                    .as_ref()
-                    .map(|c| (m.name.clone(), [c.rgba[0] as f32, c.rgba[1] as f32, c.rgba[2] as f32]))
+                m.color.as_ref().map(|c| {
+                    (
+                        m.name.clone(),
+                        [c.rgba[0] as f32, c.rgba[1] as f32, c.rgba[2] as f32],
+                    )
+                })
             })
             .collect();
         let mut link_colors = std::collections::HashMap::new();
@@ -210,10 +224,13 @@ impl Robot {
         }
 
         let full: k::Chain<f64> = k::Chain::from(&urdf);
-        let tcp_node = full.find_link(tool_link).cloned().ok_or_else(|| RobotError::MissingLink {
-            source_name: sn(),
-            link: tool_link.to_string(),
-        })?;
+        let tcp_node =
+            full.find_link(tool_link)
+                .cloned()
+                .ok_or_else(|| RobotError::MissingLink {
+                    source_name: sn(),
+                    link: tool_link.to_string(),
+                })?;
         let arm = k::SerialChain::from_end(&tcp_node);
         let arm_joint_names: Vec<String> = arm.iter_joints().map(|j| j.name.clone()).collect();
         if arm_joint_names.len() != DOF {
@@ -232,13 +249,23 @@ impl Robot {
             velocity: 0.0,
         }; DOF];
         for (i, name) in arm_joint_names.iter().enumerate() {
-            arm_dof_index[i] = all_joint_names.iter().position(|n| n == name).expect("arm joint in chain");
-            let uj = urdf.joints.iter().find(|j| &j.name == name).expect("joint in urdf");
+            arm_dof_index[i] = all_joint_names
+                .iter()
+                .position(|n| n == name)
+                .expect("arm joint in chain");
+            let uj = urdf
+                .joints
+                .iter()
+                .find(|j| &j.name == name)
+                .expect("joint in urdf");
             if !matches!(uj.joint_type, urdf_rs::JointType::Revolute) {
                 return Err(RobotError::BadJoint {
                     source_name: sn(),
                     joint: name.clone(),
-                    problem: format!("is {:?}; arm joints must be revolute with limits", uj.joint_type),
+                    problem: format!(
+                        "is {:?}; arm joints must be revolute with limits",
+                        uj.joint_type
+                    ),
                 });
             }
             let (lo, hi) = (uj.limit.lower, uj.limit.upper);
@@ -271,7 +298,11 @@ impl Robot {
             if arm_set.contains(name) {
                 continue;
             }
-            let uj = urdf.joints.iter().find(|j| &j.name == name).expect("joint in urdf");
+            let uj = urdf
+                .joints
+                .iter()
+                .find(|j| &j.name == name)
+                .expect("joint in urdf");
             if matches!(uj.joint_type, urdf_rs::JointType::Prismatic)
                 && Some(&uj.parent.link) == tcp_parent_link.as_ref()
             {
@@ -285,11 +316,17 @@ impl Robot {
         let mut link_nodes = Vec::new();
         let arm_nodes: Vec<String> = arm.iter().map(|n| n.joint().name.clone()).collect();
         for node in full.iter() {
-            let Some(link) = node.link().clone() else { continue };
+            let Some(link) = node.link().clone() else {
+                continue;
+            };
             let mut shapes = Vec::new();
             for c in &link.collisions {
                 let kind = match c.geometry {
-                    k::link::Geometry::Box { depth, width, height } => ShapeKind::Box {
+                    k::link::Geometry::Box {
+                        depth,
+                        width,
+                        height,
+                    } => ShapeKind::Box {
                         half: Vector3::new(depth / 2.0, width / 2.0, height / 2.0),
                     },
                     k::link::Geometry::Cylinder { radius, length } => ShapeKind::Cylinder {
@@ -322,10 +359,16 @@ impl Robot {
             let moves_with_arm = std::iter::once(node.clone())
                 .chain(node.iter_ancestors())
                 .any(|a| a.joint().is_movable() && arm_nodes.iter().any(|n| n == &a.joint().name));
-            let samples = shapes.iter().flat_map(|s| s.surface_points(0.008)).collect();
+            let samples = shapes
+                .iter()
+                .flat_map(|s| s.surface_points(0.008))
+                .collect();
             links.push(LinkGeometry {
                 name: link.name.clone(),
-                color: link_colors.get(&link.name).copied().unwrap_or([0.6, 0.6, 0.6]),
+                color: link_colors
+                    .get(&link.name)
+                    .copied()
+                    .unwrap_or([0.6, 0.6, 0.6]),
                 shapes,
                 is_finger,
                 moves_with_arm,
@@ -335,22 +378,31 @@ impl Robot {
         }
         // Tree distance between links, for self-collision pairs: skip neighbours (≤ 2 apart).
         // (Names are read one lock at a time: k's nodes are mutexes.)
-        let link_node_names: Vec<String> = link_nodes.iter().map(|m| m.joint().name.clone()).collect();
+        let link_node_names: Vec<String> =
+            link_nodes.iter().map(|m| m.joint().name.clone()).collect();
         let link_of_node = |n: &k::Node<f64>| {
             let name = n.joint().name.clone();
             link_node_names.iter().position(|m| *m == name)
         };
         let ancestors: Vec<Vec<usize>> = link_nodes
             .iter()
-            .map(|n| n.iter_ancestors().filter_map(|a| link_of_node(&a)).collect())
+            .map(|n| {
+                n.iter_ancestors()
+                    .filter_map(|a| link_of_node(&a))
+                    .collect()
+            })
             .collect();
         let mut self_pairs = Vec::new();
         for a in 0..link_nodes.len() {
             for b in (a + 1)..link_nodes.len() {
                 let dist = |x: usize, y: usize| -> usize {
                     // generations from x up to the common ancestor plus from y up to it
-                    let ax = std::iter::once(x).chain(ancestors[x].iter().copied()).collect::<Vec<_>>();
-                    let ay = std::iter::once(y).chain(ancestors[y].iter().copied()).collect::<Vec<_>>();
+                    let ax = std::iter::once(x)
+                        .chain(ancestors[x].iter().copied())
+                        .collect::<Vec<_>>();
+                    let ay = std::iter::once(y)
+                        .chain(ancestors[y].iter().copied())
+                        .collect::<Vec<_>>();
                     ax.iter()
                         .enumerate()
                         .filter_map(|(i, l)| ay.iter().position(|m| m == l).map(|j| i + j))
@@ -394,11 +446,23 @@ impl Robot {
         let (shoulder, tcp) = {
             let kin = robot.chain.lock().expect("chain lock");
             robot.set_kin(&kin, &zero, 0.0);
-            let shoulder_node = kin.arm.iter_joints().nth(1).map(|j| j.name.clone()).expect("2nd joint");
+            let shoulder_node = kin
+                .arm
+                .iter_joints()
+                .nth(1)
+                .map(|j| j.name.clone())
+                .expect("2nd joint");
             let node = kin.full.find(&shoulder_node).expect("node").clone();
             (
-                node.world_transform().expect("transform").translation.vector,
-                kin.tcp_node.world_transform().expect("tcp").translation.vector,
+                node.world_transform()
+                    .expect("transform")
+                    .translation
+                    .vector,
+                kin.tcp_node
+                    .world_transform()
+                    .expect("tcp")
+                    .translation
+                    .vector,
             )
         };
         robot.shoulder = shoulder;
@@ -470,7 +534,9 @@ impl Robot {
     /// Joints outside their limits: (index, value, lower, upper).
     pub fn limit_violations(&self, q: &JointTarget, tol: f64) -> Vec<(usize, f64, f64, f64)> {
         (0..DOF)
-            .filter(|&i| !(q.0[i] >= self.limits[i].lower - tol && q.0[i] <= self.limits[i].upper + tol))
+            .filter(|&i| {
+                !(q.0[i] >= self.limits[i].lower - tol && q.0[i] <= self.limits[i].upper + tol)
+            })
             .map(|i| (i, q.0[i], self.limits[i].lower, self.limits[i].upper))
             .collect()
     }
@@ -551,8 +617,8 @@ impl Robot {
 }
 
 /// Home pose (before clamping into the URDF's limits): shoulder leaning back, elbow folded,
-/// tool pointing down near the base.
-const HOME_POSE: [f64; DOF] = [0.0, -0.45, 2.5, 0.0, 1.25, 0.0];
+/// tool pointing down beside the base, out of the camera's way.
+const HOME_POSE: [f64; DOF] = [0.0, -0.55, 2.3, 0.0, 1.39, 0.0];
 
 #[cfg(test)]
 mod tests;

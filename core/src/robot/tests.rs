@@ -14,12 +14,27 @@ fn loads_six_named_joints_and_links() {
     let r = arm();
     assert_eq!(
         r.joint_names().clone(),
-        ["shoulder_pan", "shoulder_lift", "elbow", "wrist_roll", "wrist_pitch", "tool_roll"].map(String::from)
+        [
+            "shoulder_pan",
+            "shoulder_lift",
+            "elbow",
+            "wrist_roll",
+            "wrist_pitch",
+            "tool_roll"
+        ]
+        .map(String::from)
     );
-    assert!(r.links().iter().any(|l| l.name == "left_finger" && l.is_finger));
+    assert!(r
+        .links()
+        .iter()
+        .any(|l| l.name == "left_finger" && l.is_finger));
     assert!((r.gripper_max_opening() - 0.10).abs() < 1e-12);
     // reach: 0.30 + 0.12 + 0.16 + 0.06 + 0.105
-    assert!((r.max_reach() - 0.745).abs() < 1e-9, "reach {}", r.max_reach());
+    assert!(
+        (r.max_reach() - 0.745).abs() < 1e-9,
+        "reach {}",
+        r.max_reach()
+    );
 }
 
 #[test]
@@ -27,18 +42,47 @@ fn fk_matches_hand_computed_poses() {
     let r = arm();
     // Zero: straight up. Base 0.08 + 0.06 + 0.30 + 0.12 + 0.16 + 0.06 + 0.105.
     let p = r.tcp(&JointTarget::default()).translation.vector;
-    assert!((p - k::nalgebra::Vector3::new(0.0, 0.0, 0.885)).norm() < 1e-9, "{p}");
+    assert!(
+        (p - k::nalgebra::Vector3::new(0.0, 0.0, 0.885)).norm() < 1e-9,
+        "{p}"
+    );
     // Shoulder lift +90°: everything above the shoulder (z = 0.14) points along +x.
-    let p = r.tcp(&JointTarget([0.0, std::f64::consts::FRAC_PI_2, 0.0, 0.0, 0.0, 0.0])).translation.vector;
-    assert!((p - k::nalgebra::Vector3::new(0.745, 0.0, 0.14)).norm() < 1e-9, "{p}");
+    let p = r
+        .tcp(&JointTarget([
+            0.0,
+            std::f64::consts::FRAC_PI_2,
+            0.0,
+            0.0,
+            0.0,
+            0.0,
+        ]))
+        .translation
+        .vector;
+    assert!(
+        (p - k::nalgebra::Vector3::new(0.745, 0.0, 0.14)).norm() < 1e-9,
+        "{p}"
+    );
     // Pan +90° then lift +90°: along +y.
-    let q = JointTarget([std::f64::consts::FRAC_PI_2, std::f64::consts::FRAC_PI_2, 0.0, 0.0, 0.0, 0.0]);
+    let q = JointTarget([
+        std::f64::consts::FRAC_PI_2,
+        std::f64::consts::FRAC_PI_2,
+        0.0,
+        0.0,
+        0.0,
+        0.0,
+    ]);
     let p = r.tcp(&q).translation.vector;
-    assert!((p - k::nalgebra::Vector3::new(0.0, 0.745, 0.14)).norm() < 1e-9, "{p}");
+    assert!(
+        (p - k::nalgebra::Vector3::new(0.0, 0.745, 0.14)).norm() < 1e-9,
+        "{p}"
+    );
     // Elbow +90°: upper arm up to z = 0.44, forearm and tool along +x.
     let q = JointTarget([0.0, 0.0, std::f64::consts::FRAC_PI_2, 0.0, 0.0, 0.0]);
     let p = r.tcp(&q).translation.vector;
-    assert!((p - k::nalgebra::Vector3::new(0.445, 0.0, 0.44)).norm() < 1e-9, "{p}");
+    assert!(
+        (p - k::nalgebra::Vector3::new(0.445, 0.0, 0.44)).norm() < 1e-9,
+        "{p}"
+    );
 }
 
 #[test]
@@ -53,7 +97,12 @@ fn jacobian_matches_finite_differences() {
         let t1 = r.tcp(&qp);
         let e = ik::pose_error(&t0, &t1) / h;
         for row in 0..6 {
-            assert!((e[row] - j[(row, c)]).abs() < 1e-4, "J[{row},{c}] {} vs {}", j[(row, c)], e[row]);
+            assert!(
+                (e[row] - j[(row, c)]).abs() < 1e-4,
+                "J[{row},{c}] {} vs {}",
+                j[(row, c)],
+                e[row]
+            );
         }
     }
 }
@@ -76,7 +125,9 @@ fn ik_round_trip_on_1000_random_reachable_poses() {
             let got = r.tcp(&sol.joints);
             let e = ik::pose_error(&got, &target);
             assert!(r.within_limits(&sol.joints, 1e-12));
-            if e.fixed_rows::<3>(0).norm() < 1e-3 && e.fixed_rows::<3>(3).norm() < 0.5f64.to_radians() {
+            if e.fixed_rows::<3>(0).norm() < 1e-3
+                && e.fixed_rows::<3>(3).norm() < 0.5f64.to_radians()
+            {
                 ok += 1;
             }
         }
@@ -89,7 +140,9 @@ fn ik_says_out_of_reach() {
     let r = arm();
     let target = Isometry3::translation(1.5, 0.0, 0.2);
     match r.ik(&target, &r.home(), &IkOptions::default()) {
-        Err(e @ IkError::OutOfReach { .. }) => assert!(e.to_string().contains("beyond the arm's reach")),
+        Err(e @ IkError::OutOfReach { .. }) => {
+            assert!(e.to_string().contains("beyond the arm's reach"))
+        }
         other => panic!("expected OutOfReach, got {other:?}"),
     }
     // Reachable distance, impossible orientation near the base: must fail with NotConverged
@@ -117,7 +170,10 @@ fn home_pose_is_collision_free_and_within_limits() {
     // Arm folded straight down into the table: collides with the table.
     let q = JointTarget([0.0, 2.0, 1.0, 0.0, 0.0, 0.0]);
     let c = r.collisions(&r.fk(&q, 0.05), &world, None);
-    assert!(c.iter().any(|c| matches!(c, Collision::Table { .. })), "{c:?}");
+    assert!(
+        c.iter().any(|c| matches!(c, Collision::Table { .. })),
+        "{c:?}"
+    );
 }
 
 #[test]
@@ -132,7 +188,10 @@ fn object_collision_is_found() {
     );
     // Put the sphere where the gripper base is (5 cm behind the TCP along the tool axis).
     let behind = fk.world_from_tcp * Point3::new(0.0, 0.0, -0.07);
-    let block = crate::geometry::Shape::new(block.kind, Isometry3::translation(behind.x, behind.y, behind.z));
+    let block = crate::geometry::Shape::new(
+        block.kind,
+        Isometry3::translation(behind.x, behind.y, behind.z),
+    );
     let world = CollisionWorld {
         table_z: -1.0,
         table_extent: ([-0.4, 1.0], [-0.7, 0.7]),
@@ -140,7 +199,11 @@ fn object_collision_is_found() {
         contact_tolerance: 0.002,
     };
     let c = r.collisions(&fk, &world, None);
-    assert!(c.iter().any(|c| matches!(c, Collision::Object { name, .. } if name == "ball")), "{c:?}");
+    assert!(
+        c.iter()
+            .any(|c| matches!(c, Collision::Object { name, .. } if name == "ball")),
+        "{c:?}"
+    );
 }
 
 #[test]
@@ -150,7 +213,10 @@ fn dual_arm_loads_both_sides() {
     let pl = left.tcp(&JointTarget::default()).translation.vector;
     let pr = right.tcp(&JointTarget::default()).translation.vector;
     assert!((pl.y - 0.22).abs() < 1e-9 && (pr.y + 0.22).abs() < 1e-9);
-    assert!(matches!(Robot::dual_arm("middle"), Err(RobotError::MissingLink { .. })));
+    assert!(matches!(
+        Robot::dual_arm("middle"),
+        Err(RobotError::MissingLink { .. })
+    ));
 }
 
 #[test]
@@ -160,15 +226,24 @@ fn bad_urdfs_are_clear_errors() {
         "<joint name=\"elbow\" type=\"revolute\">",
         "<joint name=\"elbow_removed\" type=\"revolute\"><!-- -->",
     );
-    assert!(Robot::from_urdf_str(&broken, "t", "tcp").is_ok(), "renaming keeps the tree");
+    assert!(
+        Robot::from_urdf_str(&broken, "t", "tcp").is_ok(),
+        "renaming keeps the tree"
+    );
     let start = ARM6_URDF.find("<joint name=\"elbow\"").unwrap();
     let end = start + ARM6_URDF[start..].find("</joint>").unwrap() + "</joint>".len();
     let missing = format!("{}{}", &ARM6_URDF[..start], &ARM6_URDF[end..]);
     let err = Robot::from_urdf_str(&missing, "missing.urdf", "tcp").unwrap_err();
     let msg = err.to_string();
-    assert!(msg.contains("missing.urdf") && msg.contains("forearm_link"), "{msg}");
+    assert!(
+        msg.contains("missing.urdf") && msg.contains("forearm_link"),
+        "{msg}"
+    );
     let err = Robot::from_urdf_str("<robot", "junk.urdf", "tcp").unwrap_err();
     assert!(err.to_string().contains("junk.urdf"));
     let err = Robot::from_urdf_str(ARM6_URDF, "a.urdf", "wrist2_link").unwrap_err();
-    assert!(matches!(err, RobotError::WrongDof { found: 5, .. }), "{err}");
+    assert!(
+        matches!(err, RobotError::WrongDof { found: 5, .. }),
+        "{err}"
+    );
 }

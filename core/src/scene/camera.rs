@@ -67,11 +67,11 @@ pub struct Camera {
 
 impl Camera {
     /// Position of rgmp's simulated head camera (world frame, metres).
-    pub const HEAD_EYE: [f64; 3] = [-0.22, 0.0, 0.78];
+    pub const HEAD_EYE: [f64; 3] = [-0.16, 0.0, 0.92];
     /// Point the head camera looks at.
-    pub const HEAD_TARGET: [f64; 3] = [0.40, 0.0, 0.0];
+    pub const HEAD_TARGET: [f64; 3] = [0.42, 0.0, 0.0];
     /// Horizontal field of view of the head camera, degrees.
-    pub const HEAD_HFOV_DEG: f64 = 62.0;
+    pub const HEAD_HFOV_DEG: f64 = 58.0;
 
     /// The humanoid-style head camera above and behind the arm, looking down at the table.
     pub fn head(width: u32, height: u32) -> Self {
@@ -166,7 +166,8 @@ pub mod iso_serde {
         let r = Repr::deserialize(d)?;
         let [x, y, z, w] = r.rotation_xyzw;
         let q = Quaternion::new(w, x, y, z);
-        if !(q.norm() > 1e-9) || r.translation.iter().any(|v| !v.is_finite()) {
+        let n = q.norm();
+        if n.is_nan() || n <= 1e-9 || r.translation.iter().any(|v| !v.is_finite()) {
             return Err(serde::de::Error::custom(
                 "pose has a zero/NaN quaternion or a non-finite translation",
             ));
