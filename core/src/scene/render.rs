@@ -431,14 +431,20 @@ fn hash2(ix: i64, iy: i64) -> f64 {
 
 /// Smooth value noise in [0, 1).
 fn noise(x: f64, y: f64) -> f64 {
+    noise_periodic(x, y, i64::MAX, i64::MAX)
+}
+
+/// Value noise whose lattice repeats every `px` × `py` cells.
+fn noise_periodic(x: f64, y: f64, px: i64, py: i64) -> f64 {
     let (ix, iy) = (x.floor(), y.floor());
     let (fx, fy) = (x - ix, y - iy);
     let (sx, sy) = (fx * fx * (3.0 - 2.0 * fx), fy * fy * (3.0 - 2.0 * fy));
     let (ix, iy) = (ix as i64, iy as i64);
-    let a = hash2(ix, iy);
-    let b = hash2(ix + 1, iy);
-    let c = hash2(ix, iy + 1);
-    let d = hash2(ix + 1, iy + 1);
+    let h = |i: i64, j: i64| hash2(i.rem_euclid(px), j.rem_euclid(py));
+    let a = h(ix, iy);
+    let b = h(ix + 1, iy);
+    let c = h(ix, iy + 1);
+    let d = h(ix + 1, iy + 1);
     (a + (b - a) * sx) + ((c + (d - c) * sx) - (a + (b - a) * sx)) * sy
 }
 
@@ -462,7 +468,6 @@ impl WoodTexture {
                     wood(
                         ix as f64 * Self::SIZE / n as f64,
                         iy as f64 * Self::SIZE / n as f64,
-                        0.0,
                     )
                 })
                 .collect();
@@ -481,11 +486,18 @@ impl WoodTexture {
     }
 }
 
-fn wood(x: f64, y: f64, offset: f64) -> [f32; 3] {
-    let warp = noise(x * 6.0 + offset, y * 1.5) * 2.5;
-    let r = (y * 55.0 + warp * 3.0 + offset).sin() * 0.5 + 0.5;
+/// Wood grain over one texture tile, periodic in both axes so the tile wraps seamlessly.
+fn wood(x: f64, y: f64) -> [f32; 3] {
+    let size = WoodTexture::SIZE;
+    // Lattice periods (cells per tile) and a ring frequency with a whole number of rings.
+    let warp = noise_periodic(x / size * 9.0, y / size * 3.0, 9, 3) * 2.5;
+    let freq = 2.0 * std::f64::consts::PI * 13.0 / size;
+    let r = (y * freq + warp * 3.0).sin() * 0.5 + 0.5;
     let rings = r * r * r;
-    let fine = hash2((x * 900.0) as i64, (y * 300.0 + offset) as i64);
+    let fine = hash2(
+        ((x / size * 1024.0) as i64) % 1024,
+        ((y / size * 384.0) as i64) % 384,
+    );
     let k = (0.82 + 0.12 * rings + 0.08 * fine) as f32;
     [0.50 * k, 0.34 * k, 0.21 * k]
 }
