@@ -33,6 +33,21 @@ fn main() {
         "render 640x480 rgb+depth+ids, 1 thread: median {:.2} ms",
         median(t)
     );
+    let empty = RenderOptions {
+        draw_robot: false,
+        hidden: (0..scene.objects.len()).collect(),
+        ..RenderOptions::default()
+    };
+    let mut t = Vec::new();
+    for _ in 0..30 {
+        let s = Instant::now();
+        std::hint::black_box(one.install(|| scene.render(&robot, &empty)));
+        t.push(s.elapsed().as_secs_f64() * 1e3);
+    }
+    println!(
+        "render of the bare table (fixed per-pixel cost), 1 thread: median {:.2} ms",
+        median(t)
+    );
     if std::env::args().any(|a| a == "--render-only") {
         // For `perf stat`: CPU time per render is unaffected by other load on the machine.
         return;

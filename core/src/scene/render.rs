@@ -450,7 +450,9 @@ fn noise_periodic(x: f64, y: f64, px: i64, py: i64) -> f64 {
 
 /// The table's wood grain, tabulated once (1.5 mm texels over a 1.5 m tile that wraps).
 struct WoodTexture {
-    texels: Vec<[f32; 3]>,
+    /// Brightness of the wood colour, x-major (`[u * N + v]`): image rows run along world y,
+    /// so a row of pixels reads contiguous memory.
+    texels: Vec<f32>,
 }
 
 impl WoodTexture {
@@ -464,7 +466,7 @@ impl WoodTexture {
             let texels = (0..n * n)
                 .into_par_iter()
                 .map(|i| {
-                    let (ix, iy) = (i % n, i / n);
+                    let (iy, ix) = (i % n, i / n);
                     wood(
                         ix as f64 * Self::SIZE / n as f64,
                         iy as f64 * Self::SIZE / n as f64,
@@ -480,14 +482,20 @@ impl WoodTexture {
     fn sample(&self, x: f64, y: f64, offset: f64) -> [f32; 3] {
         let k = Self::N as f64 / Self::SIZE;
         let mask = Self::N as i64 - 1;
-        let u = (((x + offset * 0.013) * k).floor() as i64) & mask;
-        let v = (((y + offset * 0.007) * k).floor() as i64) & mask;
-        self.texels[(v * Self::N as i64 + u) as usize]
+        // Shift far into the positive range so truncation is floor (no libm call per pixel).
+        let shift = (Self::N * 4096) as f64;
+        let u = (((x + offset * 0.013) * k + shift) as i64) & mask;
+        let v = (((y + offset * 0.007) * k + shift) as i64) & mask;
+        let k = self.texels[(u * Self::N as i64 + v) as usize];
+        [WOOD[0] * k, WOOD[1] * k, WOOD[2] * k]
     }
 }
 
-/// Wood grain over one texture tile, periodic in both axes so the tile wraps seamlessly.
-fn wood(x: f64, y: f64) -> [f32; 3] {
+const WOOD: [f32; 3] = [0.50, 0.34, 0.21];
+
+/// Wood grain brightness over one texture tile, periodic in both axes so the tile wraps
+/// seamlessly.
+fn wood(x: f64, y: f64) -> f32 {
     let size = WoodTexture::SIZE;
     // Lattice periods (cells per tile) and a ring frequency with a whole number of rings.
     let warp = noise_periodic(x / size * 9.0, y / size * 3.0, 9, 3) * 2.5;
@@ -498,8 +506,7 @@ fn wood(x: f64, y: f64) -> [f32; 3] {
         ((x / size * 1024.0) as i64) % 1024,
         ((y / size * 384.0) as i64) % 384,
     );
-    let k = (0.82 + 0.12 * rings + 0.08 * fine) as f32;
-    [0.50 * k, 0.34 * k, 0.21 * k]
+    (0.82 + 0.12 * rings + 0.08 * fine) as f32
 }
 
 fn mix(a: [f32; 3], b: [f32; 3], t: f32) -> [f32; 3] {
