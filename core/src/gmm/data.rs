@@ -44,11 +44,11 @@ impl Data {
 
     /// From `n * d` values, sample after sample.
     pub fn from_row_major(d: usize, values: Vec<f64>) -> Result<Self> {
-        if values.is_empty() {
-            return Err(GmmError::Empty);
-        }
         if d == 0 {
             return Err(GmmError::ZeroDimension);
+        }
+        if values.is_empty() {
+            return Err(GmmError::Empty);
         }
         if values.len() % d != 0 {
             return Err(GmmError::Ragged {
