@@ -21,6 +21,8 @@ struct Cli {
 enum Command {
     /// Render a simulated tabletop scene to PNG (+ JSON with ground truth).
     Scene(cmd::scene::Args),
+    /// Gaussian mixtures of joint data: fit, score, snap.
+    Gmm(cmd::gmm::Args),
 }
 
 fn main() {
@@ -28,6 +30,7 @@ fn main() {
     let _ = cli.no_window;
     let result: Result<()> = match cli.command {
         Command::Scene(args) => cmd::scene::run(args),
+        Command::Gmm(args) => cmd::gmm::run(args),
     };
     if let Err(err) = result {
         eprintln!("error: {err:#}");
