@@ -15,7 +15,7 @@ use super::data::Data;
 use super::error::{GmmError, Result};
 
 /// Samples per block.
-pub(crate) const BLOCK: usize = 256;
+pub(crate) const BLOCK: usize = 128;
 
 /// `ln(2π)`.
 const LN_2PI: f64 = 1.837_877_066_409_345_5;
@@ -110,24 +110,80 @@ impl Params {
     }
 }
 
+/// Samples per inner-loop chunk (8 independent lanes keep the add chains busy).
+const LANES: usize = 8;
+
 /// Scratch buffers of one block job.
 struct Scratch {
+    /// `K × D × BLOCK`: `x − μ_k` for every component.
     diff: Vec<f64>,
-    y: Vec<f64>,
-    q: Vec<f64>,
+    /// `D × BLOCK`: responsibility-weighted differences.
+    w: Vec<f64>,
+    /// `BLOCK`: per-sample maxima / sums in the log-sum-exp.
+    lse: Vec<f64>,
+    /// `BLOCK`.
+    max: Vec<f64>,
 }
 
 impl Scratch {
-    fn new(d: usize) -> Self {
+    fn new(k: usize, d: usize) -> Self {
         Scratch {
-            diff: vec![0.0; d * BLOCK],
-            y: vec![0.0; BLOCK],
-            q: vec![0.0; BLOCK],
+            diff: vec![0.0; k * d * BLOCK],
+            w: vec![0.0; d * BLOCK],
+            lse: vec![0.0; BLOCK],
+            max: vec![0.0; BLOCK],
         }
     }
 }
 
-/// `out[k·len + i] = ln w_k + ln N(x_i | μ_k, Σ_k)` for the samples of one block.
+/// `diff[l·len + i] = x_i[l] − mu[l]`.
+#[inline(always)]
+fn fill_diff(mu: &[f64], xt: &[f64], len: usize, diff: &mut [f64]) {
+    for (l, m) in mu.iter().enumerate() {
+        let src = &xt[l * len..(l + 1) * len];
+        for (o, x) in diff[l * len..(l + 1) * len].iter_mut().zip(src) {
+            *o = x - m;
+        }
+    }
+}
+
+/// `q[i] = |Pᵀ diff_i|²` for the `len` samples of `diff` (`D × len`).
+#[inline(always)]
+fn quad_form(d: usize, pc: &[f64], diff: &[f64], len: usize, q: &mut [f64]) {
+    let full = len / LANES * LANES;
+    for i0 in (0..full).step_by(LANES) {
+        let mut qv = [0.0f64; LANES];
+        for j in 0..d {
+            // y = Σ_{l ≤ j} diff_l · P[l][j]: one entry of Pᵀ (x − μ), for LANES samples.
+            let mut yv = [0.0f64; LANES];
+            for l in 0..=j {
+                let c = pc[l * d + j];
+                let src = &diff[l * len + i0..l * len + i0 + LANES];
+                for (y, x) in yv.iter_mut().zip(src) {
+                    *y += x * c;
+                }
+            }
+            for (qq, y) in qv.iter_mut().zip(&yv) {
+                *qq += y * y;
+            }
+        }
+        q[i0..i0 + LANES].copy_from_slice(&qv);
+    }
+    for (i, qi) in q.iter_mut().enumerate().take(len).skip(full) {
+        let mut acc = 0.0;
+        for j in 0..d {
+            let mut y = 0.0;
+            for l in 0..=j {
+                y += diff[l * len + i] * pc[l * d + j];
+            }
+            acc += y * y;
+        }
+        *qi = acc;
+    }
+}
+
+/// `out[k·len + i] = ln w_k + ln N(x_i | μ_k, Σ_k)`; leaves `x − μ_k` in `s.diff`.
+#[inline(always)]
 fn weighted_log_prob_block(
     p: &Params,
     consts: &[f64],
@@ -137,72 +193,88 @@ fn weighted_log_prob_block(
     out: &mut [f64],
 ) {
     let d = p.d;
-    let diff = &mut s.diff[..d * len];
-    let y = &mut s.y[..len];
-    let q = &mut s.q[..len];
     for k in 0..p.k {
-        let mu = &p.means[k * d..(k + 1) * d];
-        let pc = &p.prec_chol[k * d * d..(k + 1) * d * d];
-        for (l, m) in mu.iter().enumerate() {
-            let src = &xt[l * len..(l + 1) * len];
-            for (o, x) in diff[l * len..(l + 1) * len].iter_mut().zip(src) {
-                *o = x - m;
-            }
-        }
-        q.fill(0.0);
-        for j in 0..d {
-            // y = Σ_{l ≤ j} diff_l · P[l][j]  (a column of Pᵀ (x − μ)).
-            let c0 = pc[j];
-            for (o, x) in y.iter_mut().zip(&diff[..len]) {
-                *o = x * c0;
-            }
-            for l in 1..=j {
-                let c = pc[l * d + j];
-                for (o, x) in y.iter_mut().zip(&diff[l * len..(l + 1) * len]) {
-                    *o += x * c;
-                }
-            }
-            for (acc, v) in q.iter_mut().zip(y.iter()) {
-                *acc += v * v;
-            }
-        }
+        let diff = &mut s.diff[k * d * len..(k + 1) * d * len];
+        fill_diff(&p.means[k * d..(k + 1) * d], xt, len, diff);
+        let o = &mut out[k * len..(k + 1) * len];
+        quad_form(d, &p.prec_chol[k * d * d..(k + 1) * d * d], diff, len, o);
         let ck = consts[k];
-        for (o, qi) in out[k * len..(k + 1) * len].iter_mut().zip(q.iter()) {
-            *o = ck - 0.5 * qi;
+        for v in o.iter_mut() {
+            *v = ck - 0.5 * *v;
         }
     }
 }
 
+/// `eˣ` for `x ≤ 0` (0 below −708), to about 1 ulp; branch-free so that loops over it
+/// vectorise: `x = n ln 2 + r`, `|r| ≤ ln 2 / 2`, a degree-13 Taylor polynomial for `eʳ`, and
+/// `2ⁿ` built from its bits.
+#[inline(always)]
+fn exp_nonpositive(x: f64) -> f64 {
+    const LOG2E: f64 = std::f64::consts::LOG2_E;
+    const LN2_HI: f64 = 6.931_471_803_691_238_2e-1;
+    const LN2_LO: f64 = 1.908_214_929_270_587_7e-10;
+    const SHIFT: f64 = 6_755_399_441_055_744.0; // 1.5 · 2⁵², rounds to an integer
+    let xc = x.max(-708.0);
+    let t = xc * LOG2E + SHIFT;
+    let n = t - SHIFT;
+    let r = (xc - n * LN2_HI) - n * LN2_LO;
+    let mut p = 1.0 / 6_227_020_800.0; // 1/13!
+    for c in [
+        1.0 / 479_001_600.0,
+        1.0 / 39_916_800.0,
+        1.0 / 3_628_800.0,
+        1.0 / 362_880.0,
+        1.0 / 40_320.0,
+        1.0 / 5_040.0,
+        1.0 / 720.0,
+        1.0 / 120.0,
+        1.0 / 24.0,
+        1.0 / 6.0,
+        0.5,
+        1.0,
+        1.0,
+    ] {
+        p = p * r + c;
+    }
+    // The low bits of t hold n; shift (n + 1023) into the exponent field.
+    let scale = f64::from_bits((t.to_bits().wrapping_add(1023)) << 52);
+    let v = p * scale;
+    if x < -708.0 {
+        0.0
+    } else {
+        v
+    }
+}
+
 /// In place: weighted log-probabilities (`K × len`) → responsibilities; returns `Σ_i ln p(x_i)`.
-fn normalise_block(k: usize, len: usize, wlp: &mut [f64], lse: &mut [f64]) -> f64 {
-    let lse = &mut lse[..len];
-    lse.copy_from_slice(&wlp[..len]);
+#[inline(always)]
+fn normalise_block(k: usize, len: usize, wlp: &mut [f64], s: &mut Scratch) -> f64 {
+    let max = &mut s.max[..len];
+    let sum = &mut s.lse[..len];
+    max.copy_from_slice(&wlp[..len]);
     for c in 1..k {
-        for (m, v) in lse.iter_mut().zip(&wlp[c * len..(c + 1) * len]) {
+        for (m, v) in max.iter_mut().zip(&wlp[c * len..(c + 1) * len]) {
             *m = m.max(*v);
         }
     }
-    // wlp ← exp(wlp − max); lse ← Σ exp(...)
-    let max: Vec<f64> = lse.to_vec();
-    lse.fill(0.0);
+    sum.fill(0.0);
     for c in 0..k {
-        for ((v, s), m) in wlp[c * len..(c + 1) * len]
+        for ((v, sm), m) in wlp[c * len..(c + 1) * len]
             .iter_mut()
-            .zip(lse.iter_mut())
-            .zip(&max)
+            .zip(sum.iter_mut())
+            .zip(max.iter())
         {
-            *v = (*v - m).exp();
-            *s += *v;
+            *v = exp_nonpositive(*v - m);
+            *sm += *v;
         }
     }
     let mut total = 0.0;
-    for (s, m) in lse.iter_mut().zip(&max) {
-        let inv = 1.0 / *s;
-        total += m + s.ln();
-        *s = inv;
+    for (sm, m) in sum.iter_mut().zip(max.iter()) {
+        total += m + sm.ln();
+        *sm = 1.0 / *sm;
     }
     for c in 0..k {
-        for (v, inv) in wlp[c * len..(c + 1) * len].iter_mut().zip(lse.iter()) {
+        for (v, inv) in wlp[c * len..(c + 1) * len].iter_mut().zip(sum.iter()) {
             *v *= inv;
         }
     }
@@ -213,22 +285,24 @@ fn normalise_block(k: usize, len: usize, wlp: &mut [f64], lse: &mut [f64]) -> f6
 pub(crate) fn score_samples(p: &Params, data: &Data) -> Vec<f64> {
     let blocked = Blocked::new(data);
     let consts = p.constants();
-    let d = p.d;
+    let (d, k) = (p.d, p.k);
     let mut out = vec![0.0; data.n_samples()];
     blocked
         .blocks()
         .zip(out.par_chunks_mut(BLOCK))
-        .for_each(|(xt, o)| {
-            let len = xt.len() / d;
-            let mut s = Scratch::new(d);
-            let mut wlp = vec![0.0; p.k * len];
-            weighted_log_prob_block(p, &consts, xt, len, &mut s, &mut wlp);
-            for (i, oi) in o.iter_mut().enumerate() {
-                let m = (0..p.k).map(|c| wlp[c * len + i]).fold(f64::MIN, f64::max);
-                let sum: f64 = (0..p.k).map(|c| (wlp[c * len + i] - m).exp()).sum();
-                *oi = m + sum.ln();
-            }
-        });
+        .for_each_init(
+            || (Scratch::new(k, d), vec![0.0; k * BLOCK]),
+            |(s, wlp), (xt, o)| {
+                let len = xt.len() / d;
+                let wlp = &mut wlp[..k * len];
+                weighted_log_prob_block(p, &consts, xt, len, s, wlp);
+                for (i, oi) in o.iter_mut().enumerate() {
+                    let m = (0..k).map(|c| wlp[c * len + i]).fold(f64::MIN, f64::max);
+                    let sum: f64 = (0..k).map(|c| (wlp[c * len + i] - m).exp()).sum();
+                    *oi = m + sum.ln();
+                }
+            },
+        );
     out
 }
 
@@ -241,104 +315,181 @@ pub(crate) fn responsibilities(p: &Params, data: &Data) -> Vec<f64> {
     blocked
         .blocks()
         .zip(out.par_chunks_mut(BLOCK * k))
-        .for_each(|(xt, o)| {
-            let len = xt.len() / d;
-            let mut s = Scratch::new(d);
-            let mut wlp = vec![0.0; k * len];
-            let mut lse = vec![0.0; len];
-            weighted_log_prob_block(p, &consts, xt, len, &mut s, &mut wlp);
-            normalise_block(k, len, &mut wlp, &mut lse);
-            for i in 0..len {
-                for c in 0..k {
-                    o[i * k + c] = wlp[c * len + i];
+        .for_each_init(
+            || (Scratch::new(k, d), vec![0.0; k * BLOCK]),
+            |(s, wlp), (xt, o)| {
+                let len = xt.len() / d;
+                let wlp = &mut wlp[..k * len];
+                weighted_log_prob_block(p, &consts, xt, len, s, wlp);
+                normalise_block(k, len, wlp, s);
+                for i in 0..len {
+                    for c in 0..k {
+                        o[i * k + c] = wlp[c * len + i];
+                    }
                 }
-            }
-        });
+            },
+        );
     out
 }
 
-/// Sufficient statistics of one block: `Σ r`, `Σ r x` (and, from the E-step, `Σ ln p(x)`).
-struct Stats {
-    log_lik: f64,
-    nk: Vec<f64>,
-    sx: Vec<f64>,
-}
-
+/// `Σ a_i b_i` with `LANES` independent partial sums.
+#[inline(always)]
 fn dot(a: &[f64], b: &[f64]) -> f64 {
-    let mut acc = [0.0f64; 4];
-    let (a4, ar) = a.split_at(a.len() / 4 * 4);
-    let (b4, br) = b.split_at(a4.len());
-    for (ca, cb) in a4.chunks_exact(4).zip(b4.chunks_exact(4)) {
+    let (mut lo, mut hi) = ([0.0f64; 4], [0.0f64; 4]);
+    let full = a.len() / LANES * LANES;
+    for (ca, cb) in a[..full]
+        .chunks_exact(LANES)
+        .zip(b[..full].chunks_exact(LANES))
+    {
         for t in 0..4 {
-            acc[t] += ca[t] * cb[t];
+            lo[t] += ca[t] * cb[t];
+        }
+        for t in 0..4 {
+            hi[t] += ca[4 + t] * cb[4 + t];
         }
     }
     let mut tail = 0.0;
-    for (x, y) in ar.iter().zip(br) {
+    for (x, y) in a[full..].iter().zip(&b[full..]) {
         tail += x * y;
     }
-    (acc[0] + acc[1]) + (acc[2] + acc[3]) + tail
+    reduce8(lo, hi) + tail
 }
 
+/// `Σ lo + Σ hi` in a fixed order.
+#[inline(always)]
+fn reduce8(lo: [f64; 4], hi: [f64; 4]) -> f64 {
+    let v = [lo[0] + hi[0], lo[1] + hi[1], lo[2] + hi[2], lo[3] + hi[3]];
+    (v[0] + v[2]) + (v[1] + v[3])
+}
+
+/// `Σ a_i` with `LANES` independent partial sums.
+#[inline(always)]
 fn sum(a: &[f64]) -> f64 {
-    let mut acc = [0.0f64; 4];
-    let (a4, ar) = a.split_at(a.len() / 4 * 4);
-    for c in a4.chunks_exact(4) {
+    let (mut lo, mut hi) = ([0.0f64; 4], [0.0f64; 4]);
+    let full = a.len() / LANES * LANES;
+    for c in a[..full].chunks_exact(LANES) {
         for t in 0..4 {
-            acc[t] += c[t];
+            lo[t] += c[t];
+        }
+        for t in 0..4 {
+            hi[t] += c[4 + t];
         }
     }
-    (acc[0] + acc[1]) + (acc[2] + acc[3]) + ar.iter().sum::<f64>()
+    reduce8(lo, hi) + a[full..].iter().sum::<f64>()
 }
 
-fn block_stats(k: usize, d: usize, xt: &[f64], len: usize, resp: &[f64]) -> (Vec<f64>, Vec<f64>) {
-    let mut nk = vec![0.0; k];
-    let mut sx = vec![0.0; k * d];
-    for c in 0..k {
-        let r = &resp[c * len..(c + 1) * len];
-        nk[c] = sum(r);
-        for l in 0..d {
-            sx[c * d + l] = dot(r, &xt[l * len..(l + 1) * len]);
+/// Moments of one component about a reference point `m`, summed over samples:
+/// `nk = Σ r`, `s = Σ r (x − m)`, `S = Σ r (x − m)(x − m)ᵀ` (upper triangle).
+struct Moments<'a> {
+    nk: &'a mut f64,
+    s: &'a mut [f64],
+    scatter: &'a mut [f64],
+}
+
+/// Add one block's moments (`r`: `len` responsibilities, `diff`: `D × len` of `x − m`).
+#[inline(always)]
+fn accumulate(d: usize, len: usize, r: &[f64], diff: &[f64], w: &mut [f64], out: Moments<'_>) {
+    *out.nk += sum(r);
+    let w = &mut w[..d * len];
+    for l in 0..d {
+        for ((o, x), ri) in w[l * len..(l + 1) * len]
+            .iter_mut()
+            .zip(&diff[l * len..(l + 1) * len])
+            .zip(r)
+        {
+            *o = x * ri;
+        }
+        out.s[l] += sum(&w[l * len..(l + 1) * len]);
+    }
+    for l in 0..d {
+        let wl = &w[l * len..(l + 1) * len];
+        for m in l..d {
+            out.scatter[l * d + m] += dot(wl, &diff[m * len..(m + 1) * len]);
         }
     }
-    (nk, sx)
 }
 
-/// Σ_i r_ik (x_i − μ_k)(x_i − μ_k)ᵀ of one block, upper triangles (`K × D × D`).
-fn block_scatter(
+/// Moments of all components, flat: `[log_lik, nk (K), s (K·D), S (K·D·D)]`.
+struct Sums {
     k: usize,
     d: usize,
-    means: &[f64],
-    xt: &[f64],
-    len: usize,
-    resp: &[f64],
-    diff: &mut [f64],
-    wdiff: &mut [f64],
-) -> Vec<f64> {
-    let mut acc = vec![0.0; k * d * d];
-    let diff = &mut diff[..d * len];
-    let wdiff = &mut wdiff[..d * len];
-    for c in 0..k {
-        let r = &resp[c * len..(c + 1) * len];
-        for l in 0..d {
-            let m = means[c * d + l];
-            let src = &xt[l * len..(l + 1) * len];
-            let dl = &mut diff[l * len..(l + 1) * len];
-            let wl = &mut wdiff[l * len..(l + 1) * len];
-            for (((o, w), x), ri) in dl.iter_mut().zip(wl.iter_mut()).zip(src).zip(r) {
-                *o = x - m;
-                *w = *o * ri;
-            }
-        }
-        let a = &mut acc[c * d * d..(c + 1) * d * d];
-        for l in 0..d {
-            let wl = &wdiff[l * len..(l + 1) * len];
-            for m in l..d {
-                a[l * d + m] = dot(wl, &diff[m * len..(m + 1) * len]);
-            }
+    v: Vec<f64>,
+}
+
+impl Sums {
+    fn new(k: usize, d: usize) -> Self {
+        Sums {
+            k,
+            d,
+            v: vec![0.0; 1 + k + k * d + k * d * d],
         }
     }
-    acc
+    fn log_lik(&self) -> f64 {
+        self.v[0]
+    }
+    fn nk(&self, c: usize) -> f64 {
+        self.v[1 + c]
+    }
+    fn s(&self, c: usize) -> &[f64] {
+        let o = 1 + self.k + c * self.d;
+        &self.v[o..o + self.d]
+    }
+    fn scatter(&self, c: usize) -> &[f64] {
+        let dd = self.d * self.d;
+        let o = 1 + self.k + self.k * self.d + c * dd;
+        &self.v[o..o + dd]
+    }
+    fn moments(&mut self, c: usize) -> Moments<'_> {
+        let (k, d) = (self.k, self.d);
+        let (head, rest) = self.v.split_at_mut(1 + k);
+        let (s, scatter) = rest.split_at_mut(k * d);
+        Moments {
+            nk: &mut head[1 + c],
+            s: &mut s[c * d..(c + 1) * d],
+            scatter: &mut scatter[c * d * d..(c + 1) * d * d],
+        }
+    }
+    /// Add another block's sums (in block order, so results do not depend on threads).
+    fn add(mut self, other: &Sums) -> Self {
+        for (a, b) in self.v.iter_mut().zip(&other.v) {
+            *a += b;
+        }
+        self
+    }
+}
+
+/// One E-step block: responsibilities into `r` (`K × len`), and the moments about the current
+/// means for the M-step.
+#[inline(always)]
+fn e_block_generic(p: &Params, consts: &[f64], xt: &[f64], s: &mut Scratch, r: &mut [f64]) -> Sums {
+    let (k, d) = (p.k, p.d);
+    let len = xt.len() / d;
+    weighted_log_prob_block(p, consts, xt, len, s, r);
+    let mut sums = Sums::new(k, d);
+    sums.v[0] = normalise_block(k, len, r, s);
+    for c in 0..k {
+        let diff = &s.diff[c * d * len..(c + 1) * d * len];
+        let rc = &r[c * len..(c + 1) * len];
+        accumulate(d, len, rc, diff, &mut s.w, sums.moments(c));
+    }
+    sums
+}
+
+/// [`e_block_generic`] compiled for AVX2: the same operations in the same order (no FMA), so
+/// the results are bit-identical, only wider vectors.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn e_block_avx2(p: &Params, consts: &[f64], xt: &[f64], s: &mut Scratch, r: &mut [f64]) -> Sums {
+    e_block_generic(p, consts, xt, s, r)
+}
+
+fn e_block(p: &Params, consts: &[f64], xt: &[f64], s: &mut Scratch, r: &mut [f64]) -> Sums {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: the running CPU supports AVX2, checked just above.
+        return unsafe { e_block_avx2(p, consts, xt, s, r) };
+    }
+    e_block_generic(p, consts, xt, s, r)
 }
 
 /// How the M-step normalises the weights: the initial step divides `nk` by `n`, the loop's
@@ -348,6 +499,10 @@ enum WeightNorm {
     BySampleCount,
     BySum,
 }
+
+/// The shifted covariance formula loses about `ε·|δ|²/σ²` relative precision when the mean moves
+/// by `δ`; past this ratio the scatter is recomputed about the new means.
+const SHIFT_GUARD: f64 = 1e3;
 
 /// EM over one data set; owns the blocked samples and the responsibilities buffer.
 pub(crate) struct Em {
@@ -390,96 +545,107 @@ impl Em {
         }
     }
 
-    /// E-step: responsibilities into `self.resp`; returns the mean log-likelihood and the
-    /// statistics for the M-step.
-    fn e_step(&mut self, p: &Params) -> (f64, Vec<f64>, Vec<f64>) {
-        let (k, d, n) = (self.k, self.blocked.d, self.blocked.n);
+    /// E-step: responsibilities into `self.resp`, fused with the M-step's moments about the
+    /// current means (one pass over the data).
+    fn e_step(&mut self, p: &Params) -> Sums {
+        let (k, d) = (self.k, self.blocked.d);
         let consts = p.constants();
-        let parts: Vec<Stats> = self
+        let parts: Vec<Sums> = self
             .blocked
             .blocks()
             .zip(self.resp.par_chunks_mut(k * BLOCK))
-            .map(|(xt, r)| {
-                let len = xt.len() / d;
-                let mut s = Scratch::new(d);
-                let mut lse = vec![0.0; len];
-                weighted_log_prob_block(p, &consts, xt, len, &mut s, r);
-                let log_lik = normalise_block(k, len, r, &mut lse);
-                let (nk, sx) = block_stats(k, d, xt, len, r);
-                Stats { log_lik, nk, sx }
-            })
+            .map_init(
+                || Scratch::new(k, d),
+                |s, (xt, r)| e_block(p, &consts, xt, s, r),
+            )
             .collect();
-        let (ll, nk, sx) = reduce(parts, k, d);
-        (ll / n as f64, nk, sx)
+        parts.iter().fold(Sums::new(k, d), Sums::add)
     }
 
-    /// Statistics of the responsibilities currently in `self.resp` (for the initial M-step).
-    fn stats(&self) -> (Vec<f64>, Vec<f64>) {
+    /// Moments of the responsibilities in `self.resp` about `reference` (`K × D`).
+    fn moments_about(&self, reference: &[f64]) -> Sums {
         let (k, d) = (self.k, self.blocked.d);
-        let parts: Vec<Stats> = self
+        let parts: Vec<Sums> = self
             .blocked
             .blocks()
             .zip(self.resp.par_chunks(k * BLOCK))
-            .map(|(xt, r)| {
-                let len = xt.len() / d;
-                let (nk, sx) = block_stats(k, d, xt, len, r);
-                Stats {
-                    log_lik: 0.0,
-                    nk,
-                    sx,
-                }
-            })
+            .map_init(
+                || Scratch::new(k, d),
+                |s, (xt, r)| {
+                    let len = xt.len() / d;
+                    let mut sums = Sums::new(k, d);
+                    for c in 0..k {
+                        let diff = &mut s.diff[..d * len];
+                        fill_diff(&reference[c * d..(c + 1) * d], xt, len, diff);
+                        let rc = &r[c * len..(c + 1) * len];
+                        accumulate(d, len, rc, &s.diff[..d * len], &mut s.w, sums.moments(c));
+                    }
+                    sums
+                },
+            )
             .collect();
-        let (_, nk, sx) = reduce(parts, k, d);
-        (nk, sx)
+        parts.iter().fold(Sums::new(k, d), Sums::add)
     }
 
-    /// M-step from the responsibilities in `self.resp` and their statistics.
-    fn m_step(
-        &self,
-        mut nk: Vec<f64>,
-        sx: Vec<f64>,
-        norm: WeightNorm,
-        iteration: usize,
-    ) -> Result<Params> {
-        let (k, d, n) = (self.k, self.blocked.d, self.blocked.n);
-        for v in &mut nk {
-            *v += 10.0 * f64::EPSILON;
-        }
-        let mut means = sx;
-        for c in 0..k {
-            for v in &mut means[c * d..(c + 1) * d] {
-                *v /= nk[c];
+    /// `μ_k = Σ r x / (nk + 10ε)` from moments about `reference`.
+    fn means(&self, reference: &[f64], sums: &Sums) -> Vec<f64> {
+        let d = self.blocked.d;
+        let mut means = vec![0.0; self.k * d];
+        for c in 0..self.k {
+            let nk = sums.nk(c);
+            let nkp = nk + 10.0 * f64::EPSILON;
+            for l in 0..d {
+                means[c * d + l] = (sums.s(c)[l] + nk * reference[c * d + l]) / nkp;
             }
         }
-        let parts: Vec<Vec<f64>> = self
-            .blocked
-            .blocks()
-            .zip(self.resp.par_chunks(k * BLOCK))
-            .map(|(xt, r)| {
-                let len = xt.len() / d;
-                let mut diff = vec![0.0; d * len];
-                let mut wdiff = vec![0.0; d * len];
-                block_scatter(k, d, &means, xt, len, r, &mut diff, &mut wdiff)
-            })
-            .collect();
-        let mut cov = vec![0.0; k * d * d];
-        for part in &parts {
-            for (a, b) in cov.iter_mut().zip(part) {
-                *a += b;
+        means
+    }
+
+    /// `Σ_k = Σ r (x − μ_k)(x − μ_k)ᵀ / (nk + 10ε) + reg_covar·I` from moments about
+    /// `reference` (shifted by `δ = μ − reference`); also whether the shift lost precision.
+    fn covariances(&self, reference: &[f64], sums: &Sums, means: &[f64]) -> (Vec<f64>, bool) {
+        let d = self.blocked.d;
+        let mut cov = vec![0.0; self.k * d * d];
+        let mut lossy = false;
+        let mut delta = vec![0.0; d];
+        for c in 0..self.k {
+            let nk = sums.nk(c);
+            let nkp = nk + 10.0 * f64::EPSILON;
+            for l in 0..d {
+                delta[l] = means[c * d + l] - reference[c * d + l];
             }
-        }
-        for c in 0..k {
+            let (s, sc) = (sums.s(c), sums.scatter(c));
             let m = &mut cov[c * d * d..(c + 1) * d * d];
+            let mut min_var = f64::INFINITY;
             for l in 0..d {
                 for j in l..d {
-                    let v = m[l * d + j] / nk[c];
+                    let v = (sc[l * d + j] - s[l] * delta[j] - delta[l] * s[j]
+                        + nk * delta[l] * delta[j])
+                        / nkp;
                     m[l * d + j] = v;
                     m[j * d + l] = v;
                 }
                 m[l * d + l] += self.reg_covar;
+                min_var = min_var.min(m[l * d + l]);
+            }
+            let shift: f64 = delta.iter().map(|x| x * x).sum();
+            if shift > SHIFT_GUARD * min_var {
+                lossy = true;
             }
         }
+        (cov, lossy)
+    }
+
+    fn params(
+        &self,
+        sums: &Sums,
+        means: Vec<f64>,
+        cov: Vec<f64>,
+        norm: WeightNorm,
+        iteration: usize,
+    ) -> Result<Params> {
+        let (k, d, n) = (self.k, self.blocked.d, self.blocked.n);
+        let nk: Vec<f64> = (0..k).map(|c| sums.nk(c) + 10.0 * f64::EPSILON).collect();
         let total = match norm {
             WeightNorm::BySampleCount => n as f64,
             WeightNorm::BySum => nk.iter().sum(),
@@ -496,21 +662,34 @@ impl Em {
     /// One EM run from the responsibilities in `self.resp` (scikit-learn's `_initialize`, then
     /// its loop): stops when the mean log-likelihood changes by less than `tol`.
     pub(crate) fn run(&mut self, tol: f64, max_iter: usize) -> Result<EmRun> {
-        let (nk, sx) = self.stats();
-        let mut params = self.m_step(nk, sx, WeightNorm::BySampleCount, 0)?;
+        let (k, d, n) = (self.k, self.blocked.d, self.blocked.n);
+        // Initial M-step, two passes: means, then the scatter about them.
+        let zeros = vec![0.0; k * d];
+        let first = self.moments_about(&zeros);
+        let means = self.means(&zeros, &first);
+        let about = self.moments_about(&means);
+        let (cov, _) = self.covariances(&means, &about, &means);
+        let mut params = self.params(&first, means, cov, WeightNorm::BySampleCount, 0)?;
         let mut lower_bound = f64::NEG_INFINITY;
         let mut converged = false;
         let mut n_iter = 0;
         for it in 1..=max_iter {
             n_iter = it;
             let prev = lower_bound;
-            let (ll, nk, sx) = self.e_step(&params);
+            let sums = self.e_step(&params);
+            let ll = sums.log_lik() / n as f64;
             if !ll.is_finite() {
                 return Err(GmmError::Degenerate {
                     reason: format!("log-likelihood is {ll} at EM iteration {it}"),
                 });
             }
-            params = self.m_step(nk, sx, WeightNorm::BySum, it)?;
+            let means = self.means(&params.means, &sums);
+            let (mut cov, lossy) = self.covariances(&params.means, &sums, &means);
+            if lossy {
+                let about = self.moments_about(&means);
+                cov = self.covariances(&means, &about, &means).0;
+            }
+            params = self.params(&sums, means, cov, WeightNorm::BySum, it)?;
             lower_bound = ll;
             if (lower_bound - prev).abs() < tol {
                 converged = true;
@@ -524,20 +703,4 @@ impl Em {
             lower_bound,
         })
     }
-}
-
-fn reduce(parts: Vec<Stats>, k: usize, d: usize) -> (f64, Vec<f64>, Vec<f64>) {
-    let mut ll = 0.0;
-    let mut nk = vec![0.0; k];
-    let mut sx = vec![0.0; k * d];
-    for p in parts {
-        ll += p.log_lik;
-        for (a, b) in nk.iter_mut().zip(&p.nk) {
-            *a += b;
-        }
-        for (a, b) in sx.iter_mut().zip(&p.sx) {
-            *a += b;
-        }
-    }
-    (ll, nk, sx)
 }
