@@ -30,7 +30,11 @@ fn clusters(centres: &[Vec<f64>], spread: f64, n_per: usize, seed: u64) -> (Data
     for i in 0..n_per {
         for (c, mu) in centres.iter().enumerate() {
             let _ = i;
-            rows.push(mu.iter().map(|m| m + spread * rng.normal()).collect::<Vec<_>>());
+            rows.push(
+                mu.iter()
+                    .map(|m| m + spread * rng.normal())
+                    .collect::<Vec<_>>(),
+            );
             labels.push(c);
         }
     }
@@ -39,7 +43,11 @@ fn clusters(centres: &[Vec<f64>], spread: f64, n_per: usize, seed: u64) -> (Data
 
 fn well_separated() -> (Data, Vec<usize>) {
     clusters(
-        &[vec![0.0, 0.0, 0.0], vec![8.0, 0.0, 1.0], vec![0.0, 9.0, -2.0]],
+        &[
+            vec![0.0, 0.0, 0.0],
+            vec![8.0, 0.0, 1.0],
+            vec![0.0, 9.0, -2.0],
+        ],
         0.5,
         60,
         1,
@@ -83,14 +91,23 @@ fn kmeans_init_recovers_well_separated_clusters_and_is_seeded() {
             }
             assert_eq!(map[*t], *p, "{init:?}: cluster {t} split");
         }
-        assert_eq!(Gmm::fit(&data, &params).unwrap(), gmm, "same seed, same model");
+        assert_eq!(
+            Gmm::fit(&data, &params).unwrap(),
+            gmm,
+            "same seed, same model"
+        );
     }
 }
 
 #[test]
 fn n_init_keeps_the_best_lower_bound() {
     let (data, _) = clusters(
-        &[vec![0.0, 0.0], vec![1.5, 0.0], vec![0.0, 1.5], vec![1.5, 1.5]],
+        &[
+            vec![0.0, 0.0],
+            vec![1.5, 0.0],
+            vec![0.0, 1.5],
+            vec![1.5, 1.5],
+        ],
         0.6,
         30,
         3,
@@ -131,7 +148,10 @@ fn sample_reproduces_weights_means_and_covariances() {
     let gmm = two_component_model();
     let (data, labels) = gmm.sample(20_000, 9).unwrap();
     assert_eq!(data.n_samples(), 20_000);
-    assert_eq!(gmm.sample(50, 9).unwrap().0.row(3), gmm.sample(50, 9).unwrap().0.row(3));
+    assert_eq!(
+        gmm.sample(50, 9).unwrap().0.row(3),
+        gmm.sample(50, 9).unwrap().0.row(3)
+    );
     for c in 0..2 {
         let rows: Vec<&[f64]> = data
             .rows()
@@ -142,7 +162,9 @@ fn sample_reproduces_weights_means_and_covariances() {
         let w = rows.len() as f64 / 20_000.0;
         assert!((w - gmm.weights()[c]).abs() < 0.02, "weight {c}: {w}");
         let n = rows.len() as f64;
-        let mean: Vec<f64> = (0..3).map(|j| rows.iter().map(|r| r[j]).sum::<f64>() / n).collect();
+        let mean: Vec<f64> = (0..3)
+            .map(|j| rows.iter().map(|r| r[j]).sum::<f64>() / n)
+            .collect();
         // Within 5 standard errors of the true moments.
         let s = |j: usize, l: usize| gmm.covariance(c)[j * 3 + l];
         for j in 0..3 {
@@ -192,7 +214,10 @@ fn project_keeps_points_inside_and_moves_outside_points_onto_the_radius() {
     let c = r.component;
     assert!(r.distances[c] > radius && r.moved);
     let after = refiner.distances(&r.refined).unwrap()[c];
-    assert!((after - radius).abs() < 1e-12 * radius, "{after} vs {radius}");
+    assert!(
+        (after - radius).abs() < 1e-12 * radius,
+        "{after} vs {radius}"
+    );
     let mu = gmm.mean(c);
     let t = (r.refined[0] - mu[0]) / (outside[0] - mu[0]);
     assert!(t > 0.0 && t < 1.0);
@@ -216,12 +241,21 @@ fn subset_distance_uses_the_marginal_covariance() {
     for dims in [vec![0, 2], vec![2, 0]] {
         let refiner = Refiner::new(&gmm, &Dims::Subset(dims.clone())).unwrap();
         let d = refiner.distances(&a).unwrap();
-        assert!((d[0] - expected).abs() < 1e-12, "{dims:?}: {} vs {expected}", d[0]);
+        assert!(
+            (d[0] - expected).abs() < 1e-12,
+            "{dims:?}: {} vs {expected}",
+            d[0]
+        );
         // Snap changes only the subset; dimension 1 passes through.
         let r = refiner.refine(&a, RefineMode::Snap).unwrap();
         assert_eq!(r.refined[1], 100.0);
-        assert_eq!((r.refined[0], r.refined[2]), (gmm.mean(r.component)[0], gmm.mean(r.component)[2]));
-        let p = refiner.refine(&[30.0, 100.0, 30.0], RefineMode::PROJECT).unwrap();
+        assert_eq!(
+            (r.refined[0], r.refined[2]),
+            (gmm.mean(r.component)[0], gmm.mean(r.component)[2])
+        );
+        let p = refiner
+            .refine(&[30.0, 100.0, 30.0], RefineMode::PROJECT)
+            .unwrap();
         assert_eq!(p.refined[1], 100.0);
         let radius = chi2_quantile(0.95, 2).unwrap().sqrt();
         assert!((refiner.distances(&p.refined).unwrap()[p.component] - radius).abs() < 1e-12);
@@ -247,7 +281,10 @@ fn most_responsible_can_differ_from_mahalanobis_nearest() {
 #[test]
 fn joint_target_refinement() {
     let (data, _) = clusters(
-        &[vec![0.1, -0.4, 0.9, 0.0, 1.2, -0.3], vec![1.0, 0.4, -0.5, 0.7, 0.2, 0.5]],
+        &[
+            vec![0.1, -0.4, 0.9, 0.0, 1.2, -0.3],
+            vec![1.0, 0.4, -0.5, 0.7, 0.2, 0.5],
+        ],
         0.05,
         20,
         4,
@@ -269,11 +306,17 @@ fn joint_target_refinement() {
 fn refine_mode_parses_and_serialises() {
     assert_eq!("snap".parse::<RefineMode>().unwrap(), RefineMode::Snap);
     assert_eq!("none".parse::<RefineMode>().unwrap(), RefineMode::None);
-    assert_eq!("project".parse::<RefineMode>().unwrap(), RefineMode::PROJECT);
+    assert_eq!(
+        "project".parse::<RefineMode>().unwrap(),
+        RefineMode::PROJECT
+    );
     let e = "nearest".parse::<RefineMode>().unwrap_err().to_string();
     assert!(e.contains("mode") && e.contains("nearest"), "{e}");
     let json = serde_json::to_string(&RefineMode::PROJECT).unwrap();
-    assert_eq!(serde_json::from_str::<RefineMode>(&json).unwrap(), RefineMode::PROJECT);
+    assert_eq!(
+        serde_json::from_str::<RefineMode>(&json).unwrap(),
+        RefineMode::PROJECT
+    );
 }
 
 #[test]
@@ -291,7 +334,10 @@ fn chi2_quantiles_match_tables() {
     ];
     for (p, dof, q) in table {
         let got = chi2_quantile(p, dof).unwrap();
-        assert!((got - q).abs() < 1e-9 * q, "chi2({p}, {dof}) = {got}, expected {q}");
+        assert!(
+            (got - q).abs() < 1e-9 * q,
+            "chi2({p}, {dof}) = {got}, expected {q}"
+        );
     }
     assert!(chi2_quantile(1.0, 3).is_err());
     assert!(chi2_quantile(0.5, 0).is_err());
@@ -303,7 +349,15 @@ fn json_round_trip_is_exact() {
     let gmm = Gmm::fit(&data, &FitParams::new(3).with_seed(1)).unwrap();
     let text = gmm.to_json();
     let v: serde_json::Value = serde_json::from_str(&text).unwrap();
-    for field in ["version", "weights", "means", "covariances", "converged", "n_iter", "lower_bound"] {
+    for field in [
+        "version",
+        "weights",
+        "means",
+        "covariances",
+        "converged",
+        "n_iter",
+        "lower_bound",
+    ] {
         assert!(!v[field].is_null(), "field {field} missing");
     }
     assert_eq!(v["means"].as_array().unwrap().len(), 3);
@@ -327,7 +381,16 @@ fn corrupt_or_foreign_json_is_an_error_naming_the_problem() {
         Gmm::from_json(&v.to_string()).unwrap_err()
     };
     let e = edit(&|v| v["version"] = 2.into());
-    assert!(matches!(e, GmmError::UnsupportedVersion { found: 2, supported: 1 }), "{e}");
+    assert!(
+        matches!(
+            e,
+            GmmError::UnsupportedVersion {
+                found: 2,
+                supported: 1
+            }
+        ),
+        "{e}"
+    );
     let e = edit(&|v| v["format"] = "sklearn-pickle".into()).to_string();
     assert!(e.contains("format"), "{e}");
     let e = edit(&|v| {
@@ -340,33 +403,69 @@ fn corrupt_or_foreign_json_is_an_error_naming_the_problem() {
     let e = edit(&|v| v["means"][1] = serde_json::json!([1.0, 2.0])).to_string();
     assert!(e.contains("means[1]"), "{e}");
     let e = edit(&|v| v["covariances"][1][2][2] = (-1.0).into()).to_string();
-    assert!(e.contains("covariances[1]") && e.contains("positive definite"), "{e}");
+    assert!(
+        e.contains("covariances[1]") && e.contains("positive definite"),
+        "{e}"
+    );
     let e = edit(&|v| v["covariances"][0][0][1] = 3.0.into()).to_string();
-    assert!(e.contains("covariances[0]") && e.contains("symmetric"), "{e}");
+    assert!(
+        e.contains("covariances[0]") && e.contains("symmetric"),
+        "{e}"
+    );
     let e = edit(&|v| v["n_iter"] = 4.into()).to_string();
     assert!(e.contains("converged"), "{e}");
-    assert!(matches!(Gmm::from_json("{\"format\": \"rgmp.gmm\", \"vers"), Err(GmmError::Json(_))));
+    assert!(matches!(
+        Gmm::from_json("{\"format\": \"rgmp.gmm\", \"vers"),
+        Err(GmmError::Json(_))
+    ));
     assert!(matches!(Gmm::from_json("[1, 2]"), Err(GmmError::Json(_))));
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("broken.json");
     std::fs::write(&path, "{").unwrap();
     let e = Gmm::load(&path).unwrap_err().to_string();
     assert!(e.contains("broken.json"), "{e}");
-    let e = Gmm::load(dir.path().join("absent.json")).unwrap_err().to_string();
+    let e = Gmm::load(dir.path().join("absent.json"))
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("absent.json"), "{e}");
 }
 
 #[test]
 fn bad_data_is_an_error_naming_the_sample() {
-    assert!(matches!(Data::from_rows::<Vec<f64>>(&[]), Err(GmmError::Empty)));
+    assert!(matches!(
+        Data::from_rows::<Vec<f64>>(&[]),
+        Err(GmmError::Empty)
+    ));
     let e = Data::from_rows(&[vec![0.0, 1.0], vec![2.0]]).unwrap_err();
-    assert!(matches!(e, GmmError::Ragged { row: 1, expected: 2, found: 1 }), "{e}");
+    assert!(
+        matches!(
+            e,
+            GmmError::Ragged {
+                row: 1,
+                expected: 2,
+                found: 1
+            }
+        ),
+        "{e}"
+    );
     let e = Data::from_rows(&[[0.0, 1.0], [2.0, f64::NAN]]).unwrap_err();
-    assert!(matches!(e, GmmError::NonFinite { row: 1, dim: 1, .. }), "{e}");
+    assert!(
+        matches!(e, GmmError::NonFinite { row: 1, dim: 1, .. }),
+        "{e}"
+    );
     let e = Data::from_rows(&[[f64::INFINITY, 1.0]]).unwrap_err();
-    assert!(matches!(e, GmmError::NonFinite { row: 0, dim: 0, .. }), "{e}");
-    assert!(matches!(Data::from_rows(&[[0.0f64; 0]]), Err(GmmError::ZeroDimension)));
-    assert!(matches!(Data::from_row_major(3, vec![1.0; 7]), Err(GmmError::Ragged { .. })));
+    assert!(
+        matches!(e, GmmError::NonFinite { row: 0, dim: 0, .. }),
+        "{e}"
+    );
+    assert!(matches!(
+        Data::from_rows(&[[0.0f64; 0]]),
+        Err(GmmError::ZeroDimension)
+    ));
+    assert!(matches!(
+        Data::from_row_major(3, vec![1.0; 7]),
+        Err(GmmError::Ragged { .. })
+    ));
 }
 
 #[test]
@@ -374,7 +473,10 @@ fn bad_fits_are_errors_not_panics() {
     let (data, _) = well_separated();
     let few = Data::from_rows(&[[0.0, 1.0], [1.0, 0.5], [2.0, 2.0]]).unwrap();
     let e = Gmm::fit(&few, &FitParams::new(4)).unwrap_err();
-    assert!(matches!(e, GmmError::TooFewSamples { n_samples: 3, k: 4 }), "{e}");
+    assert!(
+        matches!(e, GmmError::TooFewSamples { n_samples: 3, k: 4 }),
+        "{e}"
+    );
     let constant = Data::from_rows(&[[0.0, 1.0], [1.0, 1.0], [2.0, 1.0], [3.0, 1.0]]).unwrap();
     let e = Gmm::fit(&constant, &FitParams::new(1)).unwrap_err();
     assert!(matches!(e, GmmError::ZeroVariance { dim: 1, .. }), "{e}");
@@ -386,7 +488,10 @@ fn bad_fits_are_errors_not_panics() {
 
     let invalid = |p: FitParams, name: &str| {
         let e = Gmm::fit(&data, &p).unwrap_err();
-        assert!(matches!(&e, GmmError::InvalidParam { name: n, .. } if *n == name), "{e}");
+        assert!(
+            matches!(&e, GmmError::InvalidParam { name: n, .. } if *n == name),
+            "{e}"
+        );
     };
     invalid(FitParams::new(0), "k");
     invalid(FitParams::new(2).with_reg_covar(-1.0), "reg_covar");
@@ -396,7 +501,11 @@ fn bad_fits_are_errors_not_panics() {
 
     let n = data.n_samples();
     let bad_resp = |r: Vec<Vec<f64>>| {
-        let e = Gmm::fit(&data, &FitParams::new(2).with_init(Init::Responsibilities(r))).unwrap_err();
+        let e = Gmm::fit(
+            &data,
+            &FitParams::new(2).with_init(Init::Responsibilities(r)),
+        )
+        .unwrap_err();
         assert!(matches!(e, GmmError::InvalidResponsibilities { .. }), "{e}");
         e.to_string()
     };
@@ -407,13 +516,20 @@ fn bad_fits_are_errors_not_panics() {
     assert!(bad_resp(r.clone()).contains("row 7, component 1"));
     r[7][1] = f64::NAN;
     assert!(bad_resp(r).contains("row 7"));
-    let e = Gmm::fit(&data, &FitParams::new(2).with_init(Init::Labels(vec![2; n]))).unwrap_err();
+    let e = Gmm::fit(
+        &data,
+        &FitParams::new(2).with_init(Init::Labels(vec![2; n])),
+    )
+    .unwrap_err();
     assert!(e.to_string().contains("label 0"), "{e}");
 
     // Duplicated points without regularisation: singular, reported, not a panic.
     let dup = Data::from_rows(&[[0.0, 0.0], [0.0, 0.0], [1.0, 2.0], [2.0, 4.0]]).unwrap();
     let e = Gmm::fit(&dup, &FitParams::new(1).with_reg_covar(0.0)).unwrap_err();
-    assert!(matches!(e, GmmError::SingularCovariance { component: 0, .. }), "{e}");
+    assert!(
+        matches!(e, GmmError::SingularCovariance { component: 0, .. }),
+        "{e}"
+    );
 }
 
 #[test]
@@ -426,17 +542,37 @@ fn dimension_mismatches_are_errors() {
         gmm.bic(&two_d).unwrap_err(),
         gmm.snap(&[1.0, 2.0]).unwrap_err(),
     ] {
-        assert!(matches!(e, GmmError::DimensionMismatch { expected: 3, found: 2, .. }), "{e}");
+        assert!(
+            matches!(
+                e,
+                GmmError::DimensionMismatch {
+                    expected: 3,
+                    found: 2,
+                    ..
+                }
+            ),
+            "{e}"
+        );
     }
     let e = gmm.snap(&[1.0, f64::NAN, 0.0]).unwrap_err();
     assert!(matches!(e, GmmError::NonFinite { dim: 1, .. }), "{e}");
     for dims in [vec![], vec![0, 3], vec![1, 1]] {
         let e = Refiner::new(&gmm, &Dims::Subset(dims)).unwrap_err();
-        assert!(matches!(e, GmmError::InvalidParam { name: "dims", .. }), "{e}");
+        assert!(
+            matches!(e, GmmError::InvalidParam { name: "dims", .. }),
+            "{e}"
+        );
     }
     let r = Refiner::new(&gmm, &Dims::All).unwrap();
-    assert!(r.refine(&[0.0; 3], RefineMode::Project(ProjectRadius::Distance(-1.0))).is_err());
-    assert!(r.refine(&[0.0; 3], RefineMode::Project(ProjectRadius::Chi2(1.5))).is_err());
+    assert!(r
+        .refine(
+            &[0.0; 3],
+            RefineMode::Project(ProjectRadius::Distance(-1.0))
+        )
+        .is_err());
+    assert!(r
+        .refine(&[0.0; 3], RefineMode::Project(ProjectRadius::Chi2(1.5)))
+        .is_err());
     let e = Gmm::new(&[1.0], &[vec![0.0, 0.0]], &[vec![vec![1.0, 0.0]]]).unwrap_err();
     assert!(e.to_string().contains("covariances[0]"), "{e}");
 }

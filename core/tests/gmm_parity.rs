@@ -6,7 +6,9 @@ use serde_json::Value;
 use std::path::PathBuf;
 
 fn fixture(name: &str) -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/gmm").join(name)
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/fixtures/gmm")
+        .join(name)
 }
 
 fn load(name: &str) -> Value {
@@ -15,7 +17,11 @@ fn load(name: &str) -> Value {
 }
 
 fn f64s(v: &Value) -> Vec<f64> {
-    v.as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect()
+    v.as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x.as_f64().unwrap())
+        .collect()
 }
 
 fn rows(v: &Value) -> Vec<Vec<f64>> {
@@ -50,12 +56,24 @@ fn check_case(name: &str, data: &Data, init: Init, case: &Value) {
         .with_init(init);
     let gmm = Gmm::fit(data, &params).unwrap();
     let info = gmm.fit_info().unwrap();
-    assert_eq!(info.n_iter as u64, exp["n_iter"].as_u64().unwrap(), "{name}: n_iter");
-    assert_eq!(info.converged, exp["converged"].as_bool().unwrap(), "{name}: converged");
+    assert_eq!(
+        info.n_iter as u64,
+        exp["n_iter"].as_u64().unwrap(),
+        "{name}: n_iter"
+    );
+    assert_eq!(
+        info.converged,
+        exp["converged"].as_bool().unwrap(),
+        "{name}: converged"
+    );
 
     let lb = exp["lower_bound"].as_f64().unwrap();
     let d_lb = (info.lower_bound - lb).abs() / lb.abs();
-    assert!(d_lb <= 1e-6, "{name}: lower bound {} vs {lb}", info.lower_bound);
+    assert!(
+        d_lb <= 1e-6,
+        "{name}: lower bound {} vs {lb}",
+        info.lower_bound
+    );
 
     let mut worst = 0.0f64;
     let mut check = |what: &str, a: &[f64], b: &[f64]| {
@@ -83,10 +101,20 @@ fn check_case(name: &str, data: &Data, init: Init, case: &Value) {
     let score = exp["score"].as_f64().unwrap();
     assert!((gmm.score(data).unwrap() - score).abs() <= 1e-9 * score.abs().max(1.0));
     let bic = exp["bic"].as_f64().unwrap();
-    assert!((gmm.bic(data).unwrap() - bic).abs() <= 1e-6 * bic.abs().max(1.0), "{name}: bic");
+    assert!(
+        (gmm.bic(data).unwrap() - bic).abs() <= 1e-6 * bic.abs().max(1.0),
+        "{name}: bic"
+    );
     let aic = exp["aic"].as_f64().unwrap();
-    assert!((gmm.aic(data).unwrap() - aic).abs() <= 1e-6 * aic.abs().max(1.0), "{name}: aic");
-    assert_eq!(gmm.predict(data).unwrap(), usizes(&exp["predict"]), "{name}: predict");
+    assert!(
+        (gmm.aic(data).unwrap() - aic).abs() <= 1e-6 * aic.abs().max(1.0),
+        "{name}: aic"
+    );
+    assert_eq!(
+        gmm.predict(data).unwrap(),
+        usizes(&exp["predict"]),
+        "{name}: predict"
+    );
     eprintln!("{name}: lower bound Δ {d_lb:.1e}, worst parameter Δ {worst:.1e} (relative)");
 }
 
@@ -145,7 +173,10 @@ fn snap_picks_numpys_mahalanobis_argmin_on_1000_queries() {
             assert_eq!(r.component, argmin[i], "{key}: query {i}");
             let e = rel_err(&r.distances, &dists[i]);
             assert!(e <= 1e-8, "{key}: query {i} distances differ by {e:e}");
-            for (&j, m) in dims.iter().zip(dims.iter().map(|&j| gmm.mean(r.component)[j])) {
+            for (&j, m) in dims
+                .iter()
+                .zip(dims.iter().map(|&j| gmm.mean(r.component)[j]))
+            {
                 assert_eq!(r.refined[j], m);
             }
         }

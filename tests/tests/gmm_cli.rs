@@ -34,15 +34,25 @@ fn write_demo_csv(path: &Path) -> Vec<Vec<f64>> {
 }
 
 fn json_stdout(out: &std::process::Output) -> Value {
-    serde_json::from_slice(&out.stdout)
-        .unwrap_or_else(|e| panic!("stdout is not JSON ({e}): {}", String::from_utf8_lossy(&out.stdout)))
+    serde_json::from_slice(&out.stdout).unwrap_or_else(|e| {
+        panic!(
+            "stdout is not JSON ({e}): {}",
+            String::from_utf8_lossy(&out.stdout)
+        )
+    })
 }
 
 fn matrix(v: &Value) -> Vec<Vec<f64>> {
     v.as_array()
         .unwrap()
         .iter()
-        .map(|r| r.as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect())
+        .map(|r| {
+            r.as_array()
+                .unwrap()
+                .iter()
+                .map(|x| x.as_f64().unwrap())
+                .collect()
+        })
         .collect()
 }
 
@@ -52,10 +62,15 @@ fn fit_score_and_snap_a_csv() {
     let rows = write_demo_csv(&dir.path().join("demo.csv"));
     let out = run_ok(
         dir.path(),
-        &["gmm", "fit", "--csv", "demo.csv", "--k", "2", "--seed", "3", "--out", "gmm.json"],
+        &[
+            "gmm", "fit", "--csv", "demo.csv", "--k", "2", "--seed", "3", "--out", "gmm.json",
+        ],
     );
     let text = String::from_utf8_lossy(&out.stdout);
-    assert!(text.contains("converged") && text.contains("demo.csv"), "{text}");
+    assert!(
+        text.contains("converged") && text.contains("demo.csv"),
+        "{text}"
+    );
 
     let model: Value =
         serde_json::from_str(&std::fs::read_to_string(dir.path().join("gmm.json")).unwrap())
@@ -66,18 +81,31 @@ fn fit_score_and_snap_a_csv() {
     let means = matrix(&model["means"]);
 
     // Score: EM never lowers the likelihood, so the final model scores at least its lower bound.
-    let out = run_ok(dir.path(), &["gmm", "score", "--model", "gmm.json", "--csv", "demo.csv", "--json"]);
+    let out = run_ok(
+        dir.path(),
+        &[
+            "gmm", "score", "--model", "gmm.json", "--csv", "demo.csv", "--json",
+        ],
+    );
     let score = json_stdout(&out);
     assert_eq!(score["n"], 40);
     let mll = score["mean_log_likelihood"].as_f64().unwrap();
-    assert!(mll >= model["lower_bound"].as_f64().unwrap() - 1e-9, "{mll}");
-    let out = run_ok(dir.path(), &["gmm", "score", "--model", "gmm.json", "--csv", "demo.csv"]);
+    assert!(
+        mll >= model["lower_bound"].as_f64().unwrap() - 1e-9,
+        "{mll}"
+    );
+    let out = run_ok(
+        dir.path(),
+        &["gmm", "score", "--model", "gmm.json", "--csv", "demo.csv"],
+    );
     assert!(String::from_utf8_lossy(&out.stdout).contains("40 samples"));
 
     let snap = |mode: &str| {
         json_stdout(&run_ok(
             dir.path(),
-            &["gmm", "snap", "--model", "gmm.json", "--csv", "demo.csv", "--mode", mode, "--json"],
+            &[
+                "gmm", "snap", "--model", "gmm.json", "--csv", "demo.csv", "--mode", mode, "--json",
+            ],
         ))
     };
     // snap: each sample becomes its component's mean; alternating rows alternate components.
@@ -113,7 +141,10 @@ fn fit_score_and_snap_a_csv() {
         assert_eq!(proj[i] == rows[i], inside, "row {i}");
     }
     // Human-readable output.
-    let out = run_ok(dir.path(), &["gmm", "snap", "--model", "gmm.json", "--csv", "demo.csv"]);
+    let out = run_ok(
+        dir.path(),
+        &["gmm", "snap", "--model", "gmm.json", "--csv", "demo.csv"],
+    );
     assert_eq!(String::from_utf8_lossy(&out.stdout).lines().count(), 40);
 }
 
@@ -132,16 +163,49 @@ fn bad_csvs_and_models_fail_naming_file_and_line() {
     assert!(!dir.path().join("m.json").exists());
     // Fewer samples than components.
     std::fs::write(dir.path().join("few.csv"), "1,2\n3,5\n").unwrap();
-    let err = run_err(dir.path(), &["gmm", "fit", "--csv", "few.csv", "--k", "3", "--out", "m.json"]);
-    assert!(err.contains("few.csv") && err.contains("fewer"), "{err}");
+    let err = run_err(
+        dir.path(),
+        &[
+            "gmm", "fit", "--csv", "few.csv", "--k", "3", "--out", "m.json",
+        ],
+    );
+    assert!(err.contains("few.csv") && err.contains("too few"), "{err}");
     // A corrupt model, and a model of another dimension.
     std::fs::write(dir.path().join("bad.json"), "{\"format\": \"rgmp.gmm\"").unwrap();
-    let err = run_err(dir.path(), &["gmm", "score", "--model", "bad.json", "--csv", "few.csv"]);
+    let err = run_err(
+        dir.path(),
+        &["gmm", "score", "--model", "bad.json", "--csv", "few.csv"],
+    );
     assert!(err.contains("bad.json"), "{err}");
-    std::fs::write(dir.path().join("three.csv"), "1,2,0\n3,5,1\n2,2,2\n0,1,0.5\n").unwrap();
-    run_ok(dir.path(), &["gmm", "fit", "--csv", "three.csv", "--k", "1", "--out", "m3.json"]);
-    let err = run_err(dir.path(), &["gmm", "snap", "--model", "m3.json", "--csv", "few.csv"]);
-    assert!(err.contains("few.csv") && err.contains("dimension"), "{err}");
-    let err = run_err(dir.path(), &["gmm", "snap", "--model", "m3.json", "--csv", "missing.csv"]);
+    std::fs::write(
+        dir.path().join("three.csv"),
+        "1,2,0\n3,5,1\n2,2,2\n0,1,0.5\n",
+    )
+    .unwrap();
+    run_ok(
+        dir.path(),
+        &[
+            "gmm",
+            "fit",
+            "--csv",
+            "three.csv",
+            "--k",
+            "1",
+            "--out",
+            "m3.json",
+        ],
+    );
+    let err = run_err(
+        dir.path(),
+        &["gmm", "snap", "--model", "m3.json", "--csv", "few.csv"],
+    );
+    assert!(
+        err.contains("few.csv") && err.contains("dimension"),
+        "{err}"
+    );
+    let err = run_err(
+        dir.path(),
+        &["gmm", "snap", "--model", "m3.json", "--csv", "missing.csv"],
+    );
     assert!(err.contains("missing.csv"), "{err}");
 }

@@ -118,7 +118,11 @@ fn fit(a: FitArgs) -> Result<()> {
         data.n_samples(),
         data.dim(),
         a.csv.display(),
-        if info.converged { "converged" } else { "NOT converged" },
+        if info.converged {
+            "converged"
+        } else {
+            "NOT converged"
+        },
         info.n_iter,
         info.lower_bound,
         gmm.bic(&data)?,
@@ -132,7 +136,11 @@ fn fit(a: FitArgs) -> Result<()> {
             d.effective_samples.unwrap_or(f64::NAN),
             d.condition_number,
             d.regularisation_share.unwrap_or(f64::NAN),
-            if d.regularisation_dominated == Some(true) { "yes" } else { "no" },
+            if d.regularisation_dominated == Some(true) {
+                "yes"
+            } else {
+                "no"
+            },
         );
     }
     println!("wrote {}", a.out.display());
@@ -146,7 +154,10 @@ fn score(a: ScoreArgs) -> Result<()> {
         .score(&data)
         .with_context(|| format!("scoring {} under {}", a.csv.display(), a.model.display()))?;
     if a.json {
-        println!("{}", json!({"mean_log_likelihood": mean, "n": data.n_samples()}));
+        println!(
+            "{}",
+            json!({"mean_log_likelihood": mean, "n": data.n_samples()})
+        );
     } else {
         println!(
             "mean log-likelihood {mean:.6} per sample over {} samples",
@@ -218,12 +229,18 @@ fn parse_csv(text: &str) -> Result<Data> {
         }
         let d = *dim.get_or_insert(fields.len());
         if fields.len() != d {
-            bail!("line {line_no}: {} fields, expected {d} like the first row", fields.len());
+            bail!(
+                "line {line_no}: {} fields, expected {d} like the first row",
+                fields.len()
+            );
         }
         for (col, (f, v)) in fields.iter().zip(parsed).enumerate() {
             match v {
                 Some(v) if v.is_finite() => values.push(v),
-                Some(v) => bail!("line {line_no}, column {}: value {v} is not finite", col + 1),
+                Some(v) => bail!(
+                    "line {line_no}, column {}: value {v} is not finite",
+                    col + 1
+                ),
                 None => bail!("line {line_no}, column {}: {f:?} is not a number", col + 1),
             }
         }

@@ -50,7 +50,7 @@ impl Data {
         if values.is_empty() {
             return Err(GmmError::Empty);
         }
-        if values.len() % d != 0 {
+        if !values.len().is_multiple_of(d) {
             return Err(GmmError::Ragged {
                 row: values.len() / d,
                 expected: d,

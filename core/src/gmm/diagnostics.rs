@@ -16,7 +16,7 @@ pub struct ComponentDiagnostics {
     /// Effective number of samples, `Σ_i r_ik` (= weight × samples fitted); `None` for a model
     /// that was not fitted.
     pub effective_samples: Option<f64>,
-    /// Smallest and largest covariance eigenvalues.
+    /// Smallest covariance eigenvalue.
     pub min_eigenvalue: f64,
     /// Largest covariance eigenvalue.
     pub max_eigenvalue: f64,
@@ -26,8 +26,8 @@ pub struct ComponentDiagnostics {
     /// `reg_covar / min_eigenvalue` (in `[0, 1]`). `None` if the model was not fitted.
     pub regularisation_share: Option<f64>,
     /// The regulariser contributes at least as much as the data along some direction
-    /// (`regularisation_share ≥ ½`, i.e. the data's own smallest variance ≤ `reg_covar`).
-    /// Always so when a component rests on `D` or fewer effective samples.
+    /// (`regularisation_share ≥ ½`, i.e. the data's own smallest variance ≤ `reg_covar`), as it
+    /// must when a component rests on `D` or fewer samples (their scatter matrix is singular).
     pub regularisation_dominated: Option<bool>,
 }
 

@@ -211,7 +211,7 @@ fn weighted_log_prob_block(
 #[inline(always)]
 fn exp_nonpositive(x: f64) -> f64 {
     const LOG2E: f64 = std::f64::consts::LOG2_E;
-    const LN2_HI: f64 = 6.931_471_803_691_238_2e-1;
+    const LN2_HI: f64 = 6.931_471_803_691_238e-1;
     const LN2_LO: f64 = 1.908_214_929_270_587_7e-10;
     const SHIFT: f64 = 6_755_399_441_055_744.0; // 1.5 · 2⁵², rounds to an integer
     let xc = x.max(-708.0);
@@ -702,5 +702,87 @@ impl Em {
             n_iter,
             lower_bound,
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn exp_nonpositive_is_accurate_and_underflows_to_zero() {
+        let mut worst = 0.0f64;
+        for i in 0..=200_000 {
+            let x = -708.0 * i as f64 / 200_000.0;
+            let (got, want) = (exp_nonpositive(x), x.exp());
+            worst = worst.max(((got - want) / want).abs());
+        }
+        assert!(worst < 1e-15, "worst relative error {worst:e}");
+        assert_eq!(exp_nonpositive(0.0), 1.0);
+        assert_eq!(exp_nonpositive(-709.0), 0.0);
+        assert_eq!(exp_nonpositive(f64::NEG_INFINITY), 0.0);
+    }
+
+    fn toy() -> (Data, Params) {
+        let rows: Vec<[f64; 3]> = (0..300)
+            .map(|i| {
+                let t = i as f64;
+                [
+                    (0.3 * t).sin() * 2.0,
+                    (0.7 * t).cos(),
+                    (i % 3) as f64 + 0.1 * (1.3 * t).sin(),
+                ]
+            })
+            .collect();
+        let data = Data::from_rows(&rows).unwrap();
+        let cov = vec![1.0, 0.2, 0.0, 0.2, 1.0, 0.1, 0.0, 0.1, 0.5];
+        let p = Params::from_covariances(
+            2,
+            3,
+            vec![0.4, 0.6],
+            vec![0.0, 0.0, 0.0, 1.0, 0.5, 2.0],
+            [cov.clone(), cov].concat(),
+            "",
+        )
+        .unwrap();
+        (data, p)
+    }
+
+    #[test]
+    fn dispatched_and_generic_e_steps_agree_bit_for_bit() {
+        let (data, p) = toy();
+        let blocked = Blocked::new(&data);
+        let consts = p.constants();
+        let d = 3;
+        for xt in blocked.xt.chunks(d * BLOCK) {
+            let len = xt.len() / d;
+            let (mut s1, mut s2) = (Scratch::new(2, d), Scratch::new(2, d));
+            let (mut r1, mut r2) = (vec![0.0; 2 * len], vec![0.0; 2 * len]);
+            let a = e_block(&p, &consts, xt, &mut s1, &mut r1);
+            let b = e_block_generic(&p, &consts, xt, &mut s2, &mut r2);
+            assert_eq!(a.v, b.v);
+            assert_eq!(r1, r2);
+        }
+    }
+
+    #[test]
+    fn fused_moments_equal_a_two_pass_m_step() {
+        let (data, p) = toy();
+        let mut em = Em::new(&data, 2, 1e-6);
+        let fused = em.e_step(&p);
+        let means = em.means(&p.means, &fused);
+        let (cov, _) = em.covariances(&p.means, &fused, &means);
+        // Two-pass: scatter about the new means.
+        let about = em.moments_about(&means);
+        let (exact, _) = em.covariances(&means, &about, &means);
+        for (a, b) in cov.iter().zip(&exact) {
+            assert!((a - b).abs() <= 1e-13 * b.abs().max(1.0), "{a} vs {b}");
+        }
+        // Means from moments about zero (scikit-learn's Σ r x / nk) agree too.
+        let zeros = vec![0.0; 6];
+        let direct = em.means(&zeros, &em.moments_about(&zeros));
+        for (a, b) in means.iter().zip(&direct) {
+            assert!((a - b).abs() <= 1e-13 * b.abs().max(1.0));
+        }
     }
 }

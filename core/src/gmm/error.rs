@@ -32,8 +32,10 @@ pub enum GmmError {
         /// The value found.
         value: f64,
     },
-    /// Fewer samples than mixture components.
-    #[error("{n_samples} samples are fewer than the k = {k} components")]
+    /// Fewer samples than mixture components (or fewer than two).
+    #[error(
+        "{n_samples} samples are too few for k = {k} components (need at least k and at least 2)"
+    )]
     TooFewSamples {
         /// Samples given.
         n_samples: usize,

@@ -110,13 +110,31 @@ impl Gmm {
                 });
             }
         }
-        let fit = match (f.converged, f.n_iter, f.lower_bound, f.n_samples, f.reg_covar) {
-            (Some(converged), Some(n_iter), Some(lower_bound), Some(n_samples), Some(reg_covar)) => {
+        let fit = match (
+            f.converged,
+            f.n_iter,
+            f.lower_bound,
+            f.n_samples,
+            f.reg_covar,
+        ) {
+            (
+                Some(converged),
+                Some(n_iter),
+                Some(lower_bound),
+                Some(n_samples),
+                Some(reg_covar),
+            ) => {
                 if !lower_bound.is_finite() {
-                    return Err(invalid("lower_bound", format!("not finite ({lower_bound})")));
+                    return Err(invalid(
+                        "lower_bound",
+                        format!("not finite ({lower_bound})"),
+                    ));
                 }
                 if !(reg_covar.is_finite() && reg_covar >= 0.0) {
-                    return Err(invalid("reg_covar", format!("must be >= 0, got {reg_covar}")));
+                    return Err(invalid(
+                        "reg_covar",
+                        format!("must be >= 0, got {reg_covar}"),
+                    ));
                 }
                 Some(FitInfo {
                     converged,
@@ -128,8 +146,20 @@ impl Gmm {
             }
             (None, None, None, None, None) => None,
             (c, i, l, n, r) => {
-                let names = ["converged", "n_iter", "lower_bound", "n_samples", "reg_covar"];
-                let present = [c.is_some(), i.is_some(), l.is_some(), n.is_some(), r.is_some()];
+                let names = [
+                    "converged",
+                    "n_iter",
+                    "lower_bound",
+                    "n_samples",
+                    "reg_covar",
+                ];
+                let present = [
+                    c.is_some(),
+                    i.is_some(),
+                    l.is_some(),
+                    n.is_some(),
+                    r.is_some(),
+                ];
                 let missing: Vec<&str> = names
                     .iter()
                     .zip(present)

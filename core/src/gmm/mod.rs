@@ -3,10 +3,13 @@
 //! predicted joint target by Mahalanobis distance (paper Eq. 8–10).
 //!
 //! - [`Data`] — the validated sample matrix (one sample per row) every fit and score takes.
-//! - [`Gmm::fit`] with [`FitParams`] / [`Init`] — EM ([`em`](self) module), seeded k-means
-//!   initialisation or given responsibilities.
+//! - [`Gmm::fit`] with [`FitParams`] / [`Init`] — EM exactly as scikit-learn's (same start,
+//!   same steps, same stopping rule), from a seeded k-means start or given responsibilities;
+//!   then [`Gmm::score_samples`], [`Gmm::predict`], [`Gmm::sample`], [`Gmm::bic`], [`Gmm::aic`].
 //! - [`Refiner`], [`RefineMode`] — snap / project / none over all dimensions or a subset.
-//! - [`ComponentDiagnostics`] — condition numbers, effective sample counts, regularisation.
+//! - [`Gmm::diagnostics`] / [`ComponentDiagnostics`] — condition numbers, effective sample
+//!   counts, whether regularisation dominated; [`Refinement::most_responsible`] beside the
+//!   Mahalanobis-nearest component.
 //! - [`Gmm::to_json`] / [`Gmm::from_json`] — the versioned JSON file format.
 //!
 //! All computation is in `f64`; covariances are factorised with `faer`'s Cholesky.
@@ -136,7 +139,10 @@ impl FitParams {
             return bad("k", "must be at least 1");
         }
         if !(self.reg_covar.is_finite() && self.reg_covar >= 0.0) {
-            return bad("reg_covar", &format!("must be finite and >= 0, got {}", self.reg_covar));
+            return bad(
+                "reg_covar",
+                &format!("must be finite and >= 0, got {}", self.reg_covar),
+            );
         }
         if !(self.tol.is_finite() && self.tol >= 0.0) {
             return bad("tol", &format!("must be finite and >= 0, got {}", self.tol));
@@ -224,11 +230,17 @@ impl Gmm {
                 None => {
                     let mut r = vec![0.0; n * k];
                     if params.init == Init::KMeans {
-                        for (i, l) in kmeans::kmeans_labels(data, k, &mut rng).into_iter().enumerate() {
+                        for (i, l) in kmeans::kmeans_labels(data, k, &mut rng)
+                            .into_iter()
+                            .enumerate()
+                        {
                             r[i * k + l] = 1.0;
                         }
                     } else {
-                        for (c, i) in kmeans::kmeans_plusplus(data, k, &mut rng).into_iter().enumerate() {
+                        for (c, i) in kmeans::kmeans_plusplus(data, k, &mut rng)
+                            .into_iter()
+                            .enumerate()
+                        {
                             r[i * k + c] = 1.0;
                         }
                     }
@@ -257,13 +269,9 @@ impl Gmm {
         })
     }
 
-    /// From parameters: `weights` [K] (positive, summing to 1 within 1e-6), `means` [K][D],
-    /// `covariances` [K][D][D] (symmetric positive definite).
-    pub fn new(
-        weights: &[f64],
-        means: &[Vec<f64>],
-        covariances: &[Vec<Vec<f64>>],
-    ) -> Result<Gmm> {
+    /// From parameters: `weights` `[K]` (positive, summing to 1 within 1e-6), `means` `[K][D]`,
+    /// `covariances` `[K][D][D]` (symmetric positive definite).
+    pub fn new(weights: &[f64], means: &[Vec<f64>], covariances: &[Vec<Vec<f64>>]) -> Result<Gmm> {
         Self::from_parts(weights, means, covariances, None)
     }
 
@@ -280,7 +288,10 @@ impl Gmm {
         }
         for (c, w) in weights.iter().enumerate() {
             if !(w.is_finite() && *w > 0.0) {
-                return Err(invalid(format!("weights[{c}]"), format!("must be > 0, got {w}")));
+                return Err(invalid(
+                    format!("weights[{c}]"),
+                    format!("must be > 0, got {w}"),
+                ));
             }
         }
         let total: f64 = weights.iter().sum();
@@ -317,7 +328,10 @@ impl Gmm {
                 });
             }
             if let Some(j) = m.iter().position(|v| !v.is_finite()) {
-                return Err(invalid(format!("means[{c}][{j}]"), format!("not finite ({})", m[j])));
+                return Err(invalid(
+                    format!("means[{c}][{j}]"),
+                    format!("not finite ({})", m[j]),
+                ));
             }
             flat_means.extend_from_slice(m);
             let cov = &covariances[c];
@@ -344,9 +358,9 @@ impl Gmm {
                 }
             }
             let scale = (0..d).map(|i| cov[i][i].abs()).fold(0.0, f64::max);
-            for i in 0..d {
-                for j in 0..i {
-                    if (cov[i][j] - cov[j][i]).abs() > 1e-9 * scale {
+            for (i, row) in cov.iter().enumerate() {
+                for (j, v) in row.iter().enumerate().take(i) {
+                    if (v - cov[j][i]).abs() > 1e-9 * scale {
                         return Err(invalid(
                             format!("covariances[{c}]"),
                             format!("not symmetric at [{i}][{j}]"),
@@ -556,12 +570,18 @@ fn standard_normal<R: Rng>(rng: &mut R) -> f64 {
 fn check_responsibilities(r: &[Vec<f64>], n: usize, k: usize) -> Result<Vec<f64>> {
     let bad = |field: String, reason: String| GmmError::InvalidResponsibilities { field, reason };
     if r.len() != n {
-        return Err(bad("rows".into(), format!("{} rows for {n} samples", r.len())));
+        return Err(bad(
+            "rows".into(),
+            format!("{} rows for {n} samples", r.len()),
+        ));
     }
     let mut flat = Vec::with_capacity(n * k);
     for (i, row) in r.iter().enumerate() {
         if row.len() != k {
-            return Err(bad(format!("row {i}"), format!("{} values for k = {k}", row.len())));
+            return Err(bad(
+                format!("row {i}"),
+                format!("{} values for k = {k}", row.len()),
+            ));
         }
         if let Some(c) = row.iter().position(|v| !(v.is_finite() && *v >= 0.0)) {
             return Err(bad(
