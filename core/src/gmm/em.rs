@@ -7,6 +7,13 @@
 //! (component-major inside a block), so the inner loops run over contiguous samples and
 //! vectorise. Blocks are processed in parallel with rayon; their partial sums are added in block
 //! order, so results do not depend on the number of threads.
+//!
+//! One pass per iteration: the E-step also sums the moments of every component about its
+//! *current* mean `m` (`Σr`, `Σr(x−m)`, `Σr(x−m)(x−m)ᵀ`), and the M-step shifts them to the new
+//! mean `μ` exactly (`S − sδᵀ − δsᵀ + nk·δδᵀ`, `δ = μ − m`). That equals scikit-learn's
+//! two-pass formula in exact arithmetic; when a mean moves so far that the shift would cost
+//! precision (`|δ|² > 10³ · min variance`), the scatter is recomputed about `μ` in a second pass.
+//! The initial M-step (from given responsibilities) always uses two passes.
 
 use rayon::prelude::*;
 
@@ -784,5 +791,13 @@ mod tests {
         for (a, b) in means.iter().zip(&direct) {
             assert!((a - b).abs() <= 1e-13 * b.abs().max(1.0));
         }
+        // Means far from the data: the shift is flagged, so run() rescatters about μ.
+        let mut far = p.clone();
+        for m in &mut far.means {
+            *m += 50.0;
+        }
+        let fused = em.e_step(&far);
+        let means_far = em.means(&far.means, &fused);
+        assert!(em.covariances(&far.means, &fused, &means_far).1);
     }
 }
