@@ -1,1 +1,0 @@
-//! Rerun logging of rgmp traces.
