@@ -13,6 +13,7 @@
 
 pub mod eval;
 pub mod expert;
+pub mod record;
 pub mod robot;
 pub mod scene;
 pub mod types;
