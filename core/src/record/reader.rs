@@ -140,12 +140,12 @@ enum State {
     Done,
 }
 
-/// The messages since the last episode record.
+/// The messages since the last episode record, or since the last damage.
 #[derive(Default)]
 struct Run {
-    start: u64,
     messages: Vec<RawMessage>,
-    damage: Option<String>,
+    /// Where and how data was lost since the last episode record.
+    damage: Option<(u64, String)>,
 }
 
 /// Reads MCAP records in order and emits episodes and problems.
@@ -163,6 +163,7 @@ pub(crate) struct Scanner<R> {
     schemas: HashMap<u16, (String, String)>,
     channels: HashMap<u16, Option<Topic>>,
     run: Run,
+    next_index: usize,
     out: VecDeque<Item>,
     pub profile: Option<String>,
     pub metadata: Vec<(u64, mcap::records::Metadata)>,
@@ -240,6 +241,7 @@ impl<R: Read> Scanner<R> {
             schemas: HashMap::new(),
             channels: HashMap::new(),
             run: Run::default(),
+            next_index: 0,
             out: VecDeque::new(),
             profile: None,
             metadata: Vec::new(),
@@ -299,10 +301,15 @@ impl<R: Read> Scanner<R> {
     /// Messages that no episode record closed: an episode cut off by a crash or damage.
     fn close_dangling_run(&mut self) {
         let run = std::mem::take(&mut self.run);
-        if !run.messages.is_empty() || run.damage.is_some() {
+        if let Some(offset) = run
+            .messages
+            .first()
+            .map(|m| m.offset)
+            .or(run.damage.as_ref().map(|d| d.0))
+        {
             let e = RecordError::BadEpisode {
                 path: self.path.clone(),
-                offset: run.start,
+                offset,
                 episode: None,
                 what: format!(
                     "{} messages are not closed by an episode record (the episode was cut off); dropped",
@@ -407,10 +414,10 @@ impl<R: Read> Scanner<R> {
                 match mcap::parse_record(opcode, body) {
                     Ok(rec) => self.handle(at, rec),
                     Err(e) => {
-                        self.damage(format!(
-                            "{} record at offset {at} does not parse",
-                            op_name(opcode)
-                        ));
+                        self.damage(
+                            at,
+                            format!("{} record at offset {at} does not parse", op_name(opcode)),
+                        );
                         self.corrupt(
                             at,
                             format!("{} record does not parse: {e}", op_name(opcode)),
@@ -427,7 +434,10 @@ impl<R: Read> Scanner<R> {
             | op::SUMMARY_OFFSET => {}
             0x80..=0xff => {} // private records of other writers
             other => {
-                self.damage(format!("unknown record opcode {other:#04x} at offset {at}"));
+                self.damage(
+                    at,
+                    format!("unknown record opcode {other:#04x} at offset {at}"),
+                );
                 self.corrupt(at, format!("unknown record opcode {other:#04x} (skipped)"));
             }
         }
@@ -450,19 +460,20 @@ impl<R: Read> Scanner<R> {
                 }
             }
             Err(e) => {
-                self.damage(format!("chunk at offset {at} is damaged: {e}"));
+                self.damage(at, format!("chunk at offset {at} is damaged: {e}"));
                 self.corrupt(at, format!("chunk is damaged: {e}"));
             }
         }
     }
 
-    /// Marks the episode in progress as damaged (it will be dropped when its record arrives).
-    fn damage(&mut self, what: String) {
+    /// Data at `at` was lost. The messages gathered so far cannot form a complete episode and
+    /// are dropped. rgmp's writer ends every episode at a chunk boundary, so the messages that
+    /// follow are either the rest of the damaged episode (whose counts will then not add up) or
+    /// a whole later episode (whose will).
+    fn damage(&mut self, at: u64, what: String) {
+        self.run.messages.clear();
         if self.run.damage.is_none() {
-            if self.run.messages.is_empty() {
-                self.run.start = self.offset;
-            }
-            self.run.damage = Some(what);
+            self.run.damage = Some((at, what));
         }
     }
 
@@ -489,16 +500,16 @@ impl<R: Read> Scanner<R> {
                 self.channels.insert(c.id, topic);
             }
             Record::Message { header, data } => match self.channels.get(&header.channel_id) {
-                None => self.damage(format!(
-                    "message at offset {at} is on undeclared channel {}",
-                    header.channel_id
-                )),
+                None => self.damage(
+                    at,
+                    format!(
+                        "message at offset {at} is on undeclared channel {}",
+                        header.channel_id
+                    ),
+                ),
                 Some(None) => {}
                 Some(Some(Topic::Episode)) => self.close_run(at, header.log_time, &data),
                 Some(Some(topic)) => {
-                    if self.run.messages.is_empty() && self.run.damage.is_none() {
-                        self.run.start = at;
-                    }
                     let topic = *topic;
                     self.run.messages.push(RawMessage {
                         topic,
@@ -515,13 +526,10 @@ impl<R: Read> Scanner<R> {
 
     fn close_run(&mut self, at: u64, log_time: u64, json: &[u8]) {
         let run = std::mem::take(&mut self.run);
-        let start = if run.messages.is_empty() && run.damage.is_none() {
-            at
-        } else {
-            run.start
-        };
+        let start = run.messages.first().map_or(at, |m| m.offset);
+        let path = self.path.clone();
         let bad = |episode, what: String| RecordError::BadEpisode {
-            path: self.path.clone(),
+            path: path.clone(),
             offset: start,
             episode,
             what,
@@ -541,9 +549,19 @@ impl<R: Read> Scanner<R> {
             );
             return self.problem(e);
         }
-        if let Some(damage) = run.damage {
-            let e = bad(index, format!("{damage}; episode dropped"));
-            return self.problem(e);
+        let expected_index = self.next_index;
+        self.next_index = record.index + 1;
+        let damage = run.damage.map(|(_, what)| what);
+        if let Some(what) = &damage {
+            if record.index > expected_index {
+                let e = RecordError::BadEpisode {
+                    path: path.clone(),
+                    offset: start,
+                    episode: Some(expected_index),
+                    what: format!("episodes {expected_index}..{} lost: {what}", record.index),
+                };
+                self.problem(e);
+            }
         }
         let count = |t: Topic| run.messages.iter().filter(|m| m.topic == t).count();
         let expected = [
@@ -557,15 +575,27 @@ impl<R: Read> Scanner<R> {
         for (topic, want) in expected {
             let got = count(topic);
             if got != want {
-                let e = bad(
-                    index,
-                    format!(
+                let what = match &damage {
+                    Some(d) => format!("{d}; episode dropped"),
+                    None => format!(
                         "{} has {got} messages, its record says {want}; dropped",
                         topic.name()
                     ),
-                );
-                return self.problem(e);
+                };
+                return self.problem(bad(index, what));
             }
+        }
+        let obs_time = run
+            .messages
+            .iter()
+            .find(|m| m.topic == Topic::Observation)
+            .map(|m| m.log_time);
+        if obs_time != Some(record.start_ns) {
+            let what = format!(
+                "observation time {obs_time:?} differs from the record's start {}; dropped",
+                record.start_ns
+            );
+            return self.problem(bad(index, what));
         }
         self.out.push_back(Item::Episode(Box::new(RawEpisode {
             record,
@@ -891,5 +921,67 @@ fn summarise<R: Read>(mut scanner: Scanner<R>) -> RecordingInfo {
         metadata,
         filter_keys,
         finished: scanner.finished,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::record::writer::{file_metadata, Sink};
+
+    fn record(frames: usize) -> EpisodeRecord {
+        EpisodeRecord {
+            format: RECORD_FORMAT,
+            index: 0,
+            split: Split::Train,
+            skill: Skill::SideGrasp,
+            instruction: String::new(),
+            object: None,
+            box_px: None,
+            scene_seed: None,
+            label: JointTarget::default(),
+            joint_names: crate::record::ARM_JOINT_NAMES.map(str::to_string),
+            rgmp_version: "0".into(),
+            git_commit: None,
+            urdf_sha256: None,
+            start_ns: 1,
+            end_ns: 1,
+            frames,
+            joint_states: 0,
+            depth: false,
+            camera: false,
+        }
+    }
+
+    #[test]
+    fn a_record_that_disagrees_with_its_messages_drops_the_episode() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("counts.mcap");
+        let mut sink = Sink::create(&path, 1 << 20, file_metadata()).unwrap();
+        let rgb = image::RgbImage::new(2, 2);
+        let obs = messages::encode_png(&rgb, Timestamp(1), Default::default()).unwrap();
+        // Episode 0 claims two frames but has none; the next one is fine.
+        for frames in [2, 0] {
+            sink.write(Topic::Observation, 1, &obs).unwrap();
+            let json = serde_json::to_vec(&record(frames)).unwrap();
+            sink.write(Topic::Episode, 1, &json).unwrap();
+            sink.commit(false).unwrap();
+        }
+        // A message that no record closes.
+        sink.write(Topic::Observation, 2, &obs).unwrap();
+        sink.finish(&[], false).unwrap();
+
+        let info = inspect(&path);
+        assert_eq!(info.episodes.len(), 1);
+        let text: Vec<String> = info.problems.iter().map(|p| p.to_string()).collect();
+        assert_eq!(text.len(), 2, "{text:?}");
+        assert!(
+            text[0].contains("has 0 messages, its record says 2"),
+            "{text:?}"
+        );
+        assert!(
+            text[1].contains("not closed by an episode record"),
+            "{text:?}"
+        );
     }
 }
