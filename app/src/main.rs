@@ -21,6 +21,8 @@ struct Cli {
 enum Command {
     /// Render a simulated tabletop scene to PNG (+ JSON with ground truth).
     Scene(cmd::scene::Args),
+    /// Inspect, recover and import demonstration recordings (MCAP).
+    Demos(cmd::demos::Args),
 }
 
 fn main() {
@@ -28,6 +30,7 @@ fn main() {
     let _ = cli.no_window;
     let result: Result<()> = match cli.command {
         Command::Scene(args) => cmd::scene::run(args),
+        Command::Demos(args) => cmd::demos::run(args),
     };
     if let Err(err) = result {
         eprintln!("error: {err:#}");

@@ -134,6 +134,25 @@ impl RecordError {
         }
     }
 
+    /// A short machine-readable name of the kind of error (`truncated`, `not_mcap`, ...).
+    pub fn kind(&self) -> &'static str {
+        use RecordError::*;
+        match self {
+            Io { .. } => "io",
+            Exists { .. } => "exists",
+            NotMcap { .. } => "not_mcap",
+            Truncated { .. } => "truncated",
+            Corrupt { .. } => "corrupt",
+            Unfinished { .. } => "unfinished",
+            BadEpisode { .. } => "bad_episode",
+            Write { .. } => "write",
+            Import { .. } => "import",
+            InvalidEpisode { .. } => "invalid_episode",
+            NoEpisode => "no_episode",
+            EpisodeInProgress => "episode_in_progress",
+        }
+    }
+
     /// Byte offset in the file, where known.
     pub fn offset(&self) -> Option<u64> {
         use RecordError::*;
