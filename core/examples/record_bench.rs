@@ -1,0 +1,230 @@
+//! Recording benchmark (not a test). Run on one core, in release:
+//!
+//! ```text
+//! cargo build --release -p rgmp --example record_bench
+//! taskset -c 1 target/release/examples/record_bench [OUT_DIR]
+//! ```
+//!
+//! 1. PNG levels: encode time and size of a 640×480 camera-like frame at each level.
+//! 2. Live: 60 s of teleoperation — 640×480 RGB at 30 Hz plus joint states at 100 Hz — pushed
+//!    as fast as possible into one episode, then ended (written + fsync). Keeping up means the
+//!    whole thing takes well under 60 s of wall time, and no 1/30 s period's work exceeds 1/30 s.
+//! 3. Per-episode cost: 200 episodes of 1 s (30 frames, 100 joint states) into one file; the
+//!    time of episode 200 against episode 1. Writing 2.6 GiB to a disk soon runs into the
+//!    kernel's dirty-page throttling, which has nothing to do with rgmp: pass a tmpfs folder
+//!    (`/dev/shm`) as OUT_DIR to see rgmp's own per-episode cost.
+
+use image::codecs::png::CompressionType;
+use image::{ImageEncoder, Rgb, RgbImage};
+use rgmp::record::{
+    DepthImage, EpisodeMeta, JointSample, Recorder, RecorderOptions, Timestamp, ARM_JOINT_NAMES,
+};
+use rgmp::scene::Camera;
+use rgmp::{JointTarget, Skill};
+use std::time::{Duration, Instant};
+
+const W: u32 = 640;
+const H: u32 = 480;
+
+/// A camera-like frame: a lit table, two objects that move with `t`, and sensor noise.
+fn frame(t: usize) -> RgbImage {
+    let mut state = 0x9e37_79b9_7f4a_7c15u64 ^ (t as u64).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+    let ox = 200 + (t * 3 % 200) as u32;
+    RgbImage::from_fn(W, H, |x, y| {
+        state ^= state << 13;
+        state ^= state >> 7;
+        state ^= state << 17;
+        let noise = (state % 7) as i32 - 3;
+        let shade = 90 + (y * 80 / H) as i32 + (x * 20 / W) as i32;
+        let (r, g, b) = if (ox..ox + 60).contains(&x) && (200..330).contains(&y) {
+            (200, 60, 20) // a can
+        } else if (100..190).contains(&x) && (300..340).contains(&y) {
+            (230, 230, 235) // a tissue
+        } else {
+            (shade, shade - 10, shade - 25)
+        };
+        let c = |v: i32| (v + noise).clamp(0, 255) as u8;
+        Rgb([c(r), c(g), c(b)])
+    })
+}
+
+fn meta() -> EpisodeMeta {
+    let mut m = EpisodeMeta::new(Skill::SideGrasp, "grasp the fanta can");
+    m.object = Some("fanta".into());
+    m.box_px = Some([200.0, 200.0, 260.0, 330.0]);
+    m.provenance.camera = Some(Camera::head(W, H));
+    m
+}
+
+fn joint(stamp: Timestamp, k: usize) -> JointSample {
+    let s = k as f64 * 0.01;
+    JointSample {
+        stamp,
+        position: [s.sin(), s.cos(), 0.3 * s, 0.0, -s, 0.1],
+        velocity: [s.cos(), -s.sin(), 0.3, 0.0, -1.0, 0.0],
+    }
+}
+
+fn pct(sorted: &[Duration], p: f64) -> Duration {
+    sorted[((sorted.len() - 1) as f64 * p).round() as usize]
+}
+
+fn ms(d: Duration) -> f64 {
+    d.as_secs_f64() * 1e3
+}
+
+fn main() {
+    let out_dir = std::env::args()
+        .nth(1)
+        .map(std::path::PathBuf::from)
+        .unwrap_or_else(std::env::temp_dir);
+    let frames: Vec<RgbImage> = (0..30).map(frame).collect();
+    assert_eq!(ARM_JOINT_NAMES.len(), 6);
+
+    println!("== 1. PNG level for one 640x480 frame (mean of 20 encodes)");
+    for (name, level) in [
+        ("Fast", CompressionType::Fast),
+        ("Default", CompressionType::Default),
+        ("Best", CompressionType::Best),
+    ] {
+        let mut bytes = 0;
+        let t = Instant::now();
+        for f in frames.iter().take(20) {
+            let mut buf = Vec::new();
+            image::codecs::png::PngEncoder::new_with_quality(
+                &mut buf,
+                level,
+                image::codecs::png::FilterType::Adaptive,
+            )
+            .write_image(f.as_raw(), W, H, image::ExtendedColorType::Rgb8)
+            .unwrap();
+            bytes += buf.len();
+        }
+        println!(
+            "  {name:8} {:7.2} ms/frame  {:6.0} KiB/frame",
+            ms(t.elapsed()) / 20.0,
+            bytes as f64 / 20.0 / 1024.0
+        );
+    }
+
+    println!("== 2. 60 s live: 640x480 RGB @ 30 Hz + joint states @ 100 Hz, one episode");
+    let path = out_dir.join(format!("record_bench_live_{}.mcap", std::process::id()));
+    let _ = std::fs::remove_file(&path);
+    let mut rec = Recorder::create_with(&path, RecorderOptions::default()).unwrap();
+    let t0 = Timestamp::now();
+    let depth = DepthImage::from_pixel(W, H, image::Luma([0.8]));
+    let start = Instant::now();
+    rec.begin_episode(meta(), t0, &frames[0], Some(&depth))
+        .unwrap();
+    let mut periods = Vec::with_capacity(1800);
+    let mut joints_sent = 0usize;
+    for i in 0..1800 {
+        let p = Instant::now();
+        let stamp = t0.add_secs(i as f64 / 30.0);
+        rec.push_frame(stamp, &frames[i % frames.len()]).unwrap();
+        // Joint states due up to the next frame (100 Hz).
+        let due = ((i + 1) * 100).div_ceil(30);
+        while joints_sent < due {
+            let s = t0.add_secs(joints_sent as f64 / 100.0);
+            rec.push_joint_state(&joint(s, joints_sent)).unwrap();
+            joints_sent += 1;
+        }
+        periods.push(p.elapsed());
+    }
+    let pushed = start.elapsed();
+    let e = Instant::now();
+    rec.end_episode(JointTarget([0.1; 6])).unwrap();
+    let end_time = e.elapsed();
+    rec.finish().unwrap();
+    let total = start.elapsed();
+    let size = std::fs::metadata(&path).unwrap().len();
+    periods.sort();
+    println!(
+        "  1800 frames + {joints_sent} joint states: pushed in {:.2} s, end_episode (write + fsync) {:.2} s",
+        pushed.as_secs_f64(),
+        end_time.as_secs_f64()
+    );
+    println!(
+        "  wall {:.2} s for 60 s of data = {:.1}% of real time; per 1/30 s period: median {:.2} ms, p99 {:.2} ms, max {:.2} ms (budget 33.3 ms)",
+        total.as_secs_f64(),
+        total.as_secs_f64() / 60.0 * 100.0,
+        ms(pct(&periods, 0.5)),
+        ms(pct(&periods, 0.99)),
+        ms(*periods.last().unwrap()),
+    );
+    println!(
+        "  file {:.1} MiB ({:.0} KiB per frame), write rate {:.0} MiB/s during end_episode",
+        size as f64 / (1 << 20) as f64,
+        size as f64 / 1800.0 / 1024.0,
+        size as f64 / (1 << 20) as f64 / end_time.as_secs_f64()
+    );
+    std::fs::remove_file(&path).unwrap();
+
+    for sync in [true, false] {
+        per_episode_cost(&out_dir, &frames, sync);
+    }
+}
+
+/// Phase 3: 200 one-second episodes; prints episode 1 against episode 200.
+fn per_episode_cost(out_dir: &std::path::Path, frames: &[RgbImage], sync: bool) {
+    println!(
+        "== 3. 200 episodes of 1 s (30 frames + 100 joint states) in one file, fsync per episode: {sync}"
+    );
+    let path = out_dir.join(format!("record_bench_200_{}.mcap", std::process::id()));
+    let _ = std::fs::remove_file(&path);
+    let options = RecorderOptions {
+        sync,
+        ..RecorderOptions::default()
+    };
+    let mut rec = Recorder::create_with(&path, options).unwrap();
+    let (mut times, mut ends) = (Vec::with_capacity(200), Vec::with_capacity(200));
+    for ep in 0..200 {
+        let t0 = Timestamp::now();
+        let start = Instant::now();
+        rec.begin_episode(meta(), t0, &frames[ep % 30], None)
+            .unwrap();
+        for i in 0..30 {
+            rec.push_frame(t0.add_secs(i as f64 / 30.0), &frames[(ep + i) % 30])
+                .unwrap();
+        }
+        for k in 0..100 {
+            rec.push_joint_state(&joint(t0.add_secs(k as f64 / 100.0), k))
+                .unwrap();
+        }
+        let e = Instant::now();
+        rec.end_episode(JointTarget([0.01 * ep as f64; 6])).unwrap();
+        ends.push(e.elapsed());
+        times.push(start.elapsed());
+    }
+    rec.finish().unwrap();
+    let median = |s: &[Duration]| {
+        let mut v = s.to_vec();
+        v.sort();
+        ms(pct(&v, 0.5))
+    };
+    let (first, last) = (times[0], times[199]);
+    println!(
+        "  episode 1: {:.1} ms, episode 200: {:.1} ms (ratio {:.3})",
+        ms(first),
+        ms(last),
+        last.as_secs_f64() / first.as_secs_f64(),
+    );
+    println!(
+        "  median of episodes 1-10: {:.1} ms (end_episode {:.1} ms), of 191-200: {:.1} ms (end_episode {:.1} ms): ratio {:.3}",
+        median(&times[..10]),
+        median(&ends[..10]),
+        median(&times[190..]),
+        median(&ends[190..]),
+        median(&times[190..]) / median(&times[..10])
+    );
+    let mut sorted = times.clone();
+    sorted.sort();
+    println!(
+        "  all 200: median {:.1} ms, min {:.1} ms, max {:.1} ms; file {:.0} MiB",
+        ms(pct(&sorted, 0.5)),
+        ms(sorted[0]),
+        ms(sorted[199]),
+        std::fs::metadata(&path).unwrap().len() as f64 / (1 << 20) as f64
+    );
+    std::fs::remove_file(&path).unwrap();
+}
