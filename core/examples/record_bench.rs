@@ -178,6 +178,8 @@ fn per_episode_cost(out_dir: &std::path::Path, frames: &[RgbImage], sync: bool) 
     };
     let mut rec = Recorder::create_with(&path, options).unwrap();
     let (mut times, mut ends) = (Vec::with_capacity(200), Vec::with_capacity(200));
+    let mut cpu = Vec::with_capacity(201);
+    cpu.push(thread_cpu_secs());
     for ep in 0..200 {
         let t0 = Timestamp::now();
         let start = Instant::now();
@@ -195,6 +197,7 @@ fn per_episode_cost(out_dir: &std::path::Path, frames: &[RgbImage], sync: bool) 
         rec.end_episode(JointTarget([0.01 * ep as f64; 6])).unwrap();
         ends.push(e.elapsed());
         times.push(start.elapsed());
+        cpu.push(thread_cpu_secs());
     }
     rec.finish().unwrap();
     let median = |s: &[Duration]| {
@@ -217,6 +220,14 @@ fn per_episode_cost(out_dir: &std::path::Path, frames: &[RgbImage], sync: bool) 
         median(&ends[190..]),
         median(&times[190..]) / median(&times[..10])
     );
+    if let (Some(a), Some(b), Some(c), Some(d)) = (cpu[0], cpu[10], cpu[190], cpu[200]) {
+        println!(
+            "  CPU time of this thread (immune to other load): episodes 1-10 {:.2} s, 191-200 {:.2} s: ratio {:.3}",
+            b - a,
+            d - c,
+            (d - c) / (b - a)
+        );
+    }
     let mut sorted = times.clone();
     sorted.sort();
     println!(
@@ -227,4 +238,15 @@ fn per_episode_cost(out_dir: &std::path::Path, frames: &[RgbImage], sync: bool) 
         std::fs::metadata(&path).unwrap().len() as f64 / (1 << 20) as f64
     );
     std::fs::remove_file(&path).unwrap();
+}
+
+/// User + system CPU time of the calling thread, from `/proc/thread-self/stat` (Linux; 10 ms
+/// resolution), or `None` elsewhere.
+fn thread_cpu_secs() -> Option<f64> {
+    let stat = std::fs::read_to_string("/proc/thread-self/stat").ok()?;
+    // Fields after the parenthesised command name: state is field 3, utime 14, stime 15.
+    let rest = &stat[stat.rfind(')')? + 2..];
+    let f: Vec<&str> = rest.split_whitespace().collect();
+    let ticks: f64 = f.get(11)?.parse::<f64>().ok()? + f.get(12)?.parse::<f64>().ok()?;
+    Some(ticks / 100.0)
 }
