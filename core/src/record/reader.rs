@@ -397,7 +397,7 @@ impl<R: Read> Scanner<R> {
                 return self.corrupt(at, "a second header record");
             }
             self.seen_header = true;
-            match mcap::parse_record(opcode, body) {
+            match parse(opcode, body) {
                 Ok(Record::Header(h)) => self.profile = Some(h.profile),
                 Ok(_) => unreachable!("parse_record keeps the opcode"),
                 Err(e) => self.corrupt(at, format!("header record does not parse: {e}")),
@@ -409,22 +409,20 @@ impl<R: Read> Scanner<R> {
             self.corrupt(at, "the first record is not a header");
         }
         match opcode {
-            op::CHUNK => self.chunk(at, body),
-            op::SCHEMA | op::CHANNEL | op::MESSAGE | op::METADATA => {
-                match mcap::parse_record(opcode, body) {
-                    Ok(rec) => self.handle(at, rec),
-                    Err(e) => {
-                        self.damage(
-                            at,
-                            format!("{} record at offset {at} does not parse", op_name(opcode)),
-                        );
-                        self.corrupt(
-                            at,
-                            format!("{} record does not parse: {e}", op_name(opcode)),
-                        );
-                    }
+            op::CHUNK => self.chunk(at, &head_of(op::CHUNK, body.len()), body),
+            op::SCHEMA | op::CHANNEL | op::MESSAGE | op::METADATA => match parse(opcode, body) {
+                Ok(rec) => self.handle(at, rec),
+                Err(e) => {
+                    self.damage(
+                        at,
+                        format!("{} record at offset {at} does not parse", op_name(opcode)),
+                    );
+                    self.corrupt(
+                        at,
+                        format!("{} record does not parse: {e}", op_name(opcode)),
+                    );
                 }
-            }
+            },
             op::MESSAGE_INDEX
             | op::CHUNK_INDEX
             | op::ATTACHMENT
@@ -443,17 +441,8 @@ impl<R: Read> Scanner<R> {
         }
     }
 
-    fn chunk(&mut self, at: u64, body: &[u8]) {
-        let records: Result<Vec<Record<'static>>, mcap::McapError> = (|| {
-            let Record::Chunk { header, data } = mcap::parse_record(op::CHUNK, body)? else {
-                unreachable!("parse_record keeps the opcode")
-            };
-            // Collect first: the CRC is checked only after the last record is read.
-            mcap::read::ChunkReader::new(header, &data)?
-                .map(|r| r.map(Record::into_owned))
-                .collect()
-        })();
-        match records {
+    fn chunk(&mut self, at: u64, head: &[u8; 9], body: &[u8]) {
+        match chunk_records(head, body) {
             Ok(records) => {
                 for rec in records {
                     self.handle(at, rec);
@@ -690,6 +679,133 @@ impl<R: Read> Scanner<R> {
         self.offset = self.len;
         self.finished = ok;
     }
+}
+
+fn head_of(opcode: u8, len: usize) -> [u8; 9] {
+    let mut head = [0u8; 9];
+    head[0] = opcode;
+    head[1..].copy_from_slice(&(len as u64).to_le_bytes());
+    head
+}
+
+/// `mcap::parse_record` after checking that every length-prefixed field fits in `body`: the
+/// parser allocates a string's declared length before reading it, so a corrupt length would
+/// otherwise ask for gigabytes.
+fn parse(opcode: u8, body: &[u8]) -> Result<Record<'_>, String> {
+    check_lengths(opcode, body)?;
+    mcap::parse_record(opcode, body).map_err(|e| e.to_string())
+}
+
+fn check_lengths(opcode: u8, body: &[u8]) -> Result<(), String> {
+    struct Cur<'a>(&'a [u8]);
+    impl Cur<'_> {
+        fn skip(&mut self, n: usize) -> Result<(), String> {
+            if self.0.len() < n {
+                return Err(format!("record ends {} bytes early", n - self.0.len()));
+            }
+            self.0 = &self.0[n..];
+            Ok(())
+        }
+        fn len32(&mut self) -> Result<usize, String> {
+            let b: [u8; 4] = self
+                .0
+                .get(..4)
+                .and_then(|b| b.try_into().ok())
+                .ok_or("record ends inside a length field")?;
+            self.0 = &self.0[4..];
+            Ok(u32::from_le_bytes(b) as usize)
+        }
+        fn string(&mut self) -> Result<(), String> {
+            let n = self.len32()?;
+            self.skip(n)
+                .map_err(|_| format!("a string of {n} bytes does not fit in its record"))
+        }
+        fn map(&mut self) -> Result<(), String> {
+            let n = self.len32()?;
+            if self.0.len() < n {
+                return Err(format!("a map of {n} bytes does not fit in its record"));
+            }
+            let mut inner = Cur(&self.0[..n]);
+            while !inner.0.is_empty() {
+                inner.string()?;
+                inner.string()?;
+            }
+            self.0 = &self.0[n..];
+            Ok(())
+        }
+    }
+    let mut c = Cur(body);
+    match opcode {
+        op::HEADER => {
+            c.string()?;
+            c.string()
+        }
+        op::SCHEMA => {
+            c.skip(2)?;
+            c.string()?;
+            c.string()
+        }
+        op::CHANNEL => {
+            c.skip(4)?;
+            c.string()?;
+            c.string()?;
+            c.map()
+        }
+        op::METADATA => {
+            c.string()?;
+            c.map()
+        }
+        op::CHUNK => {
+            c.skip(28)?;
+            c.string()?;
+            c.skip(8)
+        }
+        op::MESSAGE => c.skip(22),
+        op::DATA_END => c.skip(4),
+        _ => Ok(()),
+    }
+}
+
+/// The records inside a chunk (decompressed if needed). The chunk's CRC is checked before any
+/// record is parsed, and the decompressed size is bounded.
+fn chunk_records(head: &[u8; 9], body: &[u8]) -> Result<Vec<Record<'static>>, String> {
+    use mcap::sans_io::linear_reader::{LinearReadEvent, LinearReader, LinearReaderOptions};
+    check_lengths(op::CHUNK, body)?;
+    let limit = body
+        .len()
+        .saturating_mul(256)
+        .clamp(16 << 20, 1 << 30)
+        .max(body.len());
+    let mut reader = LinearReader::new_with_options(
+        LinearReaderOptions::default()
+            .with_skip_start_magic(true)
+            .with_skip_end_magic(true)
+            .with_prevalidate_chunk_crcs(true)
+            .with_record_length_limit(limit),
+    );
+    let mut input: &[u8] = head;
+    let mut rest: &[u8] = body;
+    let mut records = Vec::new();
+    while let Some(event) = reader.next_event() {
+        match event.map_err(|e| e.to_string())? {
+            LinearReadEvent::ReadRequest(need) => {
+                if input.is_empty() {
+                    input = std::mem::take(&mut rest);
+                }
+                let n = need.min(input.len());
+                reader.insert(n).copy_from_slice(&input[..n]);
+                reader.notify_read(n);
+                input = &input[n..];
+            }
+            LinearReadEvent::Record { opcode, data } => {
+                if opcode == op::CHUNK {
+                    return Err("a chunk inside a chunk".into());
+                }
+                records.push(parse(opcode, data)?.into_owned());
+            }
+        }
+    }
+    Ok(records)
 }
 
 impl RawEpisode {
@@ -983,5 +1099,31 @@ mod tests {
             text[1].contains("not closed by an episode record"),
             "{text:?}"
         );
+    }
+}
+
+#[cfg(test)]
+mod length_tests {
+    use super::*;
+
+    #[test]
+    fn a_corrupt_string_length_is_an_error_not_a_huge_allocation() {
+        // Found by the fuzzer: a chunk header whose compression string claims ~4 GB.
+        let mut body = vec![0u8; 28];
+        body.extend_from_slice(&0xf573_9abd_u32.to_le_bytes());
+        body.extend_from_slice(b"zstd");
+        body.extend_from_slice(&[0; 8]);
+        let err = parse(op::CHUNK, &body).unwrap_err();
+        assert!(err.contains("does not fit"), "{err}");
+        let err = chunk_records(&head_of(op::CHUNK, body.len()), &body).unwrap_err();
+        assert!(err.contains("does not fit"), "{err}");
+        // A channel whose metadata map overruns its record.
+        let mut ch = vec![1, 0, 1, 0];
+        for s in ["/t", "cdr"] {
+            ch.extend_from_slice(&(s.len() as u32).to_le_bytes());
+            ch.extend_from_slice(s.as_bytes());
+        }
+        ch.extend_from_slice(&u32::MAX.to_le_bytes());
+        assert!(parse(op::CHANNEL, &ch).unwrap_err().contains("map"));
     }
 }
