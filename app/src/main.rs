@@ -23,6 +23,10 @@ enum Command {
     Scene(cmd::scene::Args),
     /// Gaussian mixtures of joint data: fit, score, snap.
     Gmm(cmd::gmm::Args),
+    /// Record scripted demonstrations in the simulated world to MCAP.
+    Collect(cmd::collect::Args),
+    /// Inspect, recover and import demonstration recordings (MCAP).
+    Demos(cmd::demos::Args),
 }
 
 fn main() {
@@ -31,6 +35,8 @@ fn main() {
     let result: Result<()> = match cli.command {
         Command::Scene(args) => cmd::scene::run(args),
         Command::Gmm(args) => cmd::gmm::run(args),
+        Command::Collect(args) => cmd::collect::run(args),
+        Command::Demos(args) => cmd::demos::run(args),
     };
     if let Err(err) = result {
         eprintln!("error: {err:#}");

@@ -1,4 +1,6 @@
 //! One module per subcommand.
 
+pub mod collect;
+pub mod demos;
 pub mod gmm;
 pub mod scene;
