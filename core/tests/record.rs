@@ -604,3 +604,17 @@ fn a_damaged_middle_episode_is_dropped_and_the_rest_kept() {
     assert_eq!(read[0].episode, written[0]);
     assert_eq!((read[1].index, &read[1].episode), (2, &written[2]));
 }
+
+#[test]
+fn inputs_the_fuzzer_found_are_problems_not_panics() {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/record");
+    // A record inside an uncompressed chunk claims more bytes than the chunk holds (this
+    // overflowed a subtraction in the mcap crate's reader).
+    let bytes = std::fs::read(dir.join("fuzz-crash-record-overruns-chunk.mcap")).unwrap();
+    let info = inspect_bytes("crash.mcap", &bytes);
+    assert!(!info.problems.is_empty());
+    let all: Vec<_> = EpisodeReader::from_bytes("crash.mcap", &bytes)
+        .unwrap()
+        .collect();
+    assert!(all.iter().any(|e| e.is_err()));
+}

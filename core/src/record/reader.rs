@@ -766,11 +766,60 @@ fn check_lengths(opcode: u8, body: &[u8]) -> Result<(), String> {
     }
 }
 
-/// The records inside a chunk (decompressed if needed). The chunk's CRC is checked before any
-/// record is parsed, and the decompressed size is bounded.
+/// The records inside a chunk. The chunk's CRC is checked before any record is parsed.
+/// Uncompressed chunks (all rgmp writes) are framed here, each record checked against the
+/// chunk's end; compressed ones go through the `mcap` crate's reader with a bounded size.
 fn chunk_records(head: &[u8; 9], body: &[u8]) -> Result<Vec<Record<'static>>, String> {
+    let Record::Chunk { header, data } = parse(op::CHUNK, body)? else {
+        unreachable!("parse_record keeps the opcode")
+    };
+    if !header.compression.is_empty() {
+        // A panic in the decoder of a foreign compressed chunk must not take the reader down.
+        return std::panic::catch_unwind(|| compressed_chunk_records(head, body))
+            .unwrap_or_else(|_| Err("the compressed chunk could not be decoded".into()));
+    }
+    if header.uncompressed_size != data.len() as u64 {
+        return Err(format!(
+            "uncompressed chunk holds {} bytes but says {}",
+            data.len(),
+            header.uncompressed_size
+        ));
+    }
+    if header.uncompressed_crc != 0 {
+        let crc = crc32fast::hash(&data);
+        if crc != header.uncompressed_crc {
+            return Err(format!(
+                "chunk CRC mismatch (stored {:08x}, computed {crc:08x})",
+                header.uncompressed_crc
+            ));
+        }
+    }
+    let mut records = Vec::new();
+    let mut rest: &[u8] = &data;
+    while !rest.is_empty() {
+        if rest.len() < 9 {
+            return Err("the chunk ends inside a record header".into());
+        }
+        let opcode = rest[0];
+        let len = u64::from_le_bytes(rest[1..9].try_into().expect("8 bytes"));
+        if len > (rest.len() - 9) as u64 {
+            return Err(format!(
+                "a {} record of {len} bytes overruns the chunk",
+                op_name(opcode)
+            ));
+        }
+        let (rec, tail) = rest[9..].split_at(len as usize);
+        if opcode == op::CHUNK {
+            return Err("a chunk inside a chunk".into());
+        }
+        records.push(parse(opcode, rec)?.into_owned());
+        rest = tail;
+    }
+    Ok(records)
+}
+
+fn compressed_chunk_records(head: &[u8; 9], body: &[u8]) -> Result<Vec<Record<'static>>, String> {
     use mcap::sans_io::linear_reader::{LinearReadEvent, LinearReader, LinearReaderOptions};
-    check_lengths(op::CHUNK, body)?;
     let limit = body
         .len()
         .saturating_mul(256)
