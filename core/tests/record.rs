@@ -617,4 +617,11 @@ fn inputs_the_fuzzer_found_are_problems_not_panics() {
         .unwrap()
         .collect();
     assert!(all.iter().any(|e| e.is_err()));
+    // A chunk index record inside a chunk with a ~2 GB string length (allocated before this fix).
+    let bytes = std::fs::read(dir.join("fuzz-oom-chunk-index-in-chunk.mcap")).unwrap();
+    let info = inspect_bytes("oom.mcap", &bytes);
+    assert!(info
+        .problems
+        .iter()
+        .any(|p| p.to_string().contains("record inside a chunk")));
 }

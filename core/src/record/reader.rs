@@ -762,7 +762,7 @@ fn check_lengths(opcode: u8, body: &[u8]) -> Result<(), String> {
         }
         op::MESSAGE => c.skip(22),
         op::DATA_END => c.skip(4),
-        _ => Ok(()),
+        other => Err(format!("rgmp does not parse {} records", op_name(other))),
     }
 }
 
@@ -809,8 +809,8 @@ fn chunk_records(head: &[u8; 9], body: &[u8]) -> Result<Vec<Record<'static>>, St
             ));
         }
         let (rec, tail) = rest[9..].split_at(len as usize);
-        if opcode == op::CHUNK {
-            return Err("a chunk inside a chunk".into());
+        if !matches!(opcode, op::SCHEMA | op::CHANNEL | op::MESSAGE) {
+            return Err(format!("a {} record inside a chunk", op_name(opcode)));
         }
         records.push(parse(opcode, rec)?.into_owned());
         rest = tail;
@@ -847,8 +847,8 @@ fn compressed_chunk_records(head: &[u8; 9], body: &[u8]) -> Result<Vec<Record<'s
                 input = &input[n..];
             }
             LinearReadEvent::Record { opcode, data } => {
-                if opcode == op::CHUNK {
-                    return Err("a chunk inside a chunk".into());
+                if !matches!(opcode, op::SCHEMA | op::CHANNEL | op::MESSAGE) {
+                    return Err(format!("a {} record inside a chunk", op_name(opcode)));
                 }
                 records.push(parse(opcode, data)?.into_owned());
             }
