@@ -11,6 +11,7 @@
 //! assert_eq!(scene.objects.len(), 2);
 //! ```
 
+pub mod argn;
 pub mod eval;
 pub mod expert;
 pub mod robot;

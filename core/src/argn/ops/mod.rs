@@ -1,0 +1,228 @@
+//! Custom CPU ops for ARGN, each with a forward and a hand-written backward.
+//!
+//! candle's stock CPU kernels are either missing what ARGN needs (a linear-time WKV scan,
+//! a padded 3×3/stride-2 max-pool with backward) or too slow for training (conv2d backward goes
+//! through a naive transposed-convolution loop). This module owns:
+//!
+//! - [`wkv`]: the RWKV-style recurrence of Eq. 3, one sequential scan per (batch, channel),
+//!   parallel over (batch, channel); [`wkv_reference`] is a slow O(N²) tensor version for tests.
+//! - [`conv2d`]: im2col + `gemm` forward and backward (bias fused).
+//! - [`max_pool2d`]: 3×3, stride 2, padding 1.
+//! - [`channel_layer_norm`] and [`batch_norm`]: normalisations fused into one pass each.
+//! - [`Rope2d`]: 2-D axial rotary embedding (no parameters, backward = inverse rotation).
+//!
+//! Every op accepts f32 and f64 tensors on the CPU device.
+//!
+//! ```
+//! use candle::{Device, Tensor};
+//! use rgmp::argn::ops;
+//! let x = Tensor::ones((1, 2, 5, 5), candle::DType::F32, &Device::Cpu).unwrap();
+//! let w = Tensor::ones((3, 2, 3, 3), candle::DType::F32, &Device::Cpu).unwrap();
+//! let y = ops::conv2d(&x, &w, None, 1, 1).unwrap();
+//! assert_eq!(y.dims(), &[1, 3, 5, 5]);
+//! assert_eq!(ops::max_pool2d(&y).unwrap().dims(), &[1, 3, 3, 3]);
+//! ```
+
+mod conv2d;
+mod max_pool2d;
+mod norm;
+mod rope;
+mod wkv;
+
+#[cfg(test)]
+pub(crate) mod gradcheck;
+
+pub use conv2d::conv2d;
+pub use max_pool2d::max_pool2d;
+#[allow(unused_imports)]
+pub(crate) use norm::channel_moments;
+pub use norm::{batch_norm, channel_layer_norm, BatchNormStats};
+pub use rope::Rope2d;
+pub use wkv::{wkv, wkv_reference};
+
+use candle::backend::BackendStorage;
+use candle::{CpuStorage, Layout, Result, Storage, WithDType};
+use std::cell::RefCell;
+
+/// The float types the ops run on (f32 and f64), with the few functions they need.
+pub(crate) trait Real: WithDType + Send + Sync {
+    fn exp(self) -> Self;
+    fn sqrt(self) -> Self;
+    /// Calls `f` with a scratch buffer of `len` elements whose content is unspecified.
+    ///
+    /// The buffer is thread-local and reused; if it is already in use on this thread (a nested
+    /// call through rayon work stealing), a fresh one is allocated instead.
+    fn with_scratch<R>(len: usize, f: impl FnOnce(&mut [Self]) -> R) -> R;
+}
+
+macro_rules! impl_real {
+    ($t:ty, $tls:ident) => {
+        thread_local! {
+            static $tls: RefCell<Vec<$t>> = const { RefCell::new(Vec::new()) };
+        }
+        impl Real for $t {
+            #[inline(always)]
+            fn exp(self) -> Self {
+                <$t>::exp(self)
+            }
+            #[inline(always)]
+            fn sqrt(self) -> Self {
+                <$t>::sqrt(self)
+            }
+            fn with_scratch<R>(len: usize, f: impl FnOnce(&mut [Self]) -> R) -> R {
+                $tls.with(|cell| match cell.try_borrow_mut() {
+                    Ok(mut buf) => {
+                        if buf.len() < len {
+                            buf.resize(len, 0.0);
+                        }
+                        f(&mut buf[..len])
+                    }
+                    Err(_) => f(&mut vec![0.0; len]),
+                })
+            }
+        }
+    };
+}
+impl_real!(f32, SCRATCH_F32);
+impl_real!(f64, SCRATCH_F64);
+
+/// The contiguous data of one op input, or an error naming the op.
+pub(crate) fn input<'a, T: Real>(
+    op: &str,
+    storage: &'a CpuStorage,
+    layout: &Layout,
+) -> Result<&'a [T]> {
+    let (start, end) = layout
+        .contiguous_offsets()
+        .ok_or_else(|| candle::Error::Msg(format!("{op}: input must be contiguous")))?;
+    Ok(&storage.as_slice::<T>()?[start..end])
+}
+
+/// The contiguous CPU data behind a storage guard of a contiguous tensor.
+///
+/// ```ignore
+/// let t = t.contiguous()?;
+/// let (guard, layout) = t.storage_and_layout();
+/// let data: &[f32] = cpu_slice(&guard, layout)?;
+/// ```
+pub(crate) fn cpu_slice<'a, T: Real>(storage: &'a Storage, layout: &Layout) -> Result<&'a [T]> {
+    match storage {
+        Storage::Cpu(cpu) => input::<T>("tensor", cpu, layout),
+        _ => candle::bail!("ARGN ops run on the CPU device only"),
+    }
+}
+
+/// Wraps an owned result vector as the output of a custom op.
+pub(crate) fn output<T: Real>(data: Vec<T>) -> CpuStorage {
+    T::to_cpu_storage_owned(data)
+}
+
+/// Checks that every input is f32 or f64 and that all share one dtype.
+pub(crate) fn float_dtype(op: &str, storages: &[&CpuStorage]) -> Result<candle::DType> {
+    let dtype = storages[0].dtype();
+    if !matches!(dtype, candle::DType::F32 | candle::DType::F64) {
+        candle::bail!("{op}: only f32 and f64 are supported, got {dtype:?}");
+    }
+    if let Some(s) = storages.iter().find(|s| s.dtype() != dtype) {
+        candle::bail!("{op}: mixed dtypes {dtype:?} and {:?}", s.dtype());
+    }
+    Ok(dtype)
+}
+
+/// A row-major strided matrix view: element (i, j) is at `data[i * rs + j * cs]`.
+#[derive(Clone, Copy)]
+pub(crate) struct Mat<'a, T> {
+    pub data: &'a [T],
+    pub rs: usize,
+    pub cs: usize,
+}
+
+impl<'a, T> Mat<'a, T> {
+    /// A contiguous row-major matrix with `cols` columns.
+    pub fn rows(data: &'a [T], cols: usize) -> Self {
+        Mat {
+            data,
+            rs: cols,
+            cs: 1,
+        }
+    }
+    /// The transpose of a contiguous row-major matrix with `cols` columns.
+    pub fn transposed(data: &'a [T], cols: usize) -> Self {
+        Mat {
+            data,
+            rs: 1,
+            cs: cols,
+        }
+    }
+    fn check(&self, rows: usize, cols: usize) {
+        if rows > 0 && cols > 0 {
+            let last = (rows - 1) * self.rs + (cols - 1) * self.cs;
+            assert!(last < self.data.len(), "gemm operand out of bounds");
+        }
+    }
+}
+
+/// `dst (m×n, contiguous rows) = [dst +] a (m×k) · b (k×n)`; `parallel` lets gemm use rayon.
+pub(crate) fn gemm<T: Real>(
+    (m, n, k): (usize, usize, usize),
+    dst: &mut [T],
+    accumulate: bool,
+    a: Mat<'_, T>,
+    b: Mat<'_, T>,
+    parallel: bool,
+) {
+    assert!(dst.len() >= m * n, "gemm destination too small");
+    a.check(m, k);
+    b.check(k, n);
+    if m == 0 || n == 0 {
+        return;
+    }
+    if k == 0 {
+        if !accumulate {
+            dst[..m * n].fill(T::zero());
+        }
+        return;
+    }
+    let threads = rayon::current_num_threads();
+    let parallelism = if parallel && threads > 1 {
+        gemm::Parallelism::Rayon(threads)
+    } else {
+        gemm::Parallelism::None
+    };
+    // SAFETY: the bounds of all three operands were checked above for the given strides, and
+    // `dst` does not alias `a` or `b` (it is a distinct `&mut`).
+    unsafe {
+        gemm::gemm(
+            m,
+            n,
+            k,
+            dst.as_mut_ptr(),
+            1,
+            n as isize,
+            accumulate,
+            a.data.as_ptr(),
+            a.cs as isize,
+            a.rs as isize,
+            b.data.as_ptr(),
+            b.cs as isize,
+            b.rs as isize,
+            if accumulate { T::one() } else { T::zero() },
+            T::one(),
+            false,
+            false,
+            false,
+            parallelism,
+        )
+    }
+}
+
+/// Whether a batch should be split across rayon threads (one image per task) rather than
+/// letting each gemm use all threads.
+pub(crate) fn split_batch(batch: usize) -> bool {
+    batch >= 2 && rayon::current_num_threads() > 1
+}
+
+/// Number of contiguous chunks a batch is cut into when it is split across threads.
+pub(crate) fn batch_chunks(batch: usize) -> usize {
+    batch.min(rayon::current_num_threads()).max(1)
+}
