@@ -2,10 +2,45 @@
 //! Network", Eq. 2–7): an RWKV-style vision network that regresses a 6-DoF joint target from
 //! an RGB image (optionally with a target mask), on candle with custom CPU ops.
 
+//!
+//! - [`config`]: [`ArgnConfig`] (presets, input, ablation switches), saved as JSON.
+//! - [`ops`]: custom CPU ops with hand-written backward passes (WKV scan, conv2d, max-pool,
+//!   normalisations, RoPE).
+//! - the network itself (stem, stages of ARGN blocks, fusion, head) behind [`Argn`];
+//! - [`train()`](train::train): AdamW, warm-up + cosine, photometric augmentation, early stopping;
+//! - [`checkpoint`]: `model.safetensors` + `config.json` + `normalization.json`.
+//!
+//! ```
+//! use rgmp::argn::{train, Argn, ArgnConfig, Preset, Sample, TrainConfig};
+//! use rgmp::JointTarget;
+//! let mut cfg = ArgnConfig::preset(Preset::Tiny);
+//! cfg.input_size = 32;
+//! let data: Vec<Sample> = (0..6)
+//!     .map(|i| Sample {
+//!         image: image::RgbImage::from_pixel(48, 36, image::Rgb([40 * i as u8, 90, 200])),
+//!         mask: None,
+//!         target: JointTarget([0.1 * i as f64; 6]),
+//!     })
+//!     .collect();
+//! let tc = TrainConfig { epochs: 1, batch_size: 2, progress: false, ..Default::default() };
+//! let (argn, report) = train(&cfg, &tc, &data).unwrap();
+//! assert_eq!(report.history.len(), 1);
+//! let p = argn.predict(&data[0].image).unwrap();
+//! assert!(p.joints.is_finite());
+//! ```
+
+pub mod checkpoint;
 pub mod config;
+mod data;
+mod model;
 pub mod ops;
+mod predict;
+pub mod train;
 
 pub use config::{ArgnConfig, Head, Preset};
+pub use data::{Augment, Normalization, Sample};
+pub use predict::{Argn, DecayMap, PredictOptions, Prediction, Timings};
+pub use train::{train, EpochStats, TrainConfig, TrainReport};
 
 use std::path::PathBuf;
 
@@ -34,6 +69,9 @@ pub enum ArgnError {
         tensor: String,
         problem: String,
     },
+    /// A file exists but cannot be used.
+    #[error("{}: {problem}", path.display())]
+    File { path: PathBuf, problem: String },
     /// A dataset or input image is unusable.
     #[error("ARGN data: {0}")]
     Data(String),

@@ -98,13 +98,8 @@ pub(crate) fn input<'a, T: Real>(
     Ok(&storage.as_slice::<T>()?[start..end])
 }
 
-/// The contiguous CPU data behind a storage guard of a contiguous tensor.
-///
-/// ```ignore
-/// let t = t.contiguous()?;
-/// let (guard, layout) = t.storage_and_layout();
-/// let data: &[f32] = cpu_slice(&guard, layout)?;
-/// ```
+/// The contiguous CPU data behind the storage guard of a contiguous tensor (from
+/// `t.contiguous()?.storage_and_layout()`).
 pub(crate) fn cpu_slice<'a, T: Real>(storage: &'a Storage, layout: &Layout) -> Result<&'a [T]> {
     match storage {
         Storage::Cpu(cpu) => input::<T>("tensor", cpu, layout),

@@ -1,0 +1,335 @@
+//! Training samples, input preprocessing (resize, normalisation), target standardisation and
+//! photometric augmentation.
+//!
+//! Only photometric augmentations exist (brightness, contrast, hue, noise): a geometric one
+//! would move the target in the image without moving its joint label.
+
+use super::ArgnError;
+use crate::types::{JointTarget, DOF};
+use image::{imageops::FilterType, GrayImage, RgbImage};
+use rand::Rng;
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+
+/// One demonstration frame: an RGB image of any size, an optional target mask (same size,
+/// non-zero = target) and the joint target to regress.
+#[derive(Debug, Clone)]
+pub struct Sample {
+    pub image: RgbImage,
+    pub mask: Option<GrayImage>,
+    pub target: JointTarget,
+}
+
+/// Input and target normalisation, fitted on the training split and saved beside the weights.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Normalization {
+    /// Per RGB channel mean of the resized training images, values in [0, 1].
+    pub pixel_mean: [f32; 3],
+    /// Per RGB channel standard deviation.
+    pub pixel_std: [f32; 3],
+    /// Per joint mean of the training targets, radians.
+    pub joint_mean: [f64; DOF],
+    /// Per joint standard deviation (floored at 1e-3 rad so a constant joint stays finite).
+    pub joint_std: [f64; DOF],
+}
+
+impl Default for Normalization {
+    /// The identity on targets and ImageNet-like pixel statistics.
+    fn default() -> Self {
+        Normalization {
+            pixel_mean: [0.485, 0.456, 0.406],
+            pixel_std: [0.229, 0.224, 0.225],
+            joint_mean: [0.0; DOF],
+            joint_std: [1.0; DOF],
+        }
+    }
+}
+
+/// Smallest joint standard deviation used for standardising, radians.
+const MIN_JOINT_STD: f64 = 1e-3;
+
+impl Normalization {
+    /// Fits the statistics on preprocessed images (`[C, S, S]` planes in [0, 1], RGB first)
+    /// and their targets.
+    pub(crate) fn fit(images: &[Vec<f32>], plane: usize, targets: &[JointTarget]) -> Self {
+        let mut pixel_mean = [0f32; 3];
+        let mut pixel_std = [0f32; 3];
+        for ch in 0..3 {
+            let (mut s, mut s2, mut n) = (0f64, 0f64, 0f64);
+            for img in images {
+                for &v in &img[ch * plane..(ch + 1) * plane] {
+                    s += v as f64;
+                    s2 += (v as f64) * (v as f64);
+                    n += 1.0;
+                }
+            }
+            let mean = s / n.max(1.0);
+            pixel_mean[ch] = mean as f32;
+            pixel_std[ch] = ((s2 / n.max(1.0) - mean * mean).max(0.0).sqrt() as f32).max(1e-3);
+        }
+        let n = targets.len().max(1) as f64;
+        let mut joint_mean = [0f64; DOF];
+        let mut joint_std = [0f64; DOF];
+        for j in 0..DOF {
+            let mean = targets.iter().map(|t| t.0[j]).sum::<f64>() / n;
+            let var = targets.iter().map(|t| (t.0[j] - mean).powi(2)).sum::<f64>() / n;
+            joint_mean[j] = mean;
+            joint_std[j] = var.sqrt().max(MIN_JOINT_STD);
+        }
+        Normalization {
+            pixel_mean,
+            pixel_std,
+            joint_mean,
+            joint_std,
+        }
+    }
+
+    /// Standardised target: `(q − mean) / std` per joint.
+    pub fn standardize(&self, q: &JointTarget) -> [f64; DOF] {
+        std::array::from_fn(|j| (q.0[j] - self.joint_mean[j]) / self.joint_std[j])
+    }
+
+    /// Joint angles from a standardised network output.
+    pub fn destandardize(&self, z: &[f64; DOF]) -> JointTarget {
+        JointTarget(std::array::from_fn(|j| {
+            z[j] * self.joint_std[j] + self.joint_mean[j]
+        }))
+    }
+
+    /// Checks every statistic is finite and every deviation positive; names the bad field.
+    pub fn validate(&self) -> Result<(), ArgnError> {
+        let bad = |field: &str| {
+            Err(ArgnError::Config {
+                field: format!("normalization.{field}"),
+                problem: "must be finite (and positive for a deviation)".into(),
+            })
+        };
+        if !self.pixel_mean.iter().all(|v| v.is_finite()) {
+            return bad("pixel_mean");
+        }
+        if !self.pixel_std.iter().all(|v| v.is_finite() && *v > 0.0) {
+            return bad("pixel_std");
+        }
+        if !self.joint_mean.iter().all(|v| v.is_finite()) {
+            return bad("joint_mean");
+        }
+        if !self.joint_std.iter().all(|v| v.is_finite() && *v > 0.0) {
+            return bad("joint_std");
+        }
+        Ok(())
+    }
+
+    /// Reads and validates a `normalization.json`.
+    pub fn from_json_file(path: &Path) -> Result<Self, ArgnError> {
+        let text = std::fs::read_to_string(path).map_err(|source| ArgnError::Io {
+            path: path.to_owned(),
+            source,
+        })?;
+        let n: Normalization = serde_json::from_str(&text).map_err(|source| ArgnError::Json {
+            path: path.to_owned(),
+            source,
+        })?;
+        n.validate()?;
+        Ok(n)
+    }
+
+    /// Normalises the RGB planes of an image in place; a mask plane (if any) maps {0, 1} to
+    /// {−1, 1}.
+    pub(crate) fn apply(&self, x: &mut [f32], plane: usize) {
+        for (ch, p) in x.chunks_mut(plane).enumerate() {
+            let (m, s) = if ch < 3 {
+                (self.pixel_mean[ch], self.pixel_std[ch])
+            } else {
+                (0.5, 0.5)
+            };
+            let inv = 1.0 / s;
+            p.iter_mut().for_each(|v| *v = (*v - m) * inv);
+        }
+    }
+}
+
+/// Resizes an image (and mask) to `size × size` and returns its planes in [0, 1]: R, G, B and,
+/// when `mask` is given, the mask as 0/1.
+pub(crate) fn to_planes(
+    image: &RgbImage,
+    mask: Option<&GrayImage>,
+    size: u32,
+) -> Result<Vec<f32>, ArgnError> {
+    if image.width() == 0 || image.height() == 0 {
+        return Err(ArgnError::Data("empty image".into()));
+    }
+    let resized = if image.dimensions() == (size, size) {
+        image.clone()
+    } else {
+        image::imageops::resize(image, size, size, FilterType::Triangle)
+    };
+    let plane = (size * size) as usize;
+    let channels = 3 + usize::from(mask.is_some());
+    let mut out = vec![0f32; channels * plane];
+    for (i, px) in resized.pixels().enumerate() {
+        for ch in 0..3 {
+            out[ch * plane + i] = px.0[ch] as f32 / 255.0;
+        }
+    }
+    if let Some(mask) = mask {
+        if mask.dimensions() != image.dimensions() {
+            return Err(ArgnError::Data(format!(
+                "mask is {:?}, image is {:?}",
+                mask.dimensions(),
+                image.dimensions()
+            )));
+        }
+        let m = image::imageops::resize(mask, size, size, FilterType::Nearest);
+        for (i, px) in m.pixels().enumerate() {
+            out[3 * plane + i] = if px.0[0] > 0 { 1.0 } else { 0.0 };
+        }
+    }
+    Ok(out)
+}
+
+/// Strengths of the photometric augmentations applied to training images (all zero = none).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Augment {
+    /// Uniform brightness shift in `[−b, b]` (image values are in [0, 1]).
+    pub brightness: f32,
+    /// Contrast factor in `[1 − c, 1 + c]` around the image mean.
+    pub contrast: f32,
+    /// Hue rotation in `[−h, h]` turns (rotation about the grey axis of RGB space).
+    pub hue: f32,
+    /// Standard deviation of additive Gaussian pixel noise.
+    pub noise: f32,
+}
+
+impl Default for Augment {
+    fn default() -> Self {
+        Augment {
+            brightness: 0.1,
+            contrast: 0.15,
+            hue: 0.02,
+            noise: 0.02,
+        }
+    }
+}
+
+impl Augment {
+    /// No augmentation.
+    pub const NONE: Augment = Augment {
+        brightness: 0.0,
+        contrast: 0.0,
+        hue: 0.0,
+        noise: 0.0,
+    };
+
+    /// Applies random photometric changes to the RGB planes (the first three) of `x`.
+    pub(crate) fn apply(&self, x: &mut [f32], plane: usize, rng: &mut impl Rng) {
+        let rgb = &mut x[..3 * plane];
+        let pick = |rng: &mut dyn rand::RngCore, a: f32| {
+            if a > 0.0 {
+                rng.gen_range(-a..a)
+            } else {
+                0.0
+            }
+        };
+        let shift = pick(rng, self.brightness);
+        let factor = 1.0 + pick(rng, self.contrast);
+        let turn = pick(rng, self.hue);
+        if turn != 0.0 {
+            let m = hue_matrix(turn * std::f32::consts::TAU);
+            let (r, gb) = rgb.split_at_mut(plane);
+            let (g, b) = gb.split_at_mut(plane);
+            for i in 0..plane {
+                let (pr, pg, pb) = (r[i], g[i], b[i]);
+                r[i] = m[0][0] * pr + m[0][1] * pg + m[0][2] * pb;
+                g[i] = m[1][0] * pr + m[1][1] * pg + m[1][2] * pb;
+                b[i] = m[2][0] * pr + m[2][1] * pg + m[2][2] * pb;
+            }
+        }
+        if factor != 1.0 || shift != 0.0 {
+            let mean = rgb.iter().sum::<f32>() / rgb.len() as f32;
+            for v in rgb.iter_mut() {
+                *v = (*v - mean) * factor + mean + shift;
+            }
+        }
+        if self.noise > 0.0 {
+            for pair in rgb.chunks_mut(2) {
+                // Box–Muller: two normal deviates from two uniforms.
+                let u1: f32 = rng.gen_range(f32::EPSILON..1.0);
+                let u2: f32 = rng.gen();
+                let r = (-2.0 * u1.ln()).sqrt() * self.noise;
+                let a = std::f32::consts::TAU * u2;
+                pair[0] += r * a.cos();
+                if let Some(v) = pair.get_mut(1) {
+                    *v += r * a.sin();
+                }
+            }
+        }
+        rgb.iter_mut().for_each(|v| *v = v.clamp(0.0, 1.0));
+    }
+}
+
+/// Rotation by `angle` radians about the grey axis (1, 1, 1)/√3 of RGB space.
+fn hue_matrix(angle: f32) -> [[f32; 3]; 3] {
+    let (s, c) = angle.sin_cos();
+    let t = (1.0 - c) / 3.0;
+    let q = s / 3f32.sqrt();
+    [
+        [c + t, t - q, t + q],
+        [t + q, c + t, t - q],
+        [t - q, t + q, c + t],
+    ]
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::SeedableRng;
+    use rand_chacha::ChaCha8Rng;
+
+    #[test]
+    fn planes_are_resized_and_scaled() {
+        let img = RgbImage::from_pixel(40, 30, image::Rgb([255, 0, 51]));
+        let mut mask = GrayImage::new(40, 30);
+        mask.put_pixel(0, 0, image::Luma([255]));
+        let p = to_planes(&img, Some(&mask), 16).unwrap();
+        assert_eq!(p.len(), 4 * 256);
+        assert!((p[0] - 1.0).abs() < 1e-6 && p[256].abs() < 1e-6 && (p[512] - 0.2).abs() < 1e-6);
+        assert!(p[768..].iter().all(|&m| m == 0.0 || m == 1.0));
+        let small_mask = GrayImage::new(4, 4);
+        assert!(to_planes(&img, Some(&small_mask), 16).is_err());
+    }
+
+    #[test]
+    fn hue_rotation_keeps_grey_and_brightness() {
+        let m = hue_matrix(1.0);
+        for row in m {
+            assert!((row.iter().sum::<f32>() - 1.0).abs() < 1e-6);
+        }
+    }
+
+    #[test]
+    fn augmentation_changes_pixels_but_not_a_disabled_one() {
+        let mut rng = ChaCha8Rng::seed_from_u64(1);
+        let base: Vec<f32> = (0..3 * 64).map(|i| (i % 7) as f32 / 7.0).collect();
+        let mut x = base.clone();
+        Augment::NONE.apply(&mut x, 64, &mut rng);
+        assert_eq!(x, base);
+        Augment::default().apply(&mut x, 64, &mut rng);
+        assert_ne!(x, base);
+        assert!(x.iter().all(|v| (0.0..=1.0).contains(v)));
+    }
+
+    #[test]
+    fn standardisation_round_trips() {
+        let targets = [
+            JointTarget([0.1, 0.2, 0.3, 0.4, 0.5, 0.6]),
+            JointTarget([0.3, 0.2, -0.3, 0.0, 0.1, 0.6]),
+        ];
+        let n = Normalization::fit(&[vec![0.5; 3 * 4]], 4, &targets);
+        n.validate().unwrap();
+        let z = n.standardize(&targets[0]);
+        assert!(n.destandardize(&z).max_abs_diff(&targets[0]) < 1e-12);
+        // Joints 2 and 6 are constant: floored deviation, finite values.
+        assert_eq!(n.joint_std[1], MIN_JOINT_STD);
+    }
+}

@@ -1,0 +1,786 @@
+//! The ARGN network (paper Eq. 2–7): stem, three stages of ARGN blocks with downsampling
+//! between them, multi-scale fusion with learned weights, and the joint-target head.
+//!
+//! Layout of one ARGN block on a `(B, C, H, W)` map `x`, tokens in raster order:
+//!
+//! ```text
+//! Spatial Mixing (smb):  f0 = LN(x)
+//!   W = σ(C1×1(SReLU(C3×3(f0))))       (adm; else σ(θ_c), a learned constant per channel)
+//!   K = C1×1(RoPE(f0)), V = C1×1(RoPE(f0)), R = σ(C1×1(f0))      (RoPE only with `rope`)
+//!   x ← x + R ⊙ WKV(W, K, V, u = σ(μ_c))
+//! Channel Mixing (cmb):  f = LN(x);  x ← x + σ(C1×1(f)) ⊙ SReLU(C3×3(f))
+//! ```
+//!
+//! LN is a LayerNorm over the channels of each pixel, applied before each mixing (pre-norm,
+//! as in RWKV); the residual adds to the un-normalised `x`, as in Eq. 5. Fusion computes
+//! `C1×1(Up(F2))` as `Up(C1×1(F2))`, which is the same map for nearest upsampling at a quarter
+//! of the cost. Parameters are initialised like PyTorch, `U(±1/√fan_in)`, each from its own
+//! seeded stream (seed and name), so switching a component off leaves the others' initial
+//! weights unchanged.
+
+use super::config::{ArgnConfig, Head};
+use super::ops::{self, BatchNormStats, Rope2d};
+use super::ArgnError;
+use candle::{DType, Device, IndexOp, Tensor, Var};
+use candle_nn::ops::sigmoid;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+
+const LN_EPS: f64 = 1e-5;
+const BN_EPS: f64 = 1e-5;
+const BN_MOMENTUM: f64 = 0.1;
+
+/// How a new parameter gets its values.
+#[derive(Clone, Copy)]
+enum Init {
+    Uniform(f64),
+    Const(f64),
+}
+
+/// Named variables, in creation order.
+pub(crate) type NamedVars = Vec<(String, Var)>;
+
+/// Where parameters come from: fresh seeded initialisation, or a loaded checkpoint.
+enum Source {
+    Init {
+        seed: u64,
+    },
+    Load {
+        path: PathBuf,
+        tensors: HashMap<String, Tensor>,
+    },
+}
+
+/// Creates (or loads and checks) the named tensors of a network.
+pub(crate) struct Builder {
+    source: Source,
+    dtype: DType,
+    device: Device,
+    params: NamedVars,
+    buffers: NamedVars,
+}
+
+/// FNV-1a of a name, to give each parameter its own random stream.
+fn name_hash(name: &str) -> u64 {
+    name.bytes().fold(0xcbf2_9ce4_8422_2325, |h, b| {
+        (h ^ b as u64).wrapping_mul(0x0000_0100_0000_01b3)
+    })
+}
+
+impl Builder {
+    /// Fresh parameters from `seed`.
+    pub fn init(seed: u64, dtype: DType) -> Self {
+        Builder {
+            source: Source::Init { seed },
+            dtype,
+            device: Device::Cpu,
+            params: vec![],
+            buffers: vec![],
+        }
+    }
+
+    /// Parameters taken from `tensors` (read from `path`), checked as they are requested.
+    pub fn load(path: &Path, tensors: HashMap<String, Tensor>, dtype: DType) -> Self {
+        Builder {
+            source: Source::Load {
+                path: path.to_owned(),
+                tensors,
+            },
+            dtype,
+            device: Device::Cpu,
+            params: vec![],
+            buffers: vec![],
+        }
+    }
+
+    fn tensor(&mut self, name: &str, shape: &[usize], init: Init) -> Result<Var, ArgnError> {
+        let dtype = self.dtype;
+        let t = match &mut self.source {
+            Source::Init { seed } => {
+                let n: usize = shape.iter().product();
+                let data: Vec<f64> = match init {
+                    Init::Const(c) => vec![c; n],
+                    Init::Uniform(bound) => {
+                        let mut rng = ChaCha8Rng::seed_from_u64(*seed ^ name_hash(name));
+                        (0..n).map(|_| rng.gen_range(-bound..bound)).collect()
+                    }
+                };
+                Tensor::from_vec(data, shape, &self.device)?.to_dtype(dtype)?
+            }
+            Source::Load { path, tensors } => {
+                let bad = |problem: String| ArgnError::Checkpoint {
+                    path: path.clone(),
+                    tensor: name.to_owned(),
+                    problem,
+                };
+                let t = tensors
+                    .remove(name)
+                    .ok_or_else(|| bad("missing from the checkpoint".into()))?;
+                if t.dims() != shape {
+                    return Err(bad(format!("shape {:?}, expected {shape:?}", t.dims())));
+                }
+                if t.dtype() != dtype {
+                    return Err(bad(format!("dtype {:?}, expected {dtype:?}", t.dtype())));
+                }
+                let values = t.flatten_all()?.to_dtype(DType::F64)?.to_vec1::<f64>()?;
+                let bad_values = values.iter().filter(|v| !v.is_finite()).count();
+                if bad_values > 0 {
+                    return Err(bad(format!(
+                        "{bad_values} of {} values are NaN or infinite",
+                        values.len()
+                    )));
+                }
+                t
+            }
+        };
+        Ok(Var::from_tensor(&t)?)
+    }
+
+    fn param(&mut self, name: &str, shape: &[usize], init: Init) -> Result<Var, ArgnError> {
+        let v = self.tensor(name, shape, init)?;
+        self.params.push((name.to_owned(), v.clone()));
+        Ok(v)
+    }
+
+    fn buffer(&mut self, name: &str, shape: &[usize], init: Init) -> Result<Var, ArgnError> {
+        let v = self.tensor(name, shape, init)?;
+        self.buffers.push((name.to_owned(), v.clone()));
+        Ok(v)
+    }
+
+    /// Fails if a loaded checkpoint holds tensors the network did not ask for.
+    fn finish(self) -> Result<(NamedVars, NamedVars), ArgnError> {
+        if let Source::Load { path, tensors } = self.source {
+            if let Some(name) = tensors.keys().min() {
+                return Err(ArgnError::Checkpoint {
+                    path,
+                    tensor: name.clone(),
+                    problem: "not part of a network with this config (wrong config.json?)".into(),
+                });
+            }
+        }
+        Ok((self.params, self.buffers))
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// Layers
+
+struct Conv {
+    weight: Var,
+    bias: Option<Var>,
+    stride: usize,
+    pad: usize,
+}
+
+impl Conv {
+    #[allow(clippy::too_many_arguments)]
+    fn new(
+        b: &mut Builder,
+        name: &str,
+        cin: usize,
+        cout: usize,
+        k: usize,
+        stride: usize,
+        bias: bool,
+    ) -> Result<Self, ArgnError> {
+        let bound = 1.0 / ((cin * k * k) as f64).sqrt();
+        let weight = b.param(
+            &format!("{name}.weight"),
+            &[cout, cin, k, k],
+            Init::Uniform(bound),
+        )?;
+        let bias = if bias {
+            Some(b.param(&format!("{name}.bias"), &[cout], Init::Uniform(bound))?)
+        } else {
+            None
+        };
+        Ok(Conv {
+            weight,
+            bias,
+            stride,
+            pad: k / 2,
+        })
+    }
+
+    fn forward(&self, x: &Tensor) -> candle::Result<Tensor> {
+        ops::conv2d(x, &self.weight, self.bias.as_deref(), self.stride, self.pad)
+    }
+}
+
+struct LayerNorm {
+    gamma: Var,
+    beta: Var,
+}
+
+impl LayerNorm {
+    fn new(b: &mut Builder, name: &str, c: usize) -> Result<Self, ArgnError> {
+        Ok(LayerNorm {
+            gamma: b.param(&format!("{name}.weight"), &[c], Init::Const(1.0))?,
+            beta: b.param(&format!("{name}.bias"), &[c], Init::Const(0.0))?,
+        })
+    }
+
+    fn forward(&self, x: &Tensor) -> candle::Result<Tensor> {
+        ops::channel_layer_norm(x, &self.gamma, &self.beta, LN_EPS)
+    }
+}
+
+struct BatchNorm {
+    gamma: Var,
+    beta: Var,
+    running_mean: Var,
+    running_var: Var,
+}
+
+impl BatchNorm {
+    fn new(b: &mut Builder, name: &str, c: usize) -> Result<Self, ArgnError> {
+        Ok(BatchNorm {
+            gamma: b.param(&format!("{name}.weight"), &[c], Init::Const(1.0))?,
+            beta: b.param(&format!("{name}.bias"), &[c], Init::Const(0.0))?,
+            running_mean: b.buffer(&format!("{name}.running_mean"), &[c], Init::Const(0.0))?,
+            running_var: b.buffer(&format!("{name}.running_var"), &[c], Init::Const(1.0))?,
+        })
+    }
+
+    /// Training: normalise with the batch statistics and update the running ones (PyTorch's
+    /// convention: momentum 0.1, unbiased variance in the running estimate).
+    fn forward(&self, x: &Tensor, train: bool) -> candle::Result<Tensor> {
+        let read = |v: &Var| v.as_tensor().to_dtype(DType::F64)?.to_vec1::<f64>();
+        let stats = if train {
+            let stats = BatchNormStats::of_batch(x)?;
+            let count = (x.elem_count() / x.dim(1)?) as f64;
+            let unbias = if count > 1.0 {
+                count / (count - 1.0)
+            } else {
+                1.0
+            };
+            let m = BN_MOMENTUM;
+            let mean: Vec<f64> = read(&self.running_mean)?
+                .iter()
+                .zip(&stats.mean)
+                .map(|(r, b)| (1.0 - m) * r + m * b)
+                .collect();
+            let var: Vec<f64> = read(&self.running_var)?
+                .iter()
+                .zip(&stats.var)
+                .map(|(r, b)| (1.0 - m) * r + m * b * unbias)
+                .collect();
+            let dtype = x.dtype();
+            let c = mean.len();
+            self.running_mean
+                .set(&Tensor::from_vec(mean, c, x.device())?.to_dtype(dtype)?)?;
+            self.running_var
+                .set(&Tensor::from_vec(var, c, x.device())?.to_dtype(dtype)?)?;
+            stats
+        } else {
+            BatchNormStats {
+                mean: read(&self.running_mean)?,
+                var: read(&self.running_var)?,
+                from_batch: false,
+            }
+        };
+        ops::batch_norm(x, &self.gamma, &self.beta, &stats, BN_EPS)
+    }
+}
+
+struct Linear {
+    weight: Var,
+    bias: Var,
+}
+
+impl Linear {
+    fn new(b: &mut Builder, name: &str, cin: usize, cout: usize) -> Result<Self, ArgnError> {
+        let bound = 1.0 / (cin as f64).sqrt();
+        Ok(Linear {
+            weight: b.param(
+                &format!("{name}.weight"),
+                &[cout, cin],
+                Init::Uniform(bound),
+            )?,
+            bias: b.param(&format!("{name}.bias"), &[cout], Init::Uniform(bound))?,
+        })
+    }
+
+    fn forward(&self, x: &Tensor) -> candle::Result<Tensor> {
+        x.matmul(&self.weight.t()?)?.broadcast_add(&self.bias)
+    }
+}
+
+/// Squared ReLU.
+fn srelu(x: &Tensor) -> candle::Result<Tensor> {
+    x.relu()?.sqr()
+}
+
+// ---------------------------------------------------------------------------------------------
+// ARGN block
+
+enum Decay {
+    /// Eq. 2: a decay per token and channel from the content.
+    Adaptive { conv3: Conv, conv1: Conv },
+    /// Ablation: one learned decay per channel (pre-sigmoid).
+    Constant(Var),
+}
+
+struct SpatialMix {
+    norm: LayerNorm,
+    decay: Decay,
+    key: Conv,
+    value: Conv,
+    receptance: Conv,
+    /// Pre-sigmoid per-channel bonus u ∈ (0, 1).
+    bonus: Var,
+    rope: Option<Rope2d>,
+}
+
+struct ChannelMix {
+    norm: LayerNorm,
+    gate: Conv,
+    value: Conv,
+}
+
+pub(crate) struct Block {
+    spatial: Option<SpatialMix>,
+    channel: Option<ChannelMix>,
+}
+
+impl Block {
+    fn new(
+        b: &mut Builder,
+        name: &str,
+        cfg: &ArgnConfig,
+        c: usize,
+        (h, w): (usize, usize),
+    ) -> Result<Self, ArgnError> {
+        let spatial = if cfg.smb {
+            let p = format!("{name}.spatial");
+            let decay = if cfg.adm {
+                Decay::Adaptive {
+                    conv3: Conv::new(b, &format!("{p}.decay.conv3"), c, c, 3, 1, true)?,
+                    conv1: Conv::new(b, &format!("{p}.decay.conv1"), c, c, 1, 1, true)?,
+                }
+            } else {
+                Decay::Constant(b.param(&format!("{p}.decay.constant"), &[c], Init::Const(0.0))?)
+            };
+            Some(SpatialMix {
+                norm: LayerNorm::new(b, &format!("{p}.norm"), c)?,
+                decay,
+                key: Conv::new(b, &format!("{p}.key"), c, c, 1, 1, true)?,
+                value: Conv::new(b, &format!("{p}.value"), c, c, 1, 1, true)?,
+                receptance: Conv::new(b, &format!("{p}.receptance"), c, c, 1, 1, true)?,
+                bonus: b.param(&format!("{p}.bonus"), &[c], Init::Const(0.0))?,
+                rope: if cfg.rope {
+                    Some(Rope2d::new(c, h, w)?)
+                } else {
+                    None
+                },
+            })
+        } else {
+            None
+        };
+        let channel = if cfg.cmb {
+            let p = format!("{name}.channel");
+            Some(ChannelMix {
+                norm: LayerNorm::new(b, &format!("{p}.norm"), c)?,
+                gate: Conv::new(b, &format!("{p}.gate"), c, c, 1, 1, true)?,
+                value: Conv::new(b, &format!("{p}.value"), c, c, 3, 1, true)?,
+            })
+        } else {
+            None
+        };
+        Ok(Block { spatial, channel })
+    }
+
+    /// The block output and, with spatial mixing, its decay map `W` (`(B, C, H, W)`, in (0, 1)).
+    pub(crate) fn forward(&self, x: &Tensor) -> candle::Result<(Tensor, Option<Tensor>)> {
+        let (b, c, h, w) = x.dims4()?;
+        let mut x = x.clone();
+        let mut decay = None;
+        if let Some(s) = &self.spatial {
+            let f0 = s.norm.forward(&x)?;
+            let wd = match &s.decay {
+                Decay::Adaptive { conv3, conv1 } => {
+                    sigmoid(&conv1.forward(&srelu(&conv3.forward(&f0)?)?)?)?
+                }
+                Decay::Constant(theta) => sigmoid(theta)?
+                    .reshape((1, c, 1, 1))?
+                    .broadcast_as((b, c, h, w))?
+                    .contiguous()?,
+            };
+            let fr = match &s.rope {
+                Some(rope) => rope.apply(&f0)?,
+                None => f0.clone(),
+            };
+            let seq = (b, c, h * w);
+            let k = s.key.forward(&fr)?.reshape(seq)?;
+            let v = s.value.forward(&fr)?.reshape(seq)?;
+            let r = sigmoid(&s.receptance.forward(&f0)?)?;
+            let y = ops::wkv(&wd.reshape(seq)?, &k, &v, &sigmoid(&s.bonus)?)?;
+            x = (x + (r * y.reshape((b, c, h, w))?)?)?;
+            decay = Some(wd);
+        }
+        if let Some(m) = &self.channel {
+            let f = m.norm.forward(&x)?;
+            let mixed = (sigmoid(&m.gate.forward(&f)?)? * srelu(&m.value.forward(&f)?)?)?;
+            x = (x + mixed)?;
+        }
+        Ok((x, decay))
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// Network
+
+/// What one forward pass returns.
+pub(crate) struct Output {
+    /// `(B, 6)` standardised joint targets.
+    pub joints: Tensor,
+    /// Per stage, per block with spatial mixing: the decay map `(B, C, H, W)`.
+    pub decays: Vec<Vec<Tensor>>,
+}
+
+/// The whole ARGN network with its named parameters and buffers.
+pub(crate) struct Network {
+    cfg: ArgnConfig,
+    dtype: DType,
+    stem: Conv,
+    stem_norm: BatchNorm,
+    stages: Vec<Vec<Block>>,
+    downs: Vec<(Conv, BatchNorm)>,
+    fuse1: Conv,
+    fuse2: Conv,
+    alpha: Var,
+    head_conv: Conv,
+    head: Linear,
+    /// Trainable parameters, by name, in creation order.
+    pub params: NamedVars,
+    /// Non-trained state (BatchNorm running statistics), by name.
+    pub buffers: NamedVars,
+}
+
+impl Network {
+    /// Builds the network of `cfg`, creating or loading every tensor through `b`.
+    pub fn build(cfg: &ArgnConfig, mut b: Builder) -> Result<Self, ArgnError> {
+        cfg.validate()?;
+        let dtype = b.dtype;
+        let [c1, c2, c3] = cfg.widths;
+        let s1 = cfg.input_size / 4;
+        let stem = Conv::new(&mut b, "stem.conv", cfg.input_channels(), c1, 7, 2, false)?;
+        let stem_norm = BatchNorm::new(&mut b, "stem.norm", c1)?;
+        let mut stages = vec![];
+        let mut downs = vec![];
+        for (i, &c) in cfg.widths.iter().enumerate() {
+            let side = s1 >> i;
+            if i > 0 {
+                let cin = cfg.widths[i - 1];
+                let name = format!("down{i}");
+                downs.push((
+                    Conv::new(&mut b, &format!("{name}.conv"), cin, c, 3, 2, false)?,
+                    BatchNorm::new(&mut b, &format!("{name}.norm"), c)?,
+                ));
+            }
+            let blocks = (0..cfg.blocks_per_stage)
+                .map(|j| {
+                    Block::new(
+                        &mut b,
+                        &format!("stage{}.block{j}", i + 1),
+                        cfg,
+                        c,
+                        (side, side),
+                    )
+                })
+                .collect::<Result<Vec<_>, _>>()?;
+            stages.push(blocks);
+        }
+        let fuse1 = Conv::new(&mut b, "fuse.proj1", c1, c3, 1, 1, true)?;
+        let fuse2 = Conv::new(&mut b, "fuse.proj2", c2, c3, 1, 1, true)?;
+        let alpha = b.param("fuse.alpha", &[3], Init::Const(1.0))?;
+        let head_conv = Conv::new(&mut b, "head.conv", c3, cfg.head_channels, 3, 2, true)?;
+        let head_in = match cfg.head {
+            Head::Spatial => cfg.head_channels * (s1 / 2) * (s1 / 2),
+            Head::Pooled => cfg.head_channels,
+        };
+        let head = Linear::new(&mut b, "head.linear", head_in, crate::types::DOF)?;
+        let (params, buffers) = b.finish()?;
+        Ok(Network {
+            cfg: cfg.clone(),
+            dtype,
+            stem,
+            stem_norm,
+            stages,
+            downs,
+            fuse1,
+            fuse2,
+            alpha,
+            head_conv,
+            head,
+            params,
+            buffers,
+        })
+    }
+
+    pub fn config(&self) -> &ArgnConfig {
+        &self.cfg
+    }
+
+    pub fn dtype(&self) -> DType {
+        self.dtype
+    }
+
+    /// Number of trainable scalars.
+    pub fn parameter_count(&self) -> usize {
+        self.params.iter().map(|(_, v)| v.elem_count()).sum()
+    }
+
+    /// Forward pass of a `(B, Cin, S, S)` normalised batch. `train` uses (and updates)
+    /// BatchNorm batch statistics.
+    pub fn forward(&self, x: &Tensor, train: bool) -> candle::Result<Output> {
+        let (_, cin, h, w) = x.dims4()?;
+        let s = self.cfg.input_size;
+        if (cin, h, w) != (self.cfg.input_channels(), s, s) {
+            candle::bail!(
+                "ARGN input must be (B, {}, {s}, {s}), got {:?}",
+                self.cfg.input_channels(),
+                x.dims()
+            );
+        }
+        let x = self.stem.forward(x)?;
+        let x = self.stem_norm.forward(&x, train)?.relu()?;
+        let mut x = ops::max_pool2d(&x)?;
+        let mut features = vec![];
+        let mut decays = vec![];
+        for (i, blocks) in self.stages.iter().enumerate() {
+            if i > 0 {
+                let (conv, norm) = &self.downs[i - 1];
+                x = norm.forward(&conv.forward(&x)?, train)?.relu()?;
+            }
+            let mut stage_decays = vec![];
+            for block in blocks {
+                let (y, d) = block.forward(&x)?;
+                x = y;
+                stage_decays.extend(d);
+            }
+            decays.push(stage_decays);
+            features.push(x.clone());
+        }
+        let (_, _, h1, w1) = features[0].dims4()?;
+        let p1 = self.fuse1.forward(&features[0])?;
+        let p2 = self
+            .fuse2
+            .forward(&features[1])?
+            .upsample_nearest2d(h1, w1)?;
+        let p3 = features[2].upsample_nearest2d(h1, w1)?;
+        let a = |i: usize| self.alpha.i(i);
+        let fused = ((p1.broadcast_mul(&a(0)?)? + p2.broadcast_mul(&a(1)?)?)?
+            + p3.broadcast_mul(&a(2)?)?)?;
+        let head = self.head_conv.forward(&fused)?;
+        let flat = match self.cfg.head {
+            Head::Spatial => head.flatten_from(1)?,
+            Head::Pooled => head.mean((2, 3))?,
+        };
+        Ok(Output {
+            joints: self.head.forward(&flat)?,
+            decays,
+        })
+    }
+
+    /// All tensors to save, by name (parameters and buffers).
+    pub fn named_tensors(&self) -> impl Iterator<Item = (&str, &Tensor)> {
+        self.params
+            .iter()
+            .chain(&self.buffers)
+            .map(|(n, v)| (n.as_str(), v.as_tensor()))
+    }
+
+    /// Values of every parameter and buffer (for restoring the best epoch).
+    pub fn snapshot(&self) -> candle::Result<Vec<Tensor>> {
+        self.params
+            .iter()
+            .chain(&self.buffers)
+            .map(|(_, v)| v.as_tensor().copy())
+            .collect()
+    }
+
+    /// Restores values taken by [`Network::snapshot`].
+    pub fn restore(&self, values: &[Tensor]) -> candle::Result<()> {
+        for ((_, v), t) in self.params.iter().chain(&self.buffers).zip(values) {
+            v.set(t)?;
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+pub(crate) mod tests {
+    use super::*;
+    use crate::argn::config::Preset;
+    use crate::argn::ops::gradcheck::{check_var_gradients, random_tensor};
+
+    pub(crate) fn tiny(dtype: DType, edit: impl FnOnce(&mut ArgnConfig)) -> Network {
+        let mut cfg = ArgnConfig::preset(Preset::Tiny);
+        cfg.input_size = 32;
+        edit(&mut cfg);
+        Network::build(&cfg, Builder::init(3, dtype)).unwrap()
+    }
+
+    fn input(cfg: &ArgnConfig, batch: usize, seed: u64) -> Tensor {
+        let s = cfg.input_size;
+        random_tensor(
+            (batch, cfg.input_channels(), s, s),
+            -1.0,
+            1.0,
+            seed,
+            DType::F32,
+            &Device::Cpu,
+        )
+    }
+
+    #[test]
+    fn block_gradient_check_f64() {
+        let cfg = ArgnConfig::preset(Preset::Tiny);
+        let (c, h, w) = (8, 4, 5);
+        let mut b = Builder::init(11, DType::F64);
+        let block = Block::new(&mut b, "blk", &cfg, c, (h, w)).unwrap();
+        let (params, _) = b.finish().unwrap();
+        let x = Var::from_tensor(&random_tensor(
+            (2, c, h, w),
+            -1.0,
+            1.0,
+            5,
+            DType::F64,
+            &Device::Cpu,
+        ))
+        .unwrap();
+        let r = random_tensor((2, c, h, w), -1.0, 1.0, 6, DType::F64, &Device::Cpu);
+        let mut vars: Vec<Var> = params.into_iter().map(|(_, v)| v).collect();
+        vars.push(x.clone());
+        let err = check_var_gradients(&vars, || (block.forward(&x)?.0 * &r)?.sum_all(), 12);
+        assert!(err <= 1e-6, "relative gradient error {err}");
+    }
+
+    #[test]
+    fn decay_branch_receives_nonzero_gradients() {
+        // The reference implementation never ran the recurrence, so its decay got no gradient.
+        for adm in [true, false] {
+            let net = tiny(DType::F32, |c| c.adm = adm);
+            let x = input(net.config(), 2, 1);
+            let out = net.forward(&x, true).unwrap();
+            let grads = out
+                .joints
+                .sqr()
+                .unwrap()
+                .sum_all()
+                .unwrap()
+                .backward()
+                .unwrap();
+            let decay_params: Vec<_> = net
+                .params
+                .iter()
+                .filter(|(n, _)| n.contains(".decay.") || n.ends_with(".bonus"))
+                .collect();
+            assert_eq!(decay_params.len(), 3 * 2 * if adm { 5 } else { 2 });
+            for (name, var) in decay_params {
+                let g = grads
+                    .get(var)
+                    .unwrap_or_else(|| panic!("no gradient for {name}"));
+                let norm = g
+                    .sqr()
+                    .unwrap()
+                    .sum_all()
+                    .unwrap()
+                    .to_scalar::<f32>()
+                    .unwrap();
+                assert!(
+                    norm > 0.0 && norm.is_finite(),
+                    "{name}: gradient norm² {norm}"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn each_ablation_switch_changes_parameter_count_or_output() {
+        let base = tiny(DType::F32, |_| {});
+        let x = input(base.config(), 2, 4);
+        let y0 = base.forward(&x, false).unwrap().joints;
+        type Edit = fn(&mut ArgnConfig);
+        let switches: [(&str, Edit); 6] = [
+            ("rope", |c| c.rope = false),
+            ("smb", |c| c.smb = false),
+            ("cmb", |c| c.cmb = false),
+            ("adm", |c| c.adm = false),
+            ("target_channel", |c| c.target_channel = true),
+            ("head", |c| c.head = Head::Pooled),
+        ];
+        for (name, edit) in switches {
+            let net = tiny(DType::F32, edit);
+            let count_changed = net.parameter_count() != base.parameter_count();
+            let output_changed = if net.config().input_channels() == 3 {
+                let y = net.forward(&x, false).unwrap().joints;
+                let d = (y - &y0).unwrap().abs().unwrap().max_all().unwrap();
+                d.to_scalar::<f32>().unwrap() > 1e-6
+            } else {
+                false
+            };
+            assert!(
+                count_changed || output_changed,
+                "switch `{name}` changes nothing"
+            );
+            if name == "rope" {
+                assert!(!count_changed && output_changed, "rope has no parameters");
+            }
+        }
+    }
+
+    #[test]
+    fn forward_shapes_and_decay_maps() {
+        let net = tiny(DType::F32, |_| {});
+        let x = input(net.config(), 3, 2);
+        let out = net.forward(&x, false).unwrap();
+        assert_eq!(out.joints.dims(), &[3, 6]);
+        let sides = [8, 4, 2];
+        for (stage, maps) in out.decays.iter().enumerate() {
+            assert_eq!(maps.len(), 2);
+            let c = net.config().widths[stage];
+            assert_eq!(maps[0].dims(), &[3, c, sides[stage], sides[stage]]);
+        }
+        let smb_off = tiny(DType::F32, |c| c.smb = false);
+        assert!(smb_off
+            .forward(&x, false)
+            .unwrap()
+            .decays
+            .iter()
+            .all(|d| d.is_empty()));
+    }
+
+    #[test]
+    fn train_mode_updates_batch_norm_statistics() {
+        let net = tiny(DType::F32, |_| {});
+        let before = net.snapshot().unwrap();
+        let x = input(net.config(), 2, 9);
+        net.forward(&x, false).unwrap();
+        let same = net.snapshot().unwrap();
+        net.forward(&x, true).unwrap();
+        let after = net.snapshot().unwrap();
+        let differs = |a: &[Tensor], b: &[Tensor]| {
+            a.iter().zip(b).any(|(p, q)| {
+                (p - q)
+                    .unwrap()
+                    .abs()
+                    .unwrap()
+                    .max_all()
+                    .unwrap()
+                    .to_scalar::<f32>()
+                    .unwrap()
+                    > 0.0
+            })
+        };
+        assert!(!differs(&before, &same), "inference changed the model");
+        assert!(
+            differs(&before, &after),
+            "training forward left running stats unchanged"
+        );
+    }
+}

@@ -1,0 +1,502 @@
+//! Training ARGN on (image, joint target) samples: AdamW with linear warm-up and cosine decay,
+//! photometric augmentation, a validation split with early stopping on validation MSE,
+//! a progress bar and a CSV of epochs. Seeded: the same data, config and seed give the same
+//! weights (on the same thread count: parallel reductions are chunked per thread).
+
+use super::data::{to_planes, Augment, Normalization, Sample};
+use super::predict::Argn;
+use super::{ArgnConfig, ArgnError};
+use crate::types::DOF;
+use candle::{DType, Device, Tensor};
+use candle_nn::{AdamW, Optimizer, ParamsAdamW};
+use indicatif::{ProgressBar, ProgressStyle};
+use rand::{seq::SliceRandom, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+use std::io::Write;
+use std::path::PathBuf;
+use std::time::Instant;
+
+/// Optimisation settings.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TrainConfig {
+    /// Maximum number of epochs.
+    pub epochs: usize,
+    /// Samples per step (a last batch of one sample is dropped: BatchNorm needs two).
+    pub batch_size: usize,
+    /// Peak learning rate.
+    pub learning_rate: f64,
+    /// AdamW decoupled weight decay.
+    pub weight_decay: f64,
+    /// Epochs of linear warm-up from ~0 to the peak learning rate.
+    pub warmup_epochs: usize,
+    /// Learning rate at the end of the cosine, as a fraction of the peak.
+    pub min_lr_fraction: f64,
+    /// Fraction of the samples held out for validation (0 = none, no early stopping).
+    pub val_fraction: f64,
+    /// Stop after this many epochs without a better validation MSE.
+    pub patience: usize,
+    /// Seed of initialisation, split, shuffling and augmentation.
+    pub seed: u64,
+    pub augment: Augment,
+    /// Show an indicatif progress bar on stderr.
+    pub progress: bool,
+    /// Write one CSV line per epoch here.
+    pub csv: Option<PathBuf>,
+}
+
+impl Default for TrainConfig {
+    fn default() -> Self {
+        TrainConfig {
+            epochs: 60,
+            batch_size: 8,
+            learning_rate: 1e-3,
+            weight_decay: 1e-4,
+            warmup_epochs: 3,
+            min_lr_fraction: 0.02,
+            val_fraction: 0.2,
+            patience: 15,
+            seed: 0,
+            augment: Augment::default(),
+            progress: true,
+            csv: None,
+        }
+    }
+}
+
+/// Figures of one epoch.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct EpochStats {
+    /// 1-based.
+    pub epoch: usize,
+    /// Mean training loss (MSE on standardised targets) over the epoch's steps.
+    pub train_loss: f64,
+    /// MSE on standardised targets of the validation split, without augmentation.
+    pub val_mse: Option<f64>,
+    /// Learning rate of the epoch's last step.
+    pub learning_rate: f64,
+    pub seconds: f64,
+}
+
+/// The outcome of [`train`].
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TrainReport {
+    pub history: Vec<EpochStats>,
+    /// Epoch whose weights were kept (best validation MSE, or the last without validation).
+    pub best_epoch: usize,
+    pub best_val_mse: Option<f64>,
+    /// Validation MSE of always predicting the training mean (standardised units).
+    pub mean_baseline_val_mse: Option<f64>,
+    pub train_samples: usize,
+    pub val_samples: usize,
+    pub stopped_early: bool,
+}
+
+/// Preprocessed samples: `[C, S, S]` planes in [0, 1] and standardised targets.
+struct Prepared {
+    planes: Vec<Vec<f32>>,
+    targets: Vec<[f64; DOF]>,
+}
+
+/// Learning rate at `step` of `total`: linear warm-up, then cosine down to the floor.
+fn learning_rate(tc: &TrainConfig, step: usize, warmup: usize, total: usize) -> f64 {
+    let peak = tc.learning_rate;
+    if step < warmup {
+        return peak * (step + 1) as f64 / warmup as f64;
+    }
+    let span = (total - warmup).max(1) as f64;
+    let t = ((step - warmup) as f64 / span).min(1.0);
+    let floor = peak * tc.min_lr_fraction;
+    floor + (peak - floor) * 0.5 * (1.0 + (std::f64::consts::PI * t).cos())
+}
+
+fn check(cfg: &ArgnConfig, tc: &TrainConfig, data: &[Sample]) -> Result<(), ArgnError> {
+    let bad = |field: &str, problem: &str| {
+        Err(ArgnError::Config {
+            field: format!("train.{field}"),
+            problem: problem.into(),
+        })
+    };
+    if tc.batch_size < 2 {
+        return bad("batch_size", "must be at least 2 (BatchNorm)");
+    }
+    if !(0.0..1.0).contains(&tc.val_fraction) {
+        return bad("val_fraction", "must be in [0, 1)");
+    }
+    if !(tc.learning_rate > 0.0 && tc.learning_rate.is_finite()) {
+        return bad("learning_rate", "must be positive");
+    }
+    if tc.epochs == 0 {
+        return bad("epochs", "must be at least 1");
+    }
+    if data.len() < 3 {
+        return Err(ArgnError::Data(format!(
+            "{} samples: at least 3 are needed",
+            data.len()
+        )));
+    }
+    for (i, s) in data.iter().enumerate() {
+        if !s.target.is_finite() {
+            return Err(ArgnError::Data(format!(
+                "sample {i}: non-finite joint target"
+            )));
+        }
+        match (cfg.target_channel, s.mask.is_some()) {
+            (true, false) => {
+                return Err(ArgnError::Data(format!(
+                    "sample {i}: the config has a target channel but the sample has no mask"
+                )))
+            }
+            (false, true) => {
+                return Err(ArgnError::Data(format!(
+                    "sample {i}: has a mask but the config has no target channel"
+                )))
+            }
+            _ => {}
+        }
+    }
+    Ok(())
+}
+
+/// Trains a new network of `config` on `data`; returns it with the best validation weights.
+pub fn train(
+    config: &ArgnConfig,
+    tc: &TrainConfig,
+    data: &[Sample],
+) -> Result<(Argn, TrainReport), ArgnError> {
+    config.validate()?;
+    check(config, tc, data)?;
+    let s = config.input_size;
+    let plane = s * s;
+    let mut rng = ChaCha8Rng::seed_from_u64(tc.seed);
+
+    // Split.
+    let mut order: Vec<usize> = (0..data.len()).collect();
+    order.shuffle(&mut rng);
+    let val_count = if tc.val_fraction > 0.0 {
+        ((data.len() as f64 * tc.val_fraction).round() as usize).clamp(1, data.len() - 2)
+    } else {
+        0
+    };
+    let (val_idx, train_idx) = order.split_at(val_count);
+
+    // Preprocess once; normalisation from the training split only.
+    let planes: Vec<Vec<f32>> = data
+        .par_iter()
+        .enumerate()
+        .map(|(i, smp)| {
+            to_planes(&smp.image, smp.mask.as_ref(), s as u32)
+                .map_err(|e| ArgnError::Data(format!("sample {i}: {e}")))
+        })
+        .collect::<Result<_, _>>()?;
+    let pick =
+        |idx: &[usize]| -> Vec<Vec<f32>> { idx.iter().map(|&i| planes[i].clone()).collect() };
+    let train_planes = pick(train_idx);
+    let train_targets: Vec<_> = train_idx.iter().map(|&i| data[i].target).collect();
+    let norm = Normalization::fit(&train_planes, plane, &train_targets);
+    let prepare = |idx: &[usize], planes: Vec<Vec<f32>>| Prepared {
+        planes,
+        targets: idx
+            .iter()
+            .map(|&i| norm.standardize(&data[i].target))
+            .collect(),
+    };
+    let train_set = prepare(train_idx, train_planes);
+    let val_set = prepare(val_idx, pick(val_idx));
+    drop(planes);
+
+    let argn = Argn::new(config, norm, tc.seed)?;
+    let vars = argn.net.params.iter().map(|(_, v)| v.clone()).collect();
+    let mut opt = AdamW::new(
+        vars,
+        ParamsAdamW {
+            lr: tc.learning_rate,
+            weight_decay: tc.weight_decay,
+            ..Default::default()
+        },
+    )?;
+
+    let n_train = train_set.planes.len();
+    let mut steps_per_epoch = n_train / tc.batch_size;
+    if n_train % tc.batch_size >= 2 {
+        steps_per_epoch += 1;
+    }
+    let steps_per_epoch = steps_per_epoch.max(1);
+    let total = steps_per_epoch * tc.epochs;
+    let warmup = (tc.warmup_epochs * steps_per_epoch).min(total / 2);
+
+    let bar = if tc.progress {
+        let bar = ProgressBar::new(total as u64);
+        bar.set_style(
+            ProgressStyle::with_template("{prefix} [{bar:30}] {pos}/{len} steps, ETA {eta} {msg}")
+                .expect("valid template")
+                .progress_chars("=> "),
+        );
+        bar.set_prefix("ARGN");
+        bar
+    } else {
+        ProgressBar::hidden()
+    };
+    let mut csv = match &tc.csv {
+        Some(path) => {
+            let mut f = std::fs::File::create(path).map_err(|source| ArgnError::Io {
+                path: path.clone(),
+                source,
+            })?;
+            writeln!(f, "epoch,train_loss,val_mse,learning_rate,seconds").map_err(|source| {
+                ArgnError::Io {
+                    path: path.clone(),
+                    source,
+                }
+            })?;
+            Some((path.clone(), f))
+        }
+        None => None,
+    };
+
+    let mean_baseline_val_mse = mse_of_zero(&val_set.targets);
+    let mut history = vec![];
+    let mut best: Option<(f64, usize, Vec<Tensor>)> = None;
+    let mut stale = 0;
+    let mut step = 0;
+    let mut stopped_early = false;
+    for epoch in 1..=tc.epochs {
+        let t0 = Instant::now();
+        let mut ep_rng =
+            ChaCha8Rng::seed_from_u64(tc.seed ^ (epoch as u64).wrapping_mul(0x9e37_79b9_7f4a_7c15));
+        let mut perm: Vec<usize> = (0..n_train).collect();
+        perm.shuffle(&mut ep_rng);
+        let mut loss_sum = 0.0;
+        let mut lr = tc.learning_rate;
+        for batch in perm.chunks(tc.batch_size).filter(|b| b.len() >= 2) {
+            lr = learning_rate(tc, step, warmup, total);
+            opt.set_learning_rate(lr);
+            let (x, y) = batch_tensors(&argn, &train_set, batch, Some((&tc.augment, &mut ep_rng)))?;
+            let out = argn.net.forward(&x, true)?;
+            let loss = (out.joints - y)?.sqr()?.mean_all()?;
+            let l = loss.to_dtype(DType::F64)?.to_scalar::<f64>()?;
+            if !l.is_finite() {
+                return Err(ArgnError::Data(format!(
+                    "training diverged at epoch {epoch} (loss {l}); lower the learning rate"
+                )));
+            }
+            opt.backward_step(&loss)?;
+            loss_sum += l;
+            step += 1;
+            bar.inc(1);
+            bar.set_message(format!("epoch {epoch} loss {l:.4}"));
+        }
+        let train_loss = loss_sum / steps_per_epoch as f64;
+        let val_mse = if val_set.planes.is_empty() {
+            None
+        } else {
+            Some(evaluate(&argn, &val_set, tc.batch_size)?)
+        };
+        let stats = EpochStats {
+            epoch,
+            train_loss,
+            val_mse,
+            learning_rate: lr,
+            seconds: t0.elapsed().as_secs_f64(),
+        };
+        if let Some((path, f)) = &mut csv {
+            writeln!(
+                f,
+                "{},{:.6},{},{:.6e},{:.3}",
+                stats.epoch,
+                stats.train_loss,
+                stats.val_mse.map(|v| format!("{v:.6}")).unwrap_or_default(),
+                stats.learning_rate,
+                stats.seconds
+            )
+            .map_err(|source| ArgnError::Io {
+                path: path.clone(),
+                source,
+            })?;
+        }
+        history.push(stats);
+        let score = val_mse.unwrap_or(train_loss);
+        if best.as_ref().is_none_or(|(b, _, _)| score < *b) {
+            best = Some((score, epoch, argn.net.snapshot()?));
+            stale = 0;
+        } else {
+            stale += 1;
+        }
+        bar.println(format!(
+            "epoch {epoch:>3}: train {train_loss:.4}{}  lr {lr:.2e}",
+            val_mse.map(|v| format!("  val {v:.4}")).unwrap_or_default()
+        ));
+        if val_mse.is_some() && stale > tc.patience {
+            stopped_early = true;
+            break;
+        }
+    }
+    bar.finish_and_clear();
+    let (best_score, best_epoch, weights) = best.expect("at least one epoch ran");
+    argn.net.restore(&weights)?;
+    Ok((
+        argn,
+        TrainReport {
+            history,
+            best_epoch,
+            best_val_mse: (!val_set.planes.is_empty()).then_some(best_score),
+            mean_baseline_val_mse,
+            train_samples: n_train,
+            val_samples: val_set.planes.len(),
+            stopped_early,
+        },
+    ))
+}
+
+/// MSE of predicting 0 in standardised units (the training mean), or `None` for no samples.
+fn mse_of_zero(targets: &[[f64; DOF]]) -> Option<f64> {
+    if targets.is_empty() {
+        return None;
+    }
+    let sum: f64 = targets.iter().flat_map(|t| t.iter()).map(|z| z * z).sum();
+    Some(sum / (targets.len() * DOF) as f64)
+}
+
+/// Input and target tensors of the samples `idx`, augmented when asked.
+fn batch_tensors(
+    argn: &Argn,
+    set: &Prepared,
+    idx: &[usize],
+    augment: Option<(&Augment, &mut ChaCha8Rng)>,
+) -> Result<(Tensor, Tensor), ArgnError> {
+    let cfg = argn.config();
+    let s = cfg.input_size;
+    let plane = s * s;
+    let c = cfg.input_channels();
+    let mut x = Vec::with_capacity(idx.len() * c * plane);
+    let mut y = Vec::with_capacity(idx.len() * DOF);
+    let mut augment = augment;
+    for &i in idx {
+        let start = x.len();
+        x.extend_from_slice(&set.planes[i]);
+        let img = &mut x[start..];
+        if let Some((a, rng)) = augment.as_mut() {
+            a.apply(img, plane, *rng);
+        }
+        argn.norm.apply(img, plane);
+        y.extend_from_slice(&set.targets[i]);
+    }
+    let dtype = argn.net.dtype();
+    let x = Tensor::from_vec(x, (idx.len(), c, s, s), &Device::Cpu)?.to_dtype(dtype)?;
+    let y = Tensor::from_vec(y, (idx.len(), DOF), &Device::Cpu)?.to_dtype(dtype)?;
+    Ok((x, y))
+}
+
+/// MSE on standardised targets over a prepared set, inference mode.
+fn evaluate(argn: &Argn, set: &Prepared, batch: usize) -> Result<f64, ArgnError> {
+    let idx: Vec<usize> = (0..set.planes.len()).collect();
+    let mut sum = 0.0;
+    for chunk in idx.chunks(batch) {
+        let (x, y) = batch_tensors(argn, set, chunk, None)?;
+        let out = argn.net.forward(&x, false)?;
+        sum += (out.joints - y)?
+            .sqr()?
+            .sum_all()?
+            .to_dtype(DType::F64)?
+            .to_scalar::<f64>()?;
+    }
+    Ok(sum / (idx.len() * DOF) as f64)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::argn::Preset;
+    use crate::types::JointTarget;
+    use image::RgbImage;
+
+    /// Images whose label is their mean brightness: quick to learn a bit of.
+    fn samples(n: usize) -> Vec<Sample> {
+        (0..n)
+            .map(|i| {
+                let v = (i * 37 % 200) as u8 + 20;
+                Sample {
+                    image: RgbImage::from_pixel(40, 40, image::Rgb([v, v / 2, 255 - v])),
+                    mask: None,
+                    target: JointTarget([v as f64 / 100.0; DOF]),
+                }
+            })
+            .collect()
+    }
+
+    fn small_cfg() -> ArgnConfig {
+        let mut cfg = ArgnConfig::preset(Preset::Tiny);
+        cfg.input_size = 32;
+        cfg
+    }
+
+    #[test]
+    fn schedule_warms_up_then_decays() {
+        let tc = TrainConfig::default();
+        let lr: Vec<f64> = (0..100).map(|s| learning_rate(&tc, s, 10, 100)).collect();
+        assert!(lr[0] < lr[5] && lr[5] < lr[9]);
+        assert!((lr[9] - tc.learning_rate).abs() < 1e-12);
+        assert!(lr[10] > lr[50] && lr[50] > lr[99]);
+        assert!(lr[99] >= tc.learning_rate * tc.min_lr_fraction);
+    }
+
+    #[test]
+    fn training_is_deterministic_and_writes_csv() {
+        let dir = tempfile::tempdir().unwrap();
+        let data = samples(10);
+        let run = |csv: Option<PathBuf>| {
+            let tc = TrainConfig {
+                epochs: 2,
+                batch_size: 4,
+                progress: false,
+                csv,
+                ..Default::default()
+            };
+            train(&small_cfg(), &tc, &data).unwrap()
+        };
+        let csv = dir.path().join("epochs.csv");
+        let (a, ra) = run(Some(csv.clone()));
+        let (b, rb) = run(None);
+        assert_eq!(ra.history.len(), 2);
+        assert_eq!(ra.val_samples, 2);
+        for (ha, hb) in ra.history.iter().zip(&rb.history) {
+            assert_eq!((ha.train_loss, ha.val_mse), (hb.train_loss, hb.val_mse));
+        }
+        let img = &data[0].image;
+        assert_eq!(
+            a.predict(img).unwrap().joints,
+            b.predict(img).unwrap().joints
+        );
+        let text = std::fs::read_to_string(&csv).unwrap();
+        let lines: Vec<_> = text.lines().collect();
+        assert_eq!(lines[0], "epoch,train_loss,val_mse,learning_rate,seconds");
+        assert_eq!(lines.len(), 3);
+        assert!(lines[1].starts_with("1,"));
+    }
+
+    #[test]
+    fn bad_training_input_is_rejected_with_a_reason() {
+        let cfg = small_cfg();
+        let tc = TrainConfig {
+            progress: false,
+            ..Default::default()
+        };
+        let err = train(&cfg, &tc, &samples(2)).err().unwrap().to_string();
+        assert!(err.contains("at least 3"), "{err}");
+        let mut data = samples(5);
+        data[3].target.0[2] = f64::NAN;
+        let err = train(&cfg, &tc, &data).err().unwrap().to_string();
+        assert!(err.contains("sample 3"), "{err}");
+        let tc1 = TrainConfig {
+            batch_size: 1,
+            ..tc.clone()
+        };
+        let err = train(&cfg, &tc1, &samples(5)).err().unwrap().to_string();
+        assert!(err.contains("batch_size"), "{err}");
+        let mut masked = cfg.clone();
+        masked.target_channel = true;
+        let err = train(&masked, &tc, &samples(5)).err().unwrap().to_string();
+        assert!(err.contains("no mask"), "{err}");
+    }
+}
