@@ -101,7 +101,10 @@ fn argn_tiny_learns_side_grasp_targets_from_40_demonstrations() {
         report.best_epoch
     );
     assert_eq!((report.train_samples, report.val_samples), (32, 8));
-    assert!(val <= 0.5 * baseline, "validation MSE {val} vs mean predictor {baseline}");
+    assert!(
+        val <= 0.5 * baseline,
+        "validation MSE {val} vs mean predictor {baseline}"
+    );
     // The kept model is the one that was scored: its predictions are finite joint angles.
     assert!(argn.predict(&data[0].image).unwrap().joints.is_finite());
 }

@@ -153,7 +153,7 @@ mod tests {
     fn nan_weight_is_reported_by_name() {
         let dir = tempfile::tempdir().unwrap();
         tiny().save(dir.path()).unwrap();
-        let name = "stage2.block1.spatial.key.weight";
+        let name = "stage2.block1.spatial.key_value.weight";
         edit_weights(dir.path(), |t| {
             let w = &t[name];
             let mut v = w.flatten_all().unwrap().to_vec1::<f32>().unwrap();

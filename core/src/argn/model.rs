@@ -6,7 +6,7 @@
 //! ```text
 //! Spatial Mixing (smb):  f0 = LN(x)
 //!   W = σ(C1×1(SReLU(C3×3(f0))))       (adm; else σ(θ_c), a learned constant per channel)
-//!   K = C1×1(RoPE(f0)), V = C1×1(RoPE(f0)), R = σ(C1×1(f0))      (RoPE only with `rope`)
+//!   [K; V] = C1×1(RoPE(f0)) (one conv, 2C outputs), R = σ(C1×1(f0))  (RoPE only with `rope`)
 //!   x ← x + R ⊙ WKV(W, K, V, u = σ(μ_c))
 //! Channel Mixing (cmb):  f = LN(x);  x ← x + σ(C1×1(f)) ⊙ SReLU(C3×3(f))
 //! ```
@@ -327,8 +327,8 @@ enum Decay {
 struct SpatialMix {
     norm: LayerNorm,
     decay: Decay,
-    key: Conv,
-    value: Conv,
+    /// K and V in one 1×1 convolution with 2C outputs (keys first).
+    key_value: Conv,
     receptance: Conv,
     /// Pre-sigmoid per-channel bonus u ∈ (0, 1).
     bonus: Var,
@@ -367,8 +367,7 @@ impl Block {
             Some(SpatialMix {
                 norm: LayerNorm::new(b, &format!("{p}.norm"), c)?,
                 decay,
-                key: Conv::new(b, &format!("{p}.key"), c, c, 1, 1, true)?,
-                value: Conv::new(b, &format!("{p}.value"), c, c, 1, 1, true)?,
+                key_value: Conv::new(b, &format!("{p}.key_value"), c, 2 * c, 1, 1, true)?,
                 receptance: Conv::new(b, &format!("{p}.receptance"), c, c, 1, 1, true)?,
                 bonus: b.param(&format!("{p}.bonus"), &[c], Init::Const(0.0))?,
                 rope: if cfg.rope {
@@ -413,11 +412,10 @@ impl Block {
                 Some(rope) => rope.apply(&f0)?,
                 None => f0.clone(),
             };
-            let seq = (b, c, h * w);
-            let k = s.key.forward(&fr)?.reshape(seq)?;
-            let v = s.value.forward(&fr)?.reshape(seq)?;
+            let n = h * w;
+            let kv = s.key_value.forward(&fr)?.reshape((b, 2 * c, n))?;
             let r = sigmoid(&s.receptance.forward(&f0)?)?;
-            let y = ops::wkv(&wd.reshape(seq)?, &k, &v, &sigmoid(&s.bonus)?)?;
+            let y = ops::wkv_packed(&wd.reshape((b, c, n))?, &kv, &sigmoid(&s.bonus)?)?;
             x = (x + (r * y.reshape((b, c, h, w))?)?)?;
             decay = Some(wd);
         }

@@ -101,6 +101,18 @@ impl Argn {
         self.net.parameter_count()
     }
 
+    /// The network's forward pass on a normalised `(B, Cin, S, S)` batch of the network's
+    /// dtype: standardised joint targets `(B, 6)`. `train` uses (and updates) BatchNorm batch
+    /// statistics. For custom loops and benchmarks; [`Argn::predict`] does the preprocessing.
+    pub fn forward(&self, input: &Tensor, train: bool) -> Result<Tensor, ArgnError> {
+        Ok(self.net.forward(input, train)?.joints)
+    }
+
+    /// The trainable parameters (for an optimiser in a custom loop).
+    pub fn trainable_vars(&self) -> Vec<candle::Var> {
+        self.net.params.iter().map(|(_, v)| v.clone()).collect()
+    }
+
     /// Predicts from an RGB image of any size (RGB-only configs).
     pub fn predict(&self, image: &RgbImage) -> Result<Prediction, ArgnError> {
         self.predict_with(image, None, PredictOptions::default())

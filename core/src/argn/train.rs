@@ -207,7 +207,7 @@ pub fn train(
     drop(planes);
 
     let argn = Argn::new(config, norm, tc.seed)?;
-    let vars = argn.net.params.iter().map(|(_, v)| v.clone()).collect();
+    let vars = argn.trainable_vars();
     let mut opt = AdamW::new(
         vars,
         ParamsAdamW {

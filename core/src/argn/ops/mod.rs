@@ -38,7 +38,7 @@ pub use max_pool2d::max_pool2d;
 pub(crate) use norm::channel_moments;
 pub use norm::{batch_norm, channel_layer_norm, BatchNormStats};
 pub use rope::Rope2d;
-pub use wkv::{wkv, wkv_reference};
+pub use wkv::{wkv, wkv_packed, wkv_packed_grads, wkv_reference};
 
 use candle::backend::BackendStorage;
 use candle::{CpuStorage, Layout, Result, Storage, WithDType};
@@ -46,8 +46,10 @@ use std::cell::RefCell;
 
 /// The float types the ops run on (f32 and f64), with the few functions they need.
 pub(crate) trait Real: WithDType + Send + Sync {
-    fn exp(self) -> Self;
     fn sqrt(self) -> Self;
+    /// `e^x` for `x ≤ 0`, written so that a loop over lanes vectorises (f32: polynomial,
+    /// a few ulp; f64: the library `exp`).
+    fn exp_nonpos(self) -> Self;
     /// Calls `f` with a scratch buffer of `len` elements whose content is unspecified.
     ///
     /// The buffer is thread-local and reused; if it is already in use on this thread (a nested
@@ -56,18 +58,18 @@ pub(crate) trait Real: WithDType + Send + Sync {
 }
 
 macro_rules! impl_real {
-    ($t:ty, $tls:ident) => {
+    ($t:ty, $tls:ident, $exp_nonpos:path) => {
         thread_local! {
             static $tls: RefCell<Vec<$t>> = const { RefCell::new(Vec::new()) };
         }
         impl Real for $t {
             #[inline(always)]
-            fn exp(self) -> Self {
-                <$t>::exp(self)
-            }
-            #[inline(always)]
             fn sqrt(self) -> Self {
                 <$t>::sqrt(self)
+            }
+            #[inline(always)]
+            fn exp_nonpos(self) -> Self {
+                $exp_nonpos(self)
             }
             fn with_scratch<R>(len: usize, f: impl FnOnce(&mut [Self]) -> R) -> R {
                 $tls.with(|cell| match cell.try_borrow_mut() {
@@ -83,8 +85,31 @@ macro_rules! impl_real {
         }
     };
 }
-impl_real!(f32, SCRATCH_F32);
-impl_real!(f64, SCRATCH_F64);
+impl_real!(f32, SCRATCH_F32, exp_nonpos_f32);
+impl_real!(f64, SCRATCH_F64, f64::exp);
+
+/// `e^x` for `x ≤ 0` in f32 without branches or calls: `x = n·ln2 + r`, a degree-6 Taylor
+/// polynomial for `e^r` on |r| ≤ ln2/2 (relative error < 2e-7), times `2^n` built from bits.
+/// Arguments below −87 (results under the smallest normal) give `e^−87`.
+#[inline(always)]
+fn exp_nonpos_f32(x: f32) -> f32 {
+    const LOG2E: f32 = std::f32::consts::LOG2_E;
+    const LN2_HI: f32 = 0.693_145_75;
+    const LN2_LO: f32 = 1.428_606_8e-6;
+    const ROUND: f32 = 12_582_912.0; // 1.5 · 2^23: adding and subtracting rounds to integer
+    let x = x.clamp(-87.0, 0.0);
+    let t = x * LOG2E + ROUND;
+    let n = t - ROUND;
+    let r = (x - n * LN2_HI) - n * LN2_LO;
+    let p = 1.0
+        + r * (1.0
+            + r * (0.5
+                + r * (1.0 / 6.0 + r * (1.0 / 24.0 + r * (1.0 / 120.0 + r * (1.0 / 720.0))))));
+    // The low mantissa bits of `t` hold n in two's complement: 2^n without a float→int
+    // conversion (whose saturating semantics would not vectorise).
+    let n_bits = t.to_bits().wrapping_sub(ROUND.to_bits());
+    p * f32::from_bits(n_bits.wrapping_add(127) << 23)
+}
 
 /// The contiguous data of one op input, or an error naming the op.
 pub(crate) fn input<'a, T: Real>(
@@ -220,4 +245,21 @@ pub(crate) fn split_batch(batch: usize) -> bool {
 /// Number of contiguous chunks a batch is cut into when it is split across threads.
 pub(crate) fn batch_chunks(batch: usize) -> usize {
     batch.min(rayon::current_num_threads()).max(1)
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn fast_exp_is_accurate_on_its_domain() {
+        let mut worst = 0f64;
+        for i in 0..=200_000 {
+            let x = -87.0 * i as f64 / 200_000.0;
+            let got = super::exp_nonpos_f32(x as f32) as f64;
+            let want = (x as f32 as f64).exp();
+            worst = worst.max((got - want).abs() / want);
+        }
+        assert!(worst < 5e-7, "worst relative error {worst}");
+        assert_eq!(super::exp_nonpos_f32(0.0), 1.0);
+        assert!(super::exp_nonpos_f32(-1e4) > 0.0);
+    }
 }

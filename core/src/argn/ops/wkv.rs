@@ -37,24 +37,35 @@ use rayon::prelude::*;
 /// assert!((out[1] - 1.5).abs() < 1e-12); // (1 + 2) / (1 + 1)
 /// ```
 pub fn wkv(w: &Tensor, k: &Tensor, v: &Tensor, u: &Tensor) -> Result<Tensor> {
-    let (b, c, n) = k.dims3()?;
-    for (name, t) in [("w", w), ("v", v)] {
-        if t.dims() != [b, c, n] {
-            candle::bail!("wkv: {name} has shape {:?}, k has {:?}", t.dims(), k.dims());
-        }
+    if k.dims() != v.dims() {
+        candle::bail!("wkv: v has shape {:?}, k has {:?}", v.dims(), k.dims());
+    }
+    wkv_packed(w, &Tensor::cat(&[k, v], 1)?, u)
+}
+
+/// [`wkv`] with keys and values in one `(B, 2C, N)` tensor: channels `0..C` are the keys,
+/// `C..2C` the values (what one 1×1 convolution with 2C outputs produces, without a copy).
+pub fn wkv_packed(w: &Tensor, kv: &Tensor, u: &Tensor) -> Result<Tensor> {
+    let (b, c, n) = w.dims3()?;
+    if kv.dims() != [b, 2 * c, n] {
+        candle::bail!(
+            "wkv: kv must have shape [{b}, {}, {n}] (keys then values), got {:?}",
+            2 * c,
+            kv.dims()
+        );
     }
     if u.dims() != [c] {
         candle::bail!("wkv: u must have shape [{c}], got {:?}", u.dims());
     }
     if n == 0 {
-        return v.zeros_like();
+        return w.zeros_like();
     }
-    // At most three tensor inputs: u rides along as an extra last column of w.
-    let ub = u.reshape((1, c, 1))?.broadcast_as((b, c, 1))?;
-    let wu = Tensor::cat(&[w, &ub], D::Minus1)?;
-    wu.contiguous()?
-        .apply_op3(&k.contiguous()?, &v.contiguous()?, Wkv)
+    w.contiguous()?
+        .apply_op3(&kv.contiguous()?, &u.contiguous()?, Wkv)
 }
+
+/// Sequences scanned together, one per SIMD lane (16 f32 fill one AVX-512 register).
+const LANES: usize = 16;
 
 struct Wkv;
 
@@ -65,35 +76,64 @@ impl CustomOp3 for Wkv {
 
     fn cpu_fwd(
         &self,
-        s_wu: &CpuStorage,
-        l_wu: &Layout,
-        s_k: &CpuStorage,
-        l_k: &Layout,
-        s_v: &CpuStorage,
-        l_v: &Layout,
+        s_w: &CpuStorage,
+        l_w: &Layout,
+        s_kv: &CpuStorage,
+        l_kv: &Layout,
+        s_u: &CpuStorage,
+        l_u: &Layout,
     ) -> Result<(CpuStorage, Shape)> {
-        fn run<T: Real>(wu: &[T], k: &[T], v: &[T], n: usize) -> Vec<T> {
-            let mut out = vec![T::zero(); k.len()];
-            out.par_chunks_mut(n)
-                .zip(wu.par_chunks(n + 1))
-                .zip(k.par_chunks(n).zip(v.par_chunks(n)))
-                .for_each(|((out, wu), (k, v))| forward_seq(&wu[..n], wu[n], k, v, out));
+        fn run<T: Real>(w: &[T], kv: &[T], u: &[T], (c, n): (usize, usize)) -> Vec<T> {
+            let plane = c * n;
+            let mut out = vec![T::zero(); w.len()];
+            // Tasks: groups of up to LANES channels of one batch item.
+            let groups = c.div_ceil(LANES);
+            let mut chunks: Vec<(usize, usize, &mut [T])> =
+                Vec::with_capacity(w.len() / plane * groups);
+            for (bi, ob) in out.chunks_mut(plane).enumerate() {
+                let mut rest = ob;
+                for g in 0..groups {
+                    let count = LANES.min(c - g * LANES);
+                    let (head, tail) = rest.split_at_mut(count * n);
+                    chunks.push((bi, g * LANES, head));
+                    rest = tail;
+                }
+            }
+            chunks.into_par_iter().for_each(|(bi, c0, out)| {
+                let count = out.len() / n;
+                let rows = c0 * n..(c0 + count) * n;
+                let kb = &kv[2 * bi * plane..(2 * bi + 1) * plane];
+                let vb = &kv[(2 * bi + 1) * plane..(2 * bi + 2) * plane];
+                let wb = &w[bi * plane..(bi + 1) * plane];
+                T::with_scratch(4 * n * LANES, |buf| {
+                    let (wt, rest) = buf.split_at_mut(n * LANES);
+                    let (kt, rest) = rest.split_at_mut(n * LANES);
+                    let (vt, ot) = rest.split_at_mut(n * LANES);
+                    to_lanes(n, count, &wb[rows.clone()], wt);
+                    to_lanes(n, count, &kb[rows.clone()], kt);
+                    to_lanes(n, count, &vb[rows], vt);
+                    let u = bonus_lanes(u, c0, count);
+                    forward_group(n, wt, kt, vt, &u, ot);
+                    from_lanes(n, count, ot, out);
+                })
+            });
             out
         }
-        let shape = l_k.shape().clone();
-        let n = shape.dims()[2];
-        let storage = match float_dtype("wkv", &[s_wu, s_k, s_v])? {
+        let shape = l_w.shape().clone();
+        let (_, c, n) = shape.dims3()?;
+        let rows = (c, n);
+        let storage = match float_dtype("wkv", &[s_w, s_kv, s_u])? {
             candle::DType::F32 => output(run::<f32>(
-                input("wkv", s_wu, l_wu)?,
-                input("wkv", s_k, l_k)?,
-                input("wkv", s_v, l_v)?,
-                n,
+                input("wkv", s_w, l_w)?,
+                input("wkv", s_kv, l_kv)?,
+                input("wkv", s_u, l_u)?,
+                rows,
             )),
             _ => output(run::<f64>(
-                input("wkv", s_wu, l_wu)?,
-                input("wkv", s_k, l_k)?,
-                input("wkv", s_v, l_v)?,
-                n,
+                input("wkv", s_w, l_w)?,
+                input("wkv", s_kv, l_kv)?,
+                input("wkv", s_u, l_u)?,
+                rows,
             )),
         };
         Ok((storage, shape))
@@ -101,139 +141,306 @@ impl CustomOp3 for Wkv {
 
     fn bwd(
         &self,
-        wu: &Tensor,
-        k: &Tensor,
-        v: &Tensor,
+        w: &Tensor,
+        kv: &Tensor,
+        u: &Tensor,
         _res: &Tensor,
         grad: &Tensor,
     ) -> Result<(Option<Tensor>, Option<Tensor>, Option<Tensor>)> {
-        fn run<T: Real>(wu: &Tensor, k: &Tensor, v: &Tensor, g: &Tensor) -> Result<[Tensor; 3]> {
-            let n = k.dim(2)?;
-            let len = k.elem_count();
-            let mut dwu = vec![T::zero(); wu.elem_count()];
-            let mut dk = vec![T::zero(); len];
-            let mut dv = vec![T::zero(); len];
-            let (wu_c, k_c, v_c, g_c) = (
-                wu.contiguous()?,
-                k.contiguous()?,
-                v.contiguous()?,
-                g.contiguous()?,
-            );
-            let (wu_s, wu_l) = wu_c.storage_and_layout();
-            let (k_s, k_l) = k_c.storage_and_layout();
-            let (v_s, v_l) = v_c.storage_and_layout();
-            let (g_s, g_l) = g_c.storage_and_layout();
-            let wu_d = cpu_slice::<T>(&wu_s, wu_l)?;
-            let k_d = cpu_slice::<T>(&k_s, k_l)?;
-            let v_d = cpu_slice::<T>(&v_s, v_l)?;
-            let g_d = cpu_slice::<T>(&g_s, g_l)?;
-            dwu.par_chunks_mut(n + 1)
-                .zip(dk.par_chunks_mut(n).zip(dv.par_chunks_mut(n)))
-                .zip(wu_d.par_chunks(n + 1).zip(k_d.par_chunks(n)))
-                .zip(v_d.par_chunks(n).zip(g_d.par_chunks(n)))
-                .for_each(|(((dwu, (dk, dv)), (wu, k)), (v, g))| {
-                    let (dw, du) = dwu.split_at_mut(n);
-                    du[0] = backward_seq(&wu[..n], wu[n], k, v, g, dw, dk, dv);
-                });
-            let dev = k.device();
-            Ok([
-                Tensor::from_vec(dwu, wu.shape(), dev)?,
-                Tensor::from_vec(dk, k.shape(), dev)?,
-                Tensor::from_vec(dv, k.shape(), dev)?,
-            ])
-        }
-        let [dwu, dk, dv] = match k.dtype() {
-            candle::DType::F32 => run::<f32>(wu, k, v, grad)?,
-            _ => run::<f64>(wu, k, v, grad)?,
-        };
-        Ok((Some(dwu), Some(dk), Some(dv)))
+        let [dw, dkv, du] = wkv_packed_grads(w, kv, u, grad)?;
+        Ok((Some(dw), Some(dkv), Some(du)))
     }
 }
 
-/// One merge of two exponent-scaled terms: returns `(e^{x - m}, e^{y - m}, m)`, `m = max(x, y)`.
+/// The gradients `[dw, dkv, du]` of [`wkv_packed`] for the output gradient `grad` (what the
+/// op's backward pass returns; public for benchmarks).
+pub fn wkv_packed_grads(w: &Tensor, kv: &Tensor, u: &Tensor, grad: &Tensor) -> Result<[Tensor; 3]> {
+    fn run<T: Real>(w: &Tensor, kv: &Tensor, u: &Tensor, g: &Tensor) -> Result<[Tensor; 3]> {
+        let (b, c, n) = w.dims3()?;
+        let plane = c * n;
+        let mut dw = vec![T::zero(); b * plane];
+        let mut dkv = vec![T::zero(); 2 * b * plane];
+        let mut du_batch = vec![T::zero(); b * c];
+        let (w, kv, u, g) = (
+            w.contiguous()?,
+            kv.contiguous()?,
+            u.contiguous()?,
+            g.contiguous()?,
+        );
+        let (w_s, w_l) = w.storage_and_layout();
+        let (kv_s, kv_l) = kv.storage_and_layout();
+        let (u_s, u_l) = u.storage_and_layout();
+        let (g_s, g_l) = g.storage_and_layout();
+        let w_d = cpu_slice::<T>(&w_s, w_l)?;
+        let kv_d = cpu_slice::<T>(&kv_s, kv_l)?;
+        let u_d = cpu_slice::<T>(&u_s, u_l)?;
+        let g_d = cpu_slice::<T>(&g_s, g_l)?;
+        // One task per batch item; its channel groups run one after the other.
+        dw.par_chunks_mut(plane)
+            .zip(dkv.par_chunks_mut(2 * plane))
+            .zip(du_batch.par_chunks_mut(c))
+            .zip(w_d.par_chunks(plane).zip(g_d.par_chunks(plane)))
+            .zip(kv_d.par_chunks(2 * plane))
+            .for_each(|((((dw, dkv), du), (w, g)), kv)| {
+                let (dk, dv) = dkv.split_at_mut(plane);
+                let (k, v) = kv.split_at(plane);
+                let nl = n * LANES;
+                T::with_scratch(13 * nl, |buf| {
+                    let (inputs, rest) = buf.split_at_mut(4 * nl);
+                    let (grads, state) = rest.split_at_mut(3 * nl);
+                    let (wt, rest) = inputs.split_at_mut(nl);
+                    let (kt, rest) = rest.split_at_mut(nl);
+                    let (vt, gt) = rest.split_at_mut(nl);
+                    let (dwt, rest) = grads.split_at_mut(nl);
+                    let (dkt, dvt) = rest.split_at_mut(nl);
+                    for c0 in (0..c).step_by(LANES) {
+                        let count = LANES.min(c - c0);
+                        let rows = c0 * n..(c0 + count) * n;
+                        to_lanes(n, count, &w[rows.clone()], wt);
+                        to_lanes(n, count, &k[rows.clone()], kt);
+                        to_lanes(n, count, &v[rows.clone()], vt);
+                        to_lanes(n, count, &g[rows.clone()], gt);
+                        let ul = bonus_lanes(u_d, c0, count);
+                        let d = backward_group(
+                            n,
+                            [wt, kt, vt, gt],
+                            &ul,
+                            [&mut *dwt, &mut *dkt, &mut *dvt],
+                            state,
+                        );
+                        from_lanes(n, count, dwt, &mut dw[rows.clone()]);
+                        from_lanes(n, count, dkt, &mut dk[rows.clone()]);
+                        from_lanes(n, count, dvt, &mut dv[rows]);
+                        du[c0..c0 + count].copy_from_slice(&d[..count]);
+                    }
+                })
+            });
+        // du sums over the batch, in order.
+        let mut du = vec![T::zero(); c];
+        for row in du_batch.chunks(c) {
+            du.iter_mut().zip(row).for_each(|(a, &x)| *a += x);
+        }
+        let dev = w.device();
+        Ok([
+            Tensor::from_vec(dw, w.shape(), dev)?,
+            Tensor::from_vec(dkv, kv.shape(), dev)?,
+            Tensor::from_vec(du, c, dev)?,
+        ])
+    }
+    match w.dtype() {
+        candle::DType::F32 => run::<f32>(w, kv, u, grad),
+        candle::DType::F64 => run::<f64>(w, kv, u, grad),
+        d => candle::bail!("wkv: only f32 and f64 are supported, got {d:?}"),
+    }
+}
+
+/// Tile side of the lane transposes.
+const TILE: usize = 64;
+
+/// Gathers `count` consecutive rows of `n` tokens of `src` into lane-major
+/// `dst[i * LANES + lane]`; missing lanes get zeros (harmless dummy sequences).
+fn to_lanes<T: Real>(n: usize, count: usize, src: &[T], dst: &mut [T]) {
+    for i0 in (0..n).step_by(TILE) {
+        let i1 = (i0 + TILE).min(n);
+        for l in 0..LANES {
+            if l < count {
+                let r = &src[l * n..(l + 1) * n];
+                for i in i0..i1 {
+                    dst[i * LANES + l] = r[i];
+                }
+            } else {
+                for i in i0..i1 {
+                    dst[i * LANES + l] = T::zero();
+                }
+            }
+        }
+    }
+}
+
+/// Scatters the first `count` lanes of lane-major `src` back to consecutive rows of `n` in
+/// `dst`.
+fn from_lanes<T: Real>(n: usize, count: usize, src: &[T], dst: &mut [T]) {
+    for (l, r) in dst.chunks_mut(n).take(count).enumerate() {
+        for (i, x) in r.iter_mut().enumerate() {
+            *x = src[i * LANES + l];
+        }
+    }
+}
+
+/// The bonus u of channels `c0..c0 + count`, one per lane.
+fn bonus_lanes<T: Real>(u: &[T], c0: usize, count: usize) -> [T; LANES] {
+    std::array::from_fn(|l| if l < count { u[c0 + l] } else { T::zero() })
+}
+
+#[inline(always)]
+fn lane<T>(s: &[T], i: usize) -> &[T; LANES] {
+    s[i * LANES..(i + 1) * LANES]
+        .try_into()
+        .expect("LANES values")
+}
+
+#[inline(always)]
+fn lane_mut<T>(s: &mut [T], i: usize) -> &mut [T; LANES] {
+    (&mut s[i * LANES..(i + 1) * LANES])
+        .try_into()
+        .expect("LANES values")
+}
+
+/// One merge of two exponent-scaled terms: `(e^{x − m}, e^{y − m}, m)` with `m = max(x, y)`.
+/// One of the factors is exactly 1, so one exponential suffices.
 #[inline(always)]
 fn merge<T: Real>(x: T, y: T) -> (T, T, T) {
-    if x >= y {
-        (T::one(), (y - x).exp(), x)
+    let ge = x >= y;
+    let e = T::exp_nonpos(if ge { y - x } else { x - y });
+    if ge {
+        (T::one(), e, x)
     } else {
-        ((x - y).exp(), T::one(), y)
+        (e, T::one(), y)
     }
 }
 
-/// Forward scan of one sequence.
-fn forward_seq<T: Real>(w: &[T], u: T, k: &[T], v: &[T], out: &mut [T]) {
-    out[0] = v[0];
-    let (mut a, mut b, mut p) = (v[0], T::one(), k[0]);
-    for i in 1..k.len() {
-        let (kk, vv) = (k[i], v[i]);
-        let (e1, e2, _) = merge(p, u + kk);
-        out[i] = (e1 * a + e2 * vv) / (e1 * b + e2);
-        let (f1, f2, q) = merge(p - w[i], kk);
-        a = f1 * a + f2 * vv;
-        b = f1 * b + f2;
-        p = q;
+/// Forward scan of up to [`LANES`] lane-major sequences of `n` tokens.
+#[inline(always)]
+fn forward_lanes<T: Real>(n: usize, w: &[T], k: &[T], v: &[T], u: &[T; LANES], out: &mut [T]) {
+    let mut a = *lane(v, 0);
+    let mut b = [T::one(); LANES];
+    let mut p = *lane(k, 0);
+    *lane_mut(out, 0) = a;
+    for i in 1..n {
+        let (wi, ki, vi) = (lane(w, i), lane(k, i), lane(v, i));
+        let oi = lane_mut(out, i);
+        for l in 0..LANES {
+            let (e1, e2, _) = merge(p[l], u[l] + ki[l]);
+            oi[l] = (e1 * a[l] + e2 * vi[l]) / (e1 * b[l] + e2);
+            let (f1, f2, q) = merge(p[l] - wi[l], ki[l]);
+            a[l] = f1 * a[l] + f2 * vi[l];
+            b[l] = f1 * b[l] + f2;
+            p[l] = q;
+        }
     }
 }
 
-/// Backward of one sequence: writes `dw`, `dk`, `dv` and returns `du`.
-#[allow(clippy::too_many_arguments)]
-fn backward_seq<T: Real>(
-    w: &[T],
-    u: T,
-    k: &[T],
-    v: &[T],
-    g: &[T],
-    dw: &mut [T],
-    dk: &mut [T],
-    dv: &mut [T],
-) -> T {
-    let n = k.len();
-    // Per token i ≥ 1: c1 = e1/den of the output merge, out_i, the update factors f1, f2,
-    // and the scaled state (a, b) before token i.
+/// Backward of up to [`LANES`] lane-major sequences: writes `[dw, dk, dv]`, returns du per
+/// lane. `state` holds 6 values per token and lane.
+#[inline(always)]
+fn backward_lanes<T: Real>(
+    n: usize,
+    [w, k, v, g]: [&[T]; 4],
+    u: &[T; LANES],
+    [dw, dk, dv]: [&mut [T]; 3],
+    state: &mut [T],
+) -> [T; LANES] {
     const F: usize = 6;
-    T::with_scratch(F * n, |s| {
-        let mut du = T::zero();
-        let (mut a, mut b, mut p) = (v[0], T::one(), k[0]);
-        dv[0] = g[0];
-        dk[0] = T::zero();
-        dw[0] = T::zero();
-        for i in 1..n {
-            let (kk, vv, gg) = (k[i], v[i], g[i]);
-            let (e1, e2, _) = merge(p, u + kk);
-            let inv = T::one() / (e1 * b + e2);
-            let out = (e1 * a + e2 * vv) * inv;
+    let mut du = [T::zero(); LANES];
+    let mut a = *lane(v, 0);
+    let mut b = [T::one(); LANES];
+    let mut p = *lane(k, 0);
+    *lane_mut(dv, 0) = *lane(g, 0);
+    *lane_mut(dk, 0) = [T::zero(); LANES];
+    *lane_mut(dw, 0) = [T::zero(); LANES];
+    for i in 1..n {
+        let (wi, ki, vi, gi) = (lane(w, i), lane(k, i), lane(v, i), lane(g, i));
+        let (dki, dvi) = (lane_mut(dk, i), lane_mut(dv, i));
+        // Per token and lane: c1 = e1/den of the output merge, out_i, the update factors
+        // f1, f2 and the scaled state (a, b) before the token.
+        let st: &mut [T; F * LANES] = (&mut state[F * LANES * i..F * LANES * (i + 1)])
+            .try_into()
+            .expect("state row");
+        for l in 0..LANES {
+            let (e1, e2, _) = merge(p[l], u[l] + ki[l]);
+            let inv = T::one() / (e1 * b[l] + e2);
+            let out = (e1 * a[l] + e2 * vi[l]) * inv;
             // Direct terms of out_i in v_i, k_i and u.
-            let c2 = gg * e2 * inv;
-            dv[i] = c2;
-            let dkd = c2 * (vv - out);
-            dk[i] = dkd;
-            du += dkd;
-            let (f1, f2, q) = merge(p - w[i], kk);
-            let row = &mut s[F * i..F * i + F];
-            row.copy_from_slice(&[e1 * inv, out, f1, f2, a, b]);
-            a = f1 * a + f2 * vv;
-            b = f1 * b + f2;
-            p = q;
+            let c2 = gi[l] * e2 * inv;
+            dvi[l] = c2;
+            let dkd = c2 * (vi[l] - out);
+            dki[l] = dkd;
+            du[l] += dkd;
+            let (f1, f2, q) = merge(p[l] - wi[l], ki[l]);
+            st[l] = e1 * inv;
+            st[LANES + l] = out;
+            st[2 * LANES + l] = f1;
+            st[3 * LANES + l] = f2;
+            st[4 * LANES + l] = a[l];
+            st[5 * LANES + l] = b[l];
+            a[l] = f1 * a[l] + f2 * vi[l];
+            b[l] = f1 * b[l] + f2;
+            p[l] = q;
         }
-        // Walk back with An = ∂L/∂n_i · e^{p_i}, Ad = ∂L/∂d_i · e^{p_i}.
-        let (mut an, mut ad) = (T::zero(), T::zero());
-        for i in (1..n).rev() {
-            let row = &s[F * i..F * i + F];
-            let (c1, out, f1, f2, a_prev, b_prev) =
-                (row[0], row[1], row[2], row[3], row[4], row[5]);
-            dv[i] += f2 * an;
-            dk[i] += f2 * (an * v[i] + ad);
-            dw[i] = T::zero() - f1 * (an * a_prev + ad * b_prev);
-            let gc = g[i] * c1;
-            an = gc + f1 * an;
-            ad = f1 * ad - gc * out;
+    }
+    // Walk back with An = ∂L/∂n_i · e^{p_i}, Ad = ∂L/∂d_i · e^{p_i} (bounded by Σ|g|).
+    let mut an = [T::zero(); LANES];
+    let mut ad = [T::zero(); LANES];
+    for i in (1..n).rev() {
+        let (vi, gi) = (lane(v, i), lane(g, i));
+        let (dwi, dki, dvi) = (lane_mut(dw, i), lane_mut(dk, i), lane_mut(dv, i));
+        let st: &[T; F * LANES] = state[F * LANES * i..F * LANES * (i + 1)]
+            .try_into()
+            .expect("state row");
+        for l in 0..LANES {
+            let (c1, out, f1, f2) = (st[l], st[LANES + l], st[2 * LANES + l], st[3 * LANES + l]);
+            let (a_prev, b_prev) = (st[4 * LANES + l], st[5 * LANES + l]);
+            dvi[l] += f2 * an[l];
+            dki[l] += f2 * (an[l] * vi[l] + ad[l]);
+            dwi[l] = T::zero() - f1 * (an[l] * a_prev + ad[l] * b_prev);
+            let gc = gi[l] * c1;
+            an[l] = gc + f1 * an[l];
+            ad[l] = f1 * ad[l] - gc * out;
         }
-        // Token 0: n_0 = e^{k_0} v_0 and d_0 = e^{k_0} with p_0 = k_0.
-        dv[0] += an;
-        dk[0] += an * v[0] + ad;
-        du
-    })
+    }
+    // Token 0: n_0 = e^{k_0} v_0 and d_0 = e^{k_0} with p_0 = k_0.
+    let (v0, dk0, dv0) = (lane(v, 0), lane_mut(dk, 0), lane_mut(dv, 0));
+    for l in 0..LANES {
+        dv0[l] += an[l];
+        dk0[l] += an[l] * v0[l] + ad[l];
+    }
+    du
 }
+
+/// Runs `$body` (a call of an `#[inline(always)]` lane kernel) compiled for the best SIMD level
+/// this CPU has: AVX-512, AVX2, or the baseline.
+macro_rules! with_simd {
+    ($name:ident, $ret:ty, ($($arg:ident: $ty:ty),*), $body:expr) => {
+        fn $name<T: Real>($($arg: $ty),*) -> $ret {
+            #[cfg(target_arch = "x86_64")]
+            {
+                #[target_feature(enable = "avx512f")]
+                fn avx512<T: Real>($($arg: $ty),*) -> $ret {
+                    $body
+                }
+                #[target_feature(enable = "avx2,fma")]
+                fn avx2<T: Real>($($arg: $ty),*) -> $ret {
+                    $body
+                }
+                if std::arch::is_x86_feature_detected!("avx512f") {
+                    // SAFETY: the CPU has the feature the function was compiled for.
+                    return unsafe { avx512::<T>($($arg),*) };
+                }
+                if std::arch::is_x86_feature_detected!("avx2")
+                    && std::arch::is_x86_feature_detected!("fma")
+                {
+                    // SAFETY: as above.
+                    return unsafe { avx2::<T>($($arg),*) };
+                }
+            }
+            $body
+        }
+    };
+}
+
+with_simd!(
+    forward_group,
+    (),
+    (n: usize, w: &[T], k: &[T], v: &[T], u: &[T; LANES], out: &mut [T]),
+    forward_lanes(n, w, k, v, u, out)
+);
+
+with_simd!(
+    backward_group,
+    [T; LANES],
+    (n: usize, inputs: [&[T]; 4], u: &[T; LANES], grads: [&mut [T]; 3], state: &mut [T]),
+    backward_lanes(n, inputs, u, grads, state)
+);
 
 /// Slow O(N²) WKV written with plain candle tensor ops (attention form with a causal softmax),
 /// differentiable through candle's autodiff. For tests only: it allocates `(B, C, N, N)`.
@@ -375,6 +582,36 @@ mod tests {
         let t = inputs(DType::F64, 2, 3, 23, 3.0, 5);
         let err = check_gradients(&t, |x| wkv(&x[0], &x[1], &x[2], &x[3]), 40);
         assert!(err <= 1e-6, "relative gradient error {err}");
+    }
+
+    #[test]
+    fn wkv_f32_lanes_match_f64_across_lane_groups() {
+        // 39 sequences: two full groups of LANES and a partial one; the f32 path uses the
+        // polynomial exponential, the f64 path the library one.
+        let t64 = inputs(DType::F64, 3, 13, 50, 20.0, 21);
+        let t32 = t64.clone().map(|t| t.to_dtype(DType::F32).unwrap());
+        let r = random_tensor((3, 13, 50), -1.0, 1.0, 5, DType::F64, &Device::Cpu);
+        let run = |t: &[Tensor; 4]| {
+            let vars = t.clone().map(|t| candle::Var::from_tensor(&t).unwrap());
+            let out = wkv(&vars[0], &vars[1], &vars[2], &vars[3]).unwrap();
+            let rr = r.to_dtype(out.dtype()).unwrap();
+            let g = (&out * rr).unwrap().sum_all().unwrap().backward().unwrap();
+            let mut all = vec![out.to_dtype(DType::F64).unwrap()];
+            all.extend(
+                vars.iter()
+                    .map(|v| g.get(v).unwrap().to_dtype(DType::F64).unwrap()),
+            );
+            all
+        };
+        for (i, (a, b)) in run(&t64).iter().zip(&run(&t32)).enumerate() {
+            let scale = a.abs().unwrap().flatten_all().unwrap().max(0).unwrap();
+            let scale = scale.to_scalar::<f64>().unwrap().max(1.0);
+            let err = max_abs_diff(a, b) / scale;
+            assert!(
+                err < 1e-4,
+                "output/gradient {i}: f32 vs f64 relative diff {err}"
+            );
+        }
     }
 
     #[test]

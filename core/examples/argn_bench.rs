@@ -1,0 +1,183 @@
+//! ARGN speed bench (not a test): forward at batch 1, a training step at batch 8 (forward,
+//! backward, AdamW) and the WKV op forward+backward at B=8, C=64, N=1024; optionally the same
+//! figures from the PyTorch copy `bench/argn_torch.py`, run in the same process tree, and the
+//! ratios.
+//!
+//! ```text
+//! CARGO_TARGET_DIR=... cargo run --release -p rgmp --example argn_bench -- \
+//!     [--preset paper] [--threads 2] [--iters 10] [--torch bench/argn_torch.py]
+//! ```
+
+use candle::{Device, Tensor, Var};
+use candle_nn::{AdamW, Optimizer, ParamsAdamW};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rgmp::argn::{ops, Argn, ArgnConfig, Normalization, Preset};
+use std::process::Command;
+use std::time::Instant;
+
+struct Args {
+    preset: Preset,
+    threads: usize,
+    iters: usize,
+    warmup: usize,
+    torch: Option<String>,
+    skip: Vec<String>,
+}
+
+fn parse_args() -> Result<Args, String> {
+    let mut args = Args {
+        preset: Preset::Paper,
+        threads: 2,
+        iters: 10,
+        warmup: 2,
+        torch: None,
+        skip: vec![],
+    };
+    let mut it = std::env::args().skip(1);
+    while let Some(a) = it.next() {
+        let mut val = || it.next().ok_or(format!("{a} needs a value"));
+        match a.as_str() {
+            "--preset" => args.preset = val()?.parse().map_err(|e| format!("{e}"))?,
+            "--threads" => args.threads = val()?.parse().map_err(|e| format!("--threads: {e}"))?,
+            "--iters" => args.iters = val()?.parse().map_err(|e| format!("--iters: {e}"))?,
+            "--warmup" => args.warmup = val()?.parse().map_err(|e| format!("--warmup: {e}"))?,
+            "--torch" => args.torch = Some(val()?),
+            "--skip" => args.skip.push(val()?),
+            other => return Err(format!("unknown argument {other}")),
+        }
+    }
+    Ok(args)
+}
+
+fn random(shape: &[usize], seed: u64) -> candle::Result<Tensor> {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let n: usize = shape.iter().product();
+    let v: Vec<f32> = (0..n).map(|_| rng.gen_range(-1.0..1.0)).collect();
+    Tensor::from_vec(v, shape, &Device::Cpu)
+}
+
+/// Best wall time in ms of `iters` runs after `warmup` runs. The minimum, not the median:
+/// on a machine shared with builds, the fastest run is the one least disturbed.
+fn time_ms(
+    (warmup, iters): (usize, usize),
+    mut f: impl FnMut() -> candle::Result<()>,
+) -> candle::Result<f64> {
+    for _ in 0..warmup {
+        f()?;
+    }
+    let mut best = f64::INFINITY;
+    for _ in 0..iters.max(1) {
+        let s = Instant::now();
+        f()?;
+        best = best.min(s.elapsed().as_secs_f64() * 1e3);
+    }
+    Ok(best)
+}
+
+fn main() -> Result<(), Box<dyn std::error::Error>> {
+    let args = parse_args()?;
+    // candle's elementwise kernels use their own thread pool: size it like rayon's.
+    std::env::set_var("CANDLE_NUM_THREADS", args.threads.to_string());
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(args.threads)
+        .build_global()?;
+    let cfg = ArgnConfig::preset(args.preset);
+    let s = cfg.input_size;
+    let argn = Argn::new(&cfg, Normalization::default(), 0)?;
+    println!(
+        "ARGN `{}` preset, {s}x{s}, {} parameters, {} threads",
+        args.preset,
+        argn.parameter_count(),
+        args.threads
+    );
+    let mut results: Vec<(&str, f64)> = vec![];
+
+    if !args.skip.iter().any(|s| s == "forward") {
+        let x1 = random(&[1, 3, s, s], 1)?;
+        let ms = time_ms((args.warmup, args.iters), || {
+            argn.forward(&x1, false).map_err(candle::Error::wrap)?;
+            Ok(())
+        })?;
+        results.push(("forward_b1_ms", ms));
+        println!("forward, batch 1:           {ms:8.2} ms");
+    }
+
+    if !args.skip.iter().any(|s| s == "train") {
+        let x8 = random(&[8, 3, s, s], 2)?;
+        let y8 = random(&[8, 6], 3)?;
+        let mut opt = AdamW::new(argn.trainable_vars(), ParamsAdamW::default())?;
+        let ms = time_ms((args.warmup, args.iters), || {
+            let out = argn.forward(&x8, true).map_err(candle::Error::wrap)?;
+            let loss = (out - &y8)?.sqr()?.mean_all()?;
+            opt.backward_step(&loss)
+        })?;
+        results.push(("train_step_b8_ms", ms));
+        println!("training step, batch 8:     {ms:8.2} ms");
+    }
+
+    if !args.skip.iter().any(|s| s == "wkv") {
+        let (b, c, n) = (8, 64, 1024);
+        let w = Var::from_tensor(&(random(&[b, c, n], 4)?.affine(0.5, 0.5))?)?;
+        let kv = Var::from_tensor(&random(&[b, 2 * c, n], 5)?)?;
+        let u = Var::from_tensor(&(random(&[c], 7)?.affine(0.5, 0.5))?)?;
+        let r = random(&[b, c, n], 8)?;
+        let fwd = time_ms((args.warmup, args.iters), || {
+            ops::wkv_packed(&w, &kv, &u).map(|_| ())
+        })?;
+        let ms = time_ms((args.warmup, args.iters), || {
+            let out = ops::wkv_packed(&w, &kv, &u)?;
+            (out * &r)?.sum_all()?.backward().map(|_| ())
+        })?;
+        let g = random(&[b, c, n], 9)?;
+        let op = time_ms((args.warmup, args.iters), || {
+            let out = ops::wkv_packed(&w, &kv, &u)?;
+            let grads = ops::wkv_packed_grads(&w, &kv, &u, &g)?;
+            drop((out, grads));
+            Ok(())
+        })?;
+        results.push(("wkv_fwd_ms", fwd));
+        results.push(("wkv_fwd_bwd_ms", op));
+        results.push(("wkv_fwd_bwd_autodiff_ms", ms));
+        println!(
+            "WKV B=8 C=64 N=1024: fwd {fwd:6.2} ms, fwd+bwd {op:6.2} ms (goal <= 5 ms), \
+             through candle autodiff with a loss {ms:6.2} ms"
+        );
+    }
+
+    if let Some(script) = &args.torch {
+        println!("running {script} ...");
+        let out = Command::new("python3")
+            .arg(script)
+            .args(["--preset", args.preset.as_str()])
+            .args(["--threads", &args.threads.to_string()])
+            .args(["--iters", &args.iters.to_string()])
+            .arg("--json")
+            .output()?;
+        if !out.status.success() {
+            return Err(
+                format!("{script} failed: {}", String::from_utf8_lossy(&out.stderr)).into(),
+            );
+        }
+        let text = String::from_utf8(out.stdout)?;
+        let line = text
+            .lines()
+            .rev()
+            .find(|l| l.trim_start().starts_with('{'))
+            .ok_or("no JSON line from the PyTorch bench")?;
+        let torch: serde_json::Value = serde_json::from_str(line)?;
+        println!("PyTorch {}:", torch["torch_version"]);
+        for (key, ours) in &results {
+            for variant in ["", "_surrogate_wkv"] {
+                let tkey = format!("{}{}", key.trim_end_matches("_ms"), variant) + "_ms";
+                if let Some(t) = torch[&tkey].as_f64() {
+                    println!(
+                        "  {tkey:<36} torch {t:8.2} ms   rgmp {ours:8.2} ms   ratio rgmp/torch {:5.2}",
+                        ours / t
+                    );
+                }
+            }
+        }
+    }
+    Ok(())
+}
