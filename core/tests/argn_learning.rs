@@ -41,7 +41,7 @@ fn render(u: f64, v: f64, rng: &mut ChaCha8Rng) -> RgbImage {
     let cx = 160.0 + 110.0 * u;
     let cy = 150.0 + 60.0 * v;
     let r = 22.0 + 6.0 * v; // nearer (v > 0) = larger
-    let phase: f64 = rng.gen_range(0.0..6.28);
+    let phase: f64 = rng.gen_range(0.0..std::f64::consts::TAU);
     RgbImage::from_fn(w, h, |x, y| {
         let (xf, yf) = (x as f64, y as f64);
         let d = ((xf - cx).powi(2) + (yf - cy).powi(2)).sqrt();
