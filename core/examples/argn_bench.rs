@@ -9,10 +9,10 @@
 //! ```
 
 use candle::{Device, Tensor, Var};
-use candle_nn::{AdamW, Optimizer, ParamsAdamW};
+use candle_nn::{Optimizer, ParamsAdamW};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use rgmp::argn::{ops, Argn, ArgnConfig, Normalization, Preset};
+use rgmp::argn::{ops, optim::AdamW, Argn, ArgnConfig, Normalization, Preset};
 use std::process::Command;
 use std::time::Instant;
 
@@ -78,7 +78,9 @@ fn time_ms(
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args = parse_args()?;
     // candle's elementwise kernels use their own thread pool: size it like rayon's.
+    // candle reads RAYON_NUM_THREADS on every matmul (else it re-reads /proc/cpuinfo).
     std::env::set_var("CANDLE_NUM_THREADS", args.threads.to_string());
+    std::env::set_var("RAYON_NUM_THREADS", args.threads.to_string());
     rayon::ThreadPoolBuilder::new()
         .num_threads(args.threads)
         .build_global()?;

@@ -7,7 +7,8 @@
 //! - [`ops`]: custom CPU ops with hand-written backward passes (WKV scan, conv2d, max-pool,
 //!   normalisations, RoPE).
 //! - the network itself (stem, stages of ARGN blocks, fusion, head) behind [`Argn`];
-//! - [`train()`](train::train): AdamW, warm-up + cosine, photometric augmentation, early stopping;
+//! - [`train()`](train::train): AdamW ([`optim`]), warm-up + cosine, photometric augmentation,
+//!   early stopping;
 //! - [`checkpoint`]: `model.safetensors` + `config.json` + `normalization.json`.
 //!
 //! ```
@@ -34,6 +35,7 @@ pub mod config;
 mod data;
 mod model;
 pub mod ops;
+pub mod optim;
 mod predict;
 pub mod train;
 

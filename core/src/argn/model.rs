@@ -19,10 +19,9 @@
 //! weights unchanged.
 
 use super::config::{ArgnConfig, Head};
-use super::ops::{self, BatchNormStats, Rope2d};
+use super::ops::{self, sigmoid, srelu, Activation, BatchNormStats, Rope2d};
 use super::ArgnError;
 use candle::{DType, Device, IndexOp, Tensor, Var};
-use candle_nn::ops::sigmoid;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use std::collections::HashMap;
@@ -309,11 +308,6 @@ impl Linear {
     }
 }
 
-/// Squared ReLU.
-fn srelu(x: &Tensor) -> candle::Result<Tensor> {
-    x.relu()?.sqr()
-}
-
 // ---------------------------------------------------------------------------------------------
 // ARGN block
 
@@ -414,15 +408,15 @@ impl Block {
             };
             let n = h * w;
             let kv = s.key_value.forward(&fr)?.reshape((b, 2 * c, n))?;
-            let r = sigmoid(&s.receptance.forward(&f0)?)?;
             let y = ops::wkv_packed(&wd.reshape((b, c, n))?, &kv, &sigmoid(&s.bonus)?)?;
-            x = (x + (r * y.reshape((b, c, h, w))?)?)?;
+            let r = s.receptance.forward(&f0)?;
+            x = ops::gated_residual(&x, &r, &y.reshape((b, c, h, w))?, Activation::Identity)?;
             decay = Some(wd);
         }
         if let Some(m) = &self.channel {
             let f = m.norm.forward(&x)?;
-            let mixed = (sigmoid(&m.gate.forward(&f)?)? * srelu(&m.value.forward(&f)?)?)?;
-            x = (x + mixed)?;
+            let (gate, value) = (m.gate.forward(&f)?, m.value.forward(&f)?);
+            x = ops::gated_residual(&x, &gate, &value, Activation::SquaredRelu)?;
         }
         Ok((x, decay))
     }

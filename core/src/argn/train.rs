@@ -4,11 +4,12 @@
 //! weights (on the same thread count: parallel reductions are chunked per thread).
 
 use super::data::{to_planes, Augment, Normalization, Sample};
+use super::optim::AdamW;
 use super::predict::Argn;
 use super::{ArgnConfig, ArgnError};
 use crate::types::DOF;
 use candle::{DType, Device, Tensor};
-use candle_nn::{AdamW, Optimizer, ParamsAdamW};
+use candle_nn::{Optimizer, ParamsAdamW};
 use indicatif::{ProgressBar, ProgressStyle};
 use rand::{seq::SliceRandom, SeedableRng};
 use rand_chacha::ChaCha8Rng;

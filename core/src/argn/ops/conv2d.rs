@@ -214,26 +214,24 @@ fn forward<T: Real>(g: &Geom, x: &[T], w: &[T], bias: Option<&[T]>) -> Vec<T> {
     y
 }
 
-/// Backward of a run of images: writes their `dx` and accumulates `dw`, `db`.
+/// Backward of a run of images: writes their `dx` (when asked) and accumulates `dw`, `db`.
 #[allow(clippy::too_many_arguments)]
 fn backward_images<T: Real>(
     g: &Geom,
     x: &[T],
     w: &[T],
     dy: &[T],
-    dx: &mut [T],
+    mut dx: Option<&mut [T]>,
     dw: &mut [T],
     db: &mut [T],
     par: bool,
 ) {
     let (plane, k) = (g.out_plane(), g.k());
     let wt = Mat::transposed(w, k); // (K × Cout)
-    let mut first = true;
-    for ((x, dy), dx) in x
-        .chunks(g.in_len())
-        .zip(dy.chunks(g.out_len()))
-        .zip(dx.chunks_mut(g.in_len()))
-    {
+    for (i, (x, dy)) in x.chunks(g.in_len()).zip(dy.chunks(g.out_len())).enumerate() {
+        let dx = dx
+            .as_deref_mut()
+            .map(|dx| &mut dx[i * g.in_len()..(i + 1) * g.in_len()]);
         for (dbv, row) in db.iter_mut().zip(dy.chunks(plane)) {
             let mut s = T::zero();
             for &v in row {
@@ -242,57 +240,74 @@ fn backward_images<T: Real>(
             *dbv += s;
         }
         let dym = Mat::rows(dy, plane);
+        let acc = i > 0;
         if g.pointwise() {
-            gemm((k, plane, g.cout), dx, false, wt, dym, par);
+            if let Some(dx) = dx {
+                gemm((k, plane, g.cout), dx, false, wt, dym, par);
+            }
             gemm(
                 (g.cout, k, plane),
                 dw,
-                !first,
+                acc,
                 dym,
                 Mat::transposed(x, plane),
                 par,
             );
         } else {
-            T::with_scratch(2 * k * plane, |buf| {
+            let need_dx = dx.is_some();
+            T::with_scratch(if need_dx { 2 } else { 1 } * k * plane, |buf| {
                 let (col, dcol) = buf.split_at_mut(k * plane);
                 im2col(g, x, col);
                 gemm(
                     (g.cout, k, plane),
                     dw,
-                    !first,
+                    acc,
                     dym,
                     Mat::transposed(col, plane),
                     par,
                 );
-                gemm((k, plane, g.cout), dcol, false, wt, dym, par);
-                col2im(g, dcol, dx);
+                if let Some(dx) = dx {
+                    gemm((k, plane, g.cout), dcol, false, wt, dym, par);
+                    col2im(g, dcol, dx);
+                }
             });
         }
-        first = false;
     }
 }
 
-fn backward<T: Real>(g: &Geom, x: &[T], w: &[T], dy: &[T]) -> (Vec<T>, Vec<T>, Vec<T>) {
+/// Gradients `(dx, dw, db)`; `dx` only when `need_dx`.
+fn backward<T: Real>(
+    g: &Geom,
+    x: &[T],
+    w: &[T],
+    dy: &[T],
+    need_dx: bool,
+) -> (Option<Vec<T>>, Vec<T>, Vec<T>) {
     let wlen = g.cout * g.k();
-    let mut dx = vec![T::zero(); x.len()];
+    let mut dx = need_dx.then(|| vec![T::zero(); x.len()]);
     if !split_batch(g.b) {
         let mut dw = vec![T::zero(); wlen];
         let mut db = vec![T::zero(); g.cout];
-        backward_images(g, x, w, dy, &mut dx, &mut dw, &mut db, true);
+        backward_images(g, x, w, dy, dx.as_deref_mut(), &mut dw, &mut db, true);
         return (dx, dw, db);
     }
     let per = g.b.div_ceil(batch_chunks(g.b));
-    let partial: Vec<(Vec<T>, Vec<T>)> = dx
-        .par_chunks_mut(per * g.in_len())
-        .zip(x.par_chunks(per * g.in_len()))
-        .zip(dy.par_chunks(per * g.out_len()))
-        .map(|((dx, x), dy)| {
-            let mut dw = vec![T::zero(); wlen];
-            let mut db = vec![T::zero(); g.cout];
-            backward_images(g, x, w, dy, dx, &mut dw, &mut db, false);
-            (dw, db)
-        })
-        .collect();
+    let run = |x: &[T], dy: &[T], dx: Option<&mut [T]>| {
+        let mut dw = vec![T::zero(); wlen];
+        let mut db = vec![T::zero(); g.cout];
+        backward_images(g, x, w, dy, dx, &mut dw, &mut db, false);
+        (dw, db)
+    };
+    let xs = x.par_chunks(per * g.in_len());
+    let dys = dy.par_chunks(per * g.out_len());
+    let partial: Vec<(Vec<T>, Vec<T>)> = match dx.as_deref_mut() {
+        Some(dx) => dx
+            .par_chunks_mut(per * g.in_len())
+            .zip(xs.zip(dys))
+            .map(|(dx, (x, dy))| run(x, dy, Some(dx)))
+            .collect(),
+        None => xs.zip(dys).map(|(x, dy)| run(x, dy, None)).collect(),
+    };
     let mut parts = partial.into_iter();
     let (mut dw, mut db) = parts.next().expect("at least one chunk");
     for (pw, pb) in parts {
@@ -332,8 +347,19 @@ impl Conv2d {
         Ok((out, shape))
     }
 
-    fn grads(&self, x: &Tensor, w: &Tensor, dy: &Tensor) -> Result<[Tensor; 3]> {
-        fn run<T: Real>(g: &Geom, x: &Tensor, w: &Tensor, dy: &Tensor) -> Result<[Tensor; 3]> {
+    /// `(dx, dw, db)`; no `dx` when the input does not need a gradient (the network input).
+    fn grads(
+        &self,
+        x: &Tensor,
+        w: &Tensor,
+        dy: &Tensor,
+    ) -> Result<(Option<Tensor>, Tensor, Tensor)> {
+        fn run<T: Real>(
+            g: &Geom,
+            x: &Tensor,
+            w: &Tensor,
+            dy: &Tensor,
+        ) -> Result<(Option<Tensor>, Tensor, Tensor)> {
             let dy = dy.contiguous()?;
             let (xs, xl) = x.storage_and_layout();
             let (ws, wl) = w.storage_and_layout();
@@ -343,13 +369,15 @@ impl Conv2d {
                 cpu_slice::<T>(&xs, xl)?,
                 cpu_slice::<T>(&ws, wl)?,
                 cpu_slice::<T>(&ds, dl)?,
+                x.track_op(),
             );
             let dev = x.device();
-            Ok([
-                Tensor::from_vec(dx, x.shape(), dev)?,
+            Ok((
+                dx.map(|dx| Tensor::from_vec(dx, x.shape(), dev))
+                    .transpose()?,
                 Tensor::from_vec(dw, w.shape(), dev)?,
                 Tensor::from_vec(db, g.cout, dev)?,
-            ])
+            ))
         }
         match x.dtype() {
             candle::DType::F32 => run::<f32>(&self.0, x, w, dy),
@@ -378,8 +406,8 @@ impl CustomOp2 for Conv2d {
         _res: &Tensor,
         grad: &Tensor,
     ) -> Result<(Option<Tensor>, Option<Tensor>)> {
-        let [dx, dw, _] = self.grads(x, w, grad)?;
-        Ok((Some(dx), Some(dw)))
+        let (dx, dw, _) = self.grads(x, w, grad)?;
+        Ok((dx, Some(dw)))
     }
 }
 
@@ -406,8 +434,8 @@ impl CustomOp3 for Conv2d {
         _res: &Tensor,
         grad: &Tensor,
     ) -> Result<(Option<Tensor>, Option<Tensor>, Option<Tensor>)> {
-        let [dx, dw, db] = self.grads(x, w, grad)?;
-        Ok((Some(dx), Some(dw), Some(db)))
+        let (dx, dw, db) = self.grads(x, w, grad)?;
+        Ok((dx, Some(dw), Some(db)))
     }
 }
 
@@ -487,6 +515,29 @@ mod tests {
         let wt = random_tensor((4, 3, 3, 3), -1.0, 1.0, 2, DType::F64, &dev);
         let err = check_gradients(&[x, wt], |t| conv2d(&t[0], &t[1], None, 2, 1), 40);
         assert!(err <= 1e-6, "relative gradient error {err}");
+    }
+
+    #[test]
+    fn conv2d_skips_input_gradient_of_plain_tensors() {
+        let dev = Device::Cpu;
+        let x = random_tensor((3, 2, 9, 9), -1.0, 1.0, 1, DType::F64, &dev);
+        let w =
+            candle::Var::from_tensor(&random_tensor((4, 2, 3, 3), -1.0, 1.0, 2, DType::F64, &dev))
+                .unwrap();
+        let xv = candle::Var::from_tensor(&x).unwrap();
+        let loss = |x: &Tensor| {
+            conv2d(x, &w, None, 2, 1)
+                .unwrap()
+                .sqr()
+                .unwrap()
+                .sum_all()
+                .unwrap()
+        };
+        let g_plain = loss(&x).backward().unwrap();
+        let g_var = loss(&xv).backward().unwrap();
+        assert!(g_plain.get(&x).is_none());
+        assert!(g_var.get(&xv).is_some());
+        assert!(max_diff(g_plain.get(&w).unwrap(), g_var.get(&w).unwrap()) < 1e-12);
     }
 
     #[test]

@@ -10,6 +10,7 @@
 //! - [`max_pool2d`]: 3×3, stride 2, padding 1.
 //! - [`channel_layer_norm`] and [`batch_norm`]: normalisations fused into one pass each.
 //! - [`Rope2d`]: 2-D axial rotary embedding (no parameters, backward = inverse rotation).
+//! - [`sigmoid`], [`srelu`], [`gated_residual`]: the block's elementwise chains, fused.
 //!
 //! Every op accepts f32 and f64 tensors on the CPU device.
 //!
@@ -24,6 +25,7 @@
 //! ```
 
 mod conv2d;
+mod fused;
 mod max_pool2d;
 mod norm;
 mod rope;
@@ -33,6 +35,7 @@ mod wkv;
 pub(crate) mod gradcheck;
 
 pub use conv2d::conv2d;
+pub use fused::{gated_residual, sigmoid, srelu, Activation};
 pub use max_pool2d::max_pool2d;
 #[allow(unused_imports)]
 pub(crate) use norm::channel_moments;
