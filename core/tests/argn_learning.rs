@@ -108,3 +108,49 @@ fn argn_tiny_learns_side_grasp_targets_from_40_demonstrations() {
     // The kept model is the one that was scored: its predictions are finite joint angles.
     assert!(argn.predict(&data[0].image).unwrap().joints.is_finite());
 }
+
+/// The default (`paper`) preset on 40 demonstrations, scored on 100 new positions: the share of
+/// positions whose six predicted joints are all within 0.1 rad of the expert's, a stand-in for
+/// the execution check (Acc_t) until the simulated world and its checker land on this branch.
+/// Slow (minutes): `cargo test --release -p rgmp --test argn_learning -- --ignored --nocapture`.
+#[test]
+#[ignore]
+fn argn_paper_preset_on_100_new_positions() {
+    let data = demonstrations(40, 11);
+    let fresh = demonstrations(100, 12);
+    let cfg = ArgnConfig::preset(Preset::Paper);
+    let tc = TrainConfig {
+        epochs: 60,
+        batch_size: 8,
+        seed: 3,
+        progress: false,
+        ..Default::default()
+    };
+    let started = std::time::Instant::now();
+    let (argn, report) = train(&cfg, &tc, &data).unwrap();
+    let train_seconds = started.elapsed().as_secs_f64();
+    let norm = argn.normalization().clone();
+    let (mut hits, mut se, mut se_mean) = (0, 0.0, 0.0);
+    for s in &fresh {
+        let p = argn.predict(&s.image).unwrap().joints;
+        if p.max_abs_diff(&s.target) <= 0.1 {
+            hits += 1;
+        }
+        let (z, zt) = (norm.standardize(&p), norm.standardize(&s.target));
+        se += z.iter().zip(&zt).map(|(a, b)| (a - b).powi(2)).sum::<f64>();
+        se_mean += zt.iter().map(|b| b * b).sum::<f64>();
+    }
+    let accuracy = hits as f64 / fresh.len() as f64;
+    eprintln!(
+        "paper preset: trained {:.0} s ({} epochs, best {}), val MSE {:.4} (mean {:.4}); \
+         100 new positions: MSE {:.4} vs {:.4} for the mean, within 0.1 rad: {accuracy:.2}",
+        train_seconds,
+        report.history.len(),
+        report.best_epoch,
+        report.best_val_mse.unwrap(),
+        report.mean_baseline_val_mse.unwrap(),
+        se / 600.0,
+        se_mean / 600.0,
+    );
+    assert!(se <= 0.25 * se_mean, "new positions: MSE {} vs mean {}", se / 600.0, se_mean / 600.0);
+}
