@@ -297,15 +297,18 @@ class Argn(nn.Module):
 
 
 def best_ms(iters, fn, warmup=2):
-    """Best of `iters` runs: on a shared machine the fastest run is the least disturbed."""
+    """(best wall ms, mean process CPU ms) of `iters` runs: on a shared machine the fastest run
+    is the least disturbed; CPU time counts all threads."""
     for _ in range(warmup):
         fn()
     t = []
-    for _ in range(max(1, iters)):
+    iters = max(1, iters)
+    c0 = time.process_time()
+    for _ in range(iters):
         s = time.perf_counter()
         fn()
         t.append((time.perf_counter() - s) * 1e3)
-    return min(t)
+    return min(t), (time.process_time() - c0) * 1e3 / iters
 
 
 def bench_model(preset, wkv, iters):
@@ -365,26 +368,35 @@ def main():
 
     results = {"torch_version": torch.__version__, "threads": a.threads, "preset": a.preset}
     fwd, train, params = bench_model(a.preset, wkv_cpp, a.iters)
-    results.update(forward_b1_ms=fwd, train_step_b8_ms=train, parameters=params)
+    results.update(forward_b1_ms=fwd[0], forward_b1_cpu_ms=fwd[1])
+    results.update(train_step_b8_ms=train[0], train_step_b8_cpu_ms=train[1], parameters=params)
     fwd_s, train_s, _ = bench_model(a.preset, wkv_surrogate, a.iters)
-    results.update(forward_b1_surrogate_wkv_ms=fwd_s, train_step_b8_surrogate_wkv_ms=train_s)
+    results.update(forward_b1_surrogate_wkv_ms=fwd_s[0], forward_b1_surrogate_wkv_cpu_ms=fwd_s[1])
+    results.update(
+        train_step_b8_surrogate_wkv_ms=train_s[0], train_step_b8_surrogate_wkv_cpu_ms=train_s[1]
+    )
 
     B, C, N = 8, 64, 1024
     torch.manual_seed(2)
-    w = (torch.rand(B, C, N) * 0.5 + 0.5).requires_grad_()
-    k = (torch.rand(B, C, N) * 2 - 1).requires_grad_()
-    v = (torch.rand(B, C, N) * 2 - 1).requires_grad_()
-    u = (torch.rand(C) * 0.5 + 0.5).requires_grad_()
-    r = torch.rand(B, C, N)
-    results["wkv_fwd_ms"] = best_ms(a.iters, lambda: wkv_cpp(w.detach(), k.detach(), v.detach(), u.detach()))
-    results["wkv_fwd_bwd_ms"] = best_ms(
-        a.iters, lambda: torch.autograd.grad((wkv_cpp(w, k, v, u) * r).sum(), (w, k, v, u))
-    )
+    w = torch.rand(B, C, N) * 0.5 + 0.5
+    k = torch.rand(B, C, N) * 2 - 1
+    v = torch.rand(B, C, N) * 2 - 1
+    u = torch.rand(C) * 0.5 + 0.5
+    g = torch.rand(B, C, N)
+    fwd = best_ms(a.iters, lambda: wkv_ext().wkv_forward(w, k, v, u))
+
+    def fwd_bwd():
+        wkv_ext().wkv_forward(w, k, v, u)
+        wkv_ext().wkv_backward(w, k, v, u, g)
+
+    op = best_ms(a.iters, fwd_bwd)
+    results.update(wkv_fwd_ms=fwd[0], wkv_fwd_cpu_ms=fwd[1])
+    results.update(wkv_fwd_bwd_ms=op[0], wkv_fwd_bwd_cpu_ms=op[1])
     if a.json:
         print(json.dumps(results))
     else:
         for key, val in results.items():
-            print(f"{key:>34}: {val:.2f}" if isinstance(val, float) else f"{key:>34}: {val}")
+            print(f"{key:>38}: {val:.2f}" if isinstance(val, float) else f"{key:>38}: {val}")
 
 
 if __name__ == "__main__":

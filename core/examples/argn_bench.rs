@@ -57,22 +57,44 @@ fn random(shape: &[usize], seed: u64) -> candle::Result<Tensor> {
     Tensor::from_vec(v, shape, &Device::Cpu)
 }
 
-/// Best wall time in ms of `iters` runs after `warmup` runs. The minimum, not the median:
-/// on a machine shared with builds, the fastest run is the one least disturbed.
+/// Process CPU time (all threads, user + system) in ms.
+fn cpu_ms() -> f64 {
+    #[repr(C)]
+    struct Timespec {
+        sec: i64,
+        nsec: i64,
+    }
+    extern "C" {
+        fn clock_gettime(clock: i32, ts: *mut Timespec) -> i32;
+    }
+    const CLOCK_PROCESS_CPUTIME_ID: i32 = 2;
+    let mut ts = Timespec { sec: 0, nsec: 0 };
+    // SAFETY: a valid pointer to a timespec; the clock id exists on Linux.
+    let rc = unsafe { clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &mut ts) };
+    if rc != 0 {
+        return f64::NAN;
+    }
+    ts.sec as f64 * 1e3 + ts.nsec as f64 * 1e-6
+}
+
+/// Best wall time in ms of `iters` runs after `warmup` runs (the minimum: on a machine shared
+/// with builds the fastest run is the least disturbed), and the mean process CPU time per run.
 fn time_ms(
     (warmup, iters): (usize, usize),
     mut f: impl FnMut() -> candle::Result<()>,
-) -> candle::Result<f64> {
+) -> candle::Result<(f64, f64)> {
     for _ in 0..warmup {
         f()?;
     }
     let mut best = f64::INFINITY;
-    for _ in 0..iters.max(1) {
+    let iters = iters.max(1);
+    let cpu0 = cpu_ms();
+    for _ in 0..iters {
         let s = Instant::now();
         f()?;
         best = best.min(s.elapsed().as_secs_f64() * 1e3);
     }
-    Ok(best)
+    Ok((best, (cpu_ms() - cpu0) / iters as f64))
 }
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
@@ -93,7 +115,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         argn.parameter_count(),
         args.threads
     );
-    let mut results: Vec<(&str, f64)> = vec![];
+    let mut results: Vec<(&str, (f64, f64))> = vec![];
 
     if !args.skip.iter().any(|s| s == "forward") {
         let x1 = random(&[1, 3, s, s], 1)?;
@@ -102,7 +124,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             Ok(())
         })?;
         results.push(("forward_b1_ms", ms));
-        println!("forward, batch 1:           {ms:8.2} ms");
+        println!(
+            "forward, batch 1:           {:8.2} ms (CPU {:8.2} ms)",
+            ms.0, ms.1
+        );
     }
 
     if !args.skip.iter().any(|s| s == "train") {
@@ -115,7 +140,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             opt.backward_step(&loss)
         })?;
         results.push(("train_step_b8_ms", ms));
-        println!("training step, batch 8:     {ms:8.2} ms");
+        println!(
+            "training step, batch 8:     {:8.2} ms (CPU {:8.2} ms)",
+            ms.0, ms.1
+        );
     }
 
     if !args.skip.iter().any(|s| s == "wkv") {
@@ -142,8 +170,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         results.push(("wkv_fwd_bwd_ms", op));
         results.push(("wkv_fwd_bwd_autodiff_ms", ms));
         println!(
-            "WKV B=8 C=64 N=1024: fwd {fwd:6.2} ms, fwd+bwd {op:6.2} ms (goal <= 5 ms), \
-             through candle autodiff with a loss {ms:6.2} ms"
+            "WKV B=8 C=64 N=1024: fwd {:6.2} ms, fwd+bwd {:6.2} ms (CPU {:6.2} ms; goal <= 5 ms), \
+             through candle autodiff with a loss {:6.2} ms",
+            fwd.0, op.0, op.1, ms.0
         );
     }
 
@@ -169,13 +198,17 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             .ok_or("no JSON line from the PyTorch bench")?;
         let torch: serde_json::Value = serde_json::from_str(line)?;
         println!("PyTorch {}:", torch["torch_version"]);
-        for (key, ours) in &results {
+        println!("  (wall: best of runs; CPU: process CPU time per run, all threads)");
+        for (key, (ours, ours_cpu)) in &results {
             for variant in ["", "_surrogate_wkv"] {
                 let tkey = format!("{}{}", key.trim_end_matches("_ms"), variant) + "_ms";
-                if let Some(t) = torch[&tkey].as_f64() {
+                let ckey = tkey.trim_end_matches("_ms").to_string() + "_cpu_ms";
+                if let (Some(t), Some(tc)) = (torch[&tkey].as_f64(), torch[&ckey].as_f64()) {
                     println!(
-                        "  {tkey:<36} torch {t:8.2} ms   rgmp {ours:8.2} ms   ratio rgmp/torch {:5.2}",
-                        ours / t
+                        "  {tkey:<32} wall: torch {t:8.2} rgmp {ours:8.2} ratio {:5.2} | \
+                         CPU: torch {tc:8.2} rgmp {ours_cpu:8.2} ratio {:5.2}",
+                        ours / t,
+                        ours_cpu / tc
                     );
                 }
             }

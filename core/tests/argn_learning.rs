@@ -152,5 +152,10 @@ fn argn_paper_preset_on_100_new_positions() {
         se / 600.0,
         se_mean / 600.0,
     );
-    assert!(se <= 0.25 * se_mean, "new positions: MSE {} vs mean {}", se / 600.0, se_mean / 600.0);
+    assert!(
+        se <= 0.25 * se_mean,
+        "new positions: MSE {} vs mean {}",
+        se / 600.0,
+        se_mean / 600.0
+    );
 }

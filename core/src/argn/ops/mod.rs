@@ -53,6 +53,17 @@ pub(crate) trait Real: WithDType + Send + Sync {
     /// `e^x` for `x ≤ 0`, written so that a loop over lanes vectorises (f32: polynomial,
     /// a few ulp; f64: the library `exp`).
     fn exp_nonpos(self) -> Self;
+    /// Writes the transpose of the 16×16 tile `src[r * src_stride + c]` to
+    /// `dst[c * dst_stride + r]` with SIMD shuffles and returns true, or returns false (and
+    /// writes nothing) when there is no fast path for this type and CPU.
+    fn transpose16(
+        _src: &[Self],
+        _src_stride: usize,
+        _dst: &mut [Self],
+        _dst_stride: usize,
+    ) -> bool {
+        false
+    }
     /// Calls `f` with a scratch buffer of `len` elements whose content is unspecified.
     ///
     /// The buffer is thread-local and reused; if it is already in use on this thread (a nested
@@ -61,7 +72,7 @@ pub(crate) trait Real: WithDType + Send + Sync {
 }
 
 macro_rules! impl_real {
-    ($t:ty, $tls:ident, $exp_nonpos:path) => {
+    ($t:ty, $tls:ident, $exp_nonpos:path, $transpose16:path) => {
         thread_local! {
             static $tls: RefCell<Vec<$t>> = const { RefCell::new(Vec::new()) };
         }
@@ -73,6 +84,9 @@ macro_rules! impl_real {
             #[inline(always)]
             fn exp_nonpos(self) -> Self {
                 $exp_nonpos(self)
+            }
+            fn transpose16(src: &[Self], ss: usize, dst: &mut [Self], ds: usize) -> bool {
+                $transpose16(src, ss, dst, ds)
             }
             fn with_scratch<R>(len: usize, f: impl FnOnce(&mut [Self]) -> R) -> R {
                 $tls.with(|cell| match cell.try_borrow_mut() {
@@ -88,8 +102,77 @@ macro_rules! impl_real {
         }
     };
 }
-impl_real!(f32, SCRATCH_F32, exp_nonpos_f32);
-impl_real!(f64, SCRATCH_F64, f64::exp);
+impl_real!(f32, SCRATCH_F32, exp_nonpos_f32, transpose16_f32);
+impl_real!(f64, SCRATCH_F64, f64::exp, no_transpose16);
+
+fn no_transpose16(_: &[f64], _: usize, _: &mut [f64], _: usize) -> bool {
+    false
+}
+
+/// 16×16 f32 transpose in four butterfly rounds of two-source permutes (AVX-512F).
+fn transpose16_f32(src: &[f32], src_stride: usize, dst: &mut [f32], dst_stride: usize) -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::arch::is_x86_feature_detected!("avx512f") {
+            assert!(src.len() > 15 * src_stride + 15 && dst.len() > 15 * dst_stride + 15);
+            // SAFETY: the CPU has AVX-512F, and all 16 rows of 16 values on both sides are in
+            // bounds (checked above).
+            unsafe { transpose16_avx512(src.as_ptr(), src_stride, dst.as_mut_ptr(), dst_stride) };
+            return true;
+        }
+    }
+    let _ = (src, src_stride, dst, dst_stride);
+    false
+}
+
+/// Permute indices of the butterfly rounds: `[lo, hi]` for strides 8, 4, 2, 1. Round `s`
+/// exchanges, between rows `i` and `i + s` (bit `s` of `i` clear), the columns with bit `s`
+/// set in row `i` and clear in row `i + s` (indices ≥ 16 pick from the second row).
+#[cfg(target_arch = "x86_64")]
+const BUTTERFLY: [[[i32; 16]; 2]; 4] = {
+    let mut t = [[[0i32; 16]; 2]; 4];
+    let mut round = 0;
+    while round < 4 {
+        let s = 8 >> round;
+        let mut j = 0;
+        while j < 16 {
+            let set = j & s != 0;
+            t[round][0][j] = if set { (j - s + 16) as i32 } else { j as i32 };
+            t[round][1][j] = if set { (j + 16) as i32 } else { (j + s) as i32 };
+            j += 1;
+        }
+        round += 1;
+    }
+    t
+};
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+unsafe fn transpose16_avx512(src: *const f32, ss: usize, dst: *mut f32, ds: usize) {
+    use std::arch::x86_64::*;
+    let mut r: [__m512; 16] = [_mm512_setzero_ps(); 16];
+    for (i, row) in r.iter_mut().enumerate() {
+        *row = _mm512_loadu_ps(src.add(i * ss));
+    }
+    macro_rules! round {
+        ($k:expr, $s:expr, [$($i:expr),*]) => {{
+            let lo = _mm512_loadu_si512(BUTTERFLY[$k][0].as_ptr().cast());
+            let hi = _mm512_loadu_si512(BUTTERFLY[$k][1].as_ptr().cast());
+            $(
+                let (a, b) = (r[$i], r[$i + $s]);
+                r[$i] = _mm512_permutex2var_ps(a, lo, b);
+                r[$i + $s] = _mm512_permutex2var_ps(a, hi, b);
+            )*
+        }};
+    }
+    round!(0, 8, [0, 1, 2, 3, 4, 5, 6, 7]);
+    round!(1, 4, [0, 1, 2, 3, 8, 9, 10, 11]);
+    round!(2, 2, [0, 1, 4, 5, 8, 9, 12, 13]);
+    round!(3, 1, [0, 2, 4, 6, 8, 10, 12, 14]);
+    for (i, row) in r.iter().enumerate() {
+        _mm512_storeu_ps(dst.add(i * ds), *row);
+    }
+}
 
 /// `e^x` for `x ≤ 0` in f32 without branches or calls: `x = n·ln2 + r`, a degree-6 Taylor
 /// polynomial for `e^r` on |r| ≤ ln2/2 (relative error < 2e-7), times `2^n` built from bits.
@@ -264,5 +347,20 @@ mod tests {
         assert!(worst < 5e-7, "worst relative error {worst}");
         assert_eq!(super::exp_nonpos_f32(0.0), 1.0);
         assert!(super::exp_nonpos_f32(-1e4) > 0.0);
+    }
+
+    #[test]
+    fn fast_transpose_matches_definition() {
+        let (ss, ds) = (21, 17);
+        let src: Vec<f32> = (0..16 * ss).map(|i| i as f32).collect();
+        let mut dst = vec![-1f32; 16 * ds];
+        if !super::transpose16_f32(&src, ss, &mut dst, ds) {
+            return; // no AVX-512 here: the scalar path is what runs (and is tested via wkv)
+        }
+        for r in 0..16 {
+            for c in 0..16 {
+                assert_eq!(dst[c * ds + r], src[r * ss + c], "({r}, {c})");
+            }
+        }
     }
 }

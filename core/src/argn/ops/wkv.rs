@@ -234,14 +234,21 @@ pub fn wkv_packed_grads(w: &Tensor, kv: &Tensor, u: &Tensor, grad: &Tensor) -> R
     }
 }
 
-/// Tile side of the lane transposes.
-const TILE: usize = 64;
+/// Tile side of the lane transposes (a 16×16 tile is one AVX-512 transpose).
+const TILE: usize = LANES;
 
 /// Gathers `count` consecutive rows of `n` tokens of `src` into lane-major
-/// `dst[i * LANES + lane]`; missing lanes get zeros (harmless dummy sequences).
+/// `dst[i * LANES + lane]`; missing lanes get zeros (harmless dummy sequences). Full 16×16
+/// tiles go through [`Real::transpose16`] when the CPU has a fast one.
 fn to_lanes<T: Real>(n: usize, count: usize, src: &[T], dst: &mut [T]) {
     for i0 in (0..n).step_by(TILE) {
         let i1 = (i0 + TILE).min(n);
+        if count == LANES
+            && i1 - i0 == TILE
+            && T::transpose16(&src[i0..], n, &mut dst[i0 * LANES..], LANES)
+        {
+            continue;
+        }
         for l in 0..LANES {
             if l < count {
                 let r = &src[l * n..(l + 1) * n];
@@ -260,9 +267,19 @@ fn to_lanes<T: Real>(n: usize, count: usize, src: &[T], dst: &mut [T]) {
 /// Scatters the first `count` lanes of lane-major `src` back to consecutive rows of `n` in
 /// `dst`.
 fn from_lanes<T: Real>(n: usize, count: usize, src: &[T], dst: &mut [T]) {
-    for (l, r) in dst.chunks_mut(n).take(count).enumerate() {
-        for (i, x) in r.iter_mut().enumerate() {
-            *x = src[i * LANES + l];
+    for i0 in (0..n).step_by(TILE) {
+        let i1 = (i0 + TILE).min(n);
+        if count == LANES
+            && i1 - i0 == TILE
+            && T::transpose16(&src[i0 * LANES..], LANES, &mut dst[i0..], n)
+        {
+            continue;
+        }
+        for l in 0..count {
+            let r = &mut dst[l * n..(l + 1) * n];
+            for i in i0..i1 {
+                r[i] = src[i * LANES + l];
+            }
         }
     }
 }
@@ -586,11 +603,12 @@ mod tests {
 
     #[test]
     fn wkv_f32_lanes_match_f64_across_lane_groups() {
-        // 39 sequences: two full groups of LANES and a partial one; the f32 path uses the
-        // polynomial exponential, the f64 path the library one.
-        let t64 = inputs(DType::F64, 3, 13, 50, 20.0, 21);
+        // 37 channels: two full groups of LANES and a partial one; 50 tokens: three full
+        // transpose tiles and a tail. The f32 path uses the polynomial exponential and the
+        // SIMD transposes, the f64 path the library exponential and scalar transposes.
+        let t64 = inputs(DType::F64, 2, 37, 50, 20.0, 21);
         let t32 = t64.clone().map(|t| t.to_dtype(DType::F32).unwrap());
-        let r = random_tensor((3, 13, 50), -1.0, 1.0, 5, DType::F64, &Device::Cpu);
+        let r = random_tensor((2, 37, 50), -1.0, 1.0, 5, DType::F64, &Device::Cpu);
         let run = |t: &[Tensor; 4]| {
             let vars = t.clone().map(|t| candle::Var::from_tensor(&t).unwrap());
             let out = wkv(&vars[0], &vars[1], &vars[2], &vars[3]).unwrap();
