@@ -60,15 +60,24 @@ pub fn grasp_spec(scene: &Scene, object: usize, skill: Skill) -> GraspSpec {
             point: Point3::new(0.0, 0.0, top / 2.0),
             approach: Approach::Radial,
             close_across: None,
-            opening: 0.09,
+            opening: skill_opening(skill),
         },
         Skill::LiftUp | Skill::TopPinch => GraspSpec {
             skill,
             point: Point3::new(0.0, 0.0, (top - 0.01).max(0.02)),
             approach: Approach::Down,
             close_across: None,
-            opening: if skill == Skill::LiftUp { 0.098 } else { 0.03 },
+            opening: skill_opening(skill),
         },
+    }
+}
+
+/// The gripper opening a skill uses when the object does not say otherwise, metres.
+pub fn skill_opening(skill: Skill) -> f64 {
+    match skill {
+        Skill::SideGrasp => 0.09,
+        Skill::LiftUp => 0.098,
+        Skill::TopPinch => 0.03,
     }
 }
 

@@ -12,13 +12,16 @@
 //! ```
 
 pub mod argn;
+pub mod collect;
 pub mod eval;
 pub mod expert;
 pub mod geometry;
 pub mod gmm;
 pub mod record;
 pub mod robot;
+pub mod pipeline;
 pub mod scene;
+pub mod skills;
 pub mod types;
 
 pub use types::{JointTarget, Skill};

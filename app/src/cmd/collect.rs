@@ -1,10 +1,10 @@
 //! `rgmp collect`: scripted demonstrations in the simulated world, recorded to MCAP.
 
-use anyhow::{bail, Context, Result};
-use rgmp::record::{EpisodeMeta, JointSample, Provenance, Recorder, Timestamp};
+use anyhow::{Context, Result};
+use rgmp::collect::{collect, CollectConfig, Distractors};
+use rgmp::record::Recorder;
 use rgmp::robot::Robot;
-use rgmp::scene::{RenderOptions, Scene, SceneConfig, OBJECT_NAMES};
-use rgmp::{expert, Skill};
+use rgmp::Skill;
 use std::path::PathBuf;
 
 #[derive(clap::Args, Debug)]
@@ -43,81 +43,43 @@ pub struct Args {
 }
 
 pub fn run(args: Args) -> Result<()> {
-    if !OBJECT_NAMES.contains(&args.object.as_str()) {
-        bail!(
-            "unknown object {:?}; known objects: {}",
-            args.object,
-            OBJECT_NAMES.join(", ")
-        );
-    }
-    if !(args.rate > 0.0 && args.rate <= 10_000.0) {
-        bail!("--rate must be in (0, 10000] Hz, got {}", args.rate);
-    }
     let robot = Robot::default_arm().context("loading the embedded robot")?;
-    let mut names = vec![args.object.as_str()];
-    names.extend(args.distractors.iter().map(|s| s.trim()));
+    let cfg = CollectConfig {
+        skill: args.skill,
+        targets: vec![args.object.clone()],
+        distractors: Distractors::Fixed(
+            args.distractors
+                .iter()
+                .map(|s| s.trim().to_string())
+                .collect(),
+        ),
+        episodes: args.episodes,
+        seed: args.seed,
+        width: args.width,
+        height: args.height,
+        rate_hz: args.rate,
+        depth: !args.no_depth,
+    };
+    cfg.validate()?;
     let mut rec =
         Recorder::create(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
-    let instruction = format!("pick up the {}", args.object.replace('_', " "));
     let started = std::time::Instant::now();
-    for k in 0..args.episodes {
-        let seed = args.seed + k as u64;
-        let cfg = SceneConfig::new(seed, &names).with_size(args.width, args.height);
-        let scene = Scene::generate(&cfg, &robot)
-            .with_context(|| format!("episode {k}: scene seed {seed}"))?;
-        let plan = expert::plan(&scene, &robot, 0, args.skill).with_context(|| {
-            format!(
-                "episode {k}: the expert cannot {} the {} (seed {seed})",
-                args.skill, args.object
-            )
-        })?;
-        let frame = scene.render(&robot, &RenderOptions::default());
-        let depth = if args.no_depth {
-            None
-        } else {
-            Some(
-                rgmp::record::DepthImage::from_raw(
-                    frame.width(),
-                    frame.height(),
-                    frame.depth.clone(),
-                )
-                .context("depth image size")?,
-            )
-        };
-        let mut meta = EpisodeMeta::new(args.skill, instruction.clone());
-        meta.object = Some(args.object.clone());
-        meta.box_px = Some(scene.objects[0].bbox_px);
-        meta.scene_seed = Some(seed);
-        meta.provenance =
-            Provenance::current(Some(scene.camera), Some(robot.urdf_text().as_bytes()));
-        // The observation is captured now; the motion follows on the simulated clock.
-        let t0 = Timestamp::now();
-        rec.begin_episode(meta, t0, &frame.rgb, depth.as_ref())
-            .with_context(|| format!("episode {k}: recording the observation"))?;
-        for p in expert::trajectory(&robot, &robot.home(), &plan.joints, args.rate) {
-            rec.push_joint_state(&JointSample {
-                stamp: t0.add_secs(p.t),
-                position: p.position.0,
-                velocity: p.velocity,
-            })?;
+    let quiet = args.quiet;
+    let collected = collect(&robot, &cfg, &mut rec, |done, total| {
+        if !quiet {
+            let eta = started.elapsed().as_secs_f64() / done as f64 * (total - done) as f64;
+            eprint!("\rcollect {done}/{total} episodes  ({eta:.1} s left)   ");
         }
-        rec.end_episode(plan.joints)
-            .with_context(|| format!("episode {k}: writing to {}", args.out.display()))?;
-        if !args.quiet {
-            let done = k + 1;
-            let eta = started.elapsed().as_secs_f64() / done as f64 * (args.episodes - done) as f64;
-            eprint!(
-                "\rcollect {done}/{} episodes  ({:.1} s left)   ",
-                args.episodes, eta
-            );
-        }
-    }
-    let n = rec
+    });
+    // Whatever happened, close the file so every finished episode stays readable.
+    let finished = rec
         .finish()
-        .with_context(|| format!("finishing {}", args.out.display()))?;
-    if !args.quiet {
+        .with_context(|| format!("finishing {}", args.out.display()));
+    if !quiet {
         eprintln!();
     }
+    collected.with_context(|| format!("collecting into {}", args.out.display()))?;
+    let n = finished?;
     println!(
         "wrote {n} {} demonstrations of {} to {}",
         args.skill,

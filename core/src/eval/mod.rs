@@ -15,6 +15,10 @@
 //! opening leaves around a 66 mm can, and ± 15° keeps the fingers' 70 mm length clear of the
 //! table for low grasps.
 
+pub mod protocol;
+
+pub use protocol::{evaluate, EvalReport, ObjectScore, Protocol, ProtocolError, TrialResult};
+
 use crate::expert::{grasp_spec, nominal_approach};
 use crate::robot::Robot;
 use crate::scene::{Approach, Scene};

@@ -1,0 +1,298 @@
+//! One RGMP step, end to end: instruction + observation → GSS decision → the selected skill's
+//! ARGN (given the target mask when the skill was trained with it) → `a_in` → GMM refinement →
+//! `a*` → the arm's link poses at both, and, where the world's ground truth is known, the
+//! execution check. Every intermediate value lands in a [`Trace`]; views (Rerun, the app, the
+//! report, JSON) read traces and never call back into the pipeline.
+
+use crate::argn::{ArgnError, DecayMap, PredictOptions};
+use crate::eval::{self, ExecutionCheck};
+use crate::expert;
+use crate::gmm::{RefineMode, Refinement};
+use crate::gss::{box_iou, Gss, GssDecision, GssError};
+use crate::robot::{LinkPoses, Robot};
+use crate::scene::{BoxPx, Camera, RenderOptions, Scene};
+use crate::skills::{SkillError, SkillLibrary};
+use crate::types::{JointTarget, Skill};
+use image::RgbImage;
+use serde::Serialize;
+use std::time::Instant;
+
+/// What the robot sees: an RGB image, optional depth (camera z in metres, row-major, same size)
+/// and the camera's calibration.
+#[derive(Debug, Clone)]
+pub struct Observation {
+    pub rgb: RgbImage,
+    pub depth: Option<Vec<f32>>,
+    pub camera: Camera,
+}
+
+impl Observation {
+    /// The head camera's view of a simulated scene (arm at home), with depth.
+    pub fn of_scene(scene: &Scene, robot: &Robot) -> Observation {
+        let frame = scene.render(robot, &RenderOptions::default());
+        Observation {
+            rgb: frame.rgb,
+            depth: Some(frame.depth),
+            camera: scene.camera,
+        }
+    }
+}
+
+/// The simulated world's answer for a step, when there is one.
+#[derive(Debug, Clone, Copy)]
+pub struct GroundTruth<'a> {
+    pub scene: &'a Scene,
+    /// Index of the object the instruction names.
+    pub object: usize,
+}
+
+/// Settings of the pipeline.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct PipelineConfig {
+    /// What GMM refinement does with `a_in`.
+    pub refine: RefineMode,
+}
+
+/// Wall-clock time of each stage, milliseconds.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
+pub struct StepTimings {
+    pub gss_ms: f64,
+    pub argn_ms: f64,
+    pub gmm_ms: f64,
+    pub fk_ms: f64,
+    pub check_ms: f64,
+    pub total_ms: f64,
+}
+
+/// The arm at the three configurations a view draws.
+#[derive(Debug, Clone)]
+pub struct TracePoses {
+    pub a_in: LinkPoses,
+    pub a_star: LinkPoses,
+    pub expert: Option<LinkPoses>,
+}
+
+/// What the world knew about the step, and how the prediction fared.
+#[derive(Debug, Clone, Serialize)]
+pub struct TraceTruth {
+    pub object: String,
+    /// The object's box from the renderer.
+    pub bbox_px: BoxPx,
+    /// IoU of the GSS target box with it.
+    pub iou: f64,
+    /// The catalog's skill for the object.
+    pub skill: Skill,
+    /// The scripted expert's joint target for the chosen skill, when it has one.
+    pub expert: Option<JointTarget>,
+    /// The execution check of `a*` (the paper's Acc_t for this trial).
+    pub check: ExecutionCheck,
+    /// The same check of `a_in`, to see what refinement changed.
+    pub check_a_in: ExecutionCheck,
+}
+
+/// Everything one step computed.
+#[derive(Debug, Clone, Serialize)]
+pub struct Trace {
+    pub instruction: String,
+    /// The observation's image.
+    #[serde(skip)]
+    pub image: RgbImage,
+    pub camera: Camera,
+    pub gss: GssDecision,
+    /// The skill that ran (the GSS decision's).
+    pub skill: Skill,
+    /// Whether ARGN was given the GSS target mask.
+    pub used_mask: bool,
+    /// ARGN's regression.
+    pub a_in: JointTarget,
+    /// ARGN's decay maps, one per stage (mean over channels).
+    #[serde(skip)]
+    pub decay_maps: Vec<DecayMap>,
+    pub refinement: Refinement,
+    /// The refined joint target.
+    pub a_star: JointTarget,
+    /// TCP positions (world, metres) at `a_in`, `a*` and the expert's target.
+    pub tcp_a_in: [f64; 3],
+    pub tcp_a_star: [f64; 3],
+    #[serde(skip)]
+    pub poses: TracePoses,
+    pub truth: Option<TraceTruth>,
+    pub timings: StepTimings,
+}
+
+/// Why a step failed.
+#[derive(Debug, thiserror::Error)]
+pub enum PipelineError {
+    #[error("GSS: {0}")]
+    Gss(#[from] GssError),
+    #[error(transparent)]
+    Skill(#[from] SkillError),
+    #[error("ARGN ({skill}): {source}")]
+    Argn { skill: Skill, source: ArgnError },
+    #[error("observation: {0}")]
+    Observation(String),
+    #[error("ground truth: {0}")]
+    Truth(String),
+}
+
+/// The RGMP policy: GSS, a skill library and the arm.
+#[derive(Debug)]
+pub struct Rgmp {
+    pub gss: Gss,
+    pub skills: SkillLibrary,
+    pub robot: Robot,
+    pub config: PipelineConfig,
+}
+
+fn ms(t: Instant) -> f64 {
+    t.elapsed().as_secs_f64() * 1e3
+}
+
+impl Rgmp {
+    pub fn new(gss: Gss, skills: SkillLibrary, robot: Robot) -> Self {
+        Rgmp {
+            gss,
+            skills,
+            robot,
+            config: PipelineConfig::default(),
+        }
+    }
+
+    /// One step on an observation.
+    pub fn step(&self, instruction: &str, obs: &Observation) -> Result<Trace, PipelineError> {
+        self.step_with_truth(instruction, obs, None)
+    }
+
+    /// One step, scored against the world's ground truth when given.
+    pub fn step_with_truth(
+        &self,
+        instruction: &str,
+        obs: &Observation,
+        truth: Option<GroundTruth<'_>>,
+    ) -> Result<Trace, PipelineError> {
+        let t0 = Instant::now();
+        let (w, h) = obs.rgb.dimensions();
+        if let Some(d) = &obs.depth {
+            if d.len() != (w * h) as usize {
+                return Err(PipelineError::Observation(format!(
+                    "depth has {} values, the {w}×{h} image needs {}",
+                    d.len(),
+                    w * h
+                )));
+            }
+        }
+        let mut timings = StepTimings::default();
+
+        let t = Instant::now();
+        let gss = self.gss.select_with_depth(
+            instruction,
+            &obs.rgb,
+            &obs.camera,
+            obs.depth.as_deref(),
+        )?;
+        timings.gss_ms = ms(t);
+
+        let skill = gss.skill;
+        let model = self.skills.get(skill)?;
+        let t = Instant::now();
+        let used_mask = model.meta.target_channel;
+        let mask = used_mask.then(|| gss.mask.to_image());
+        let prediction = model
+            .argn
+            .predict_with(&obs.rgb, mask.as_ref(), PredictOptions::default())
+            .map_err(|source| PipelineError::Argn { skill, source })?;
+        timings.argn_ms = ms(t);
+        let a_in = prediction.joints;
+        if !a_in.is_finite() {
+            return Err(PipelineError::Argn {
+                skill,
+                source: ArgnError::Data(format!("the network predicted non-finite joints {a_in:?}")),
+            });
+        }
+
+        let t = Instant::now();
+        let refinement = model.refine(&a_in, self.config.refine)?;
+        let a_star = JointTarget(std::array::from_fn(|i| refinement.refined[i]));
+        timings.gmm_ms = ms(t);
+
+        let t = Instant::now();
+        let opening = skill_opening(&self.robot, skill);
+        let pose_in = self.robot.fk(&a_in, opening);
+        let pose_star = self.robot.fk(&a_star, opening);
+        timings.fk_ms = ms(t);
+
+        let t = Instant::now();
+        let (truth, expert_poses) = match truth {
+            None => (None, None),
+            Some(gt) => {
+                let (tt, poses) = self.score(gt, &gss, skill, &a_in, &a_star, opening)?;
+                (Some(tt), poses)
+            }
+        };
+        timings.check_ms = ms(t);
+        timings.total_ms = ms(t0);
+
+        Ok(Trace {
+            instruction: instruction.to_string(),
+            image: obs.rgb.clone(),
+            camera: obs.camera,
+            tcp_a_in: pose_in.world_from_tcp.translation.vector.into(),
+            tcp_a_star: pose_star.world_from_tcp.translation.vector.into(),
+            poses: TracePoses {
+                a_in: pose_in,
+                a_star: pose_star,
+                expert: expert_poses,
+            },
+            gss,
+            skill,
+            used_mask,
+            a_in,
+            decay_maps: prediction.decay_maps,
+            refinement,
+            a_star,
+            truth,
+            timings,
+        })
+    }
+
+    fn score(
+        &self,
+        gt: GroundTruth<'_>,
+        gss: &GssDecision,
+        skill: Skill,
+        a_in: &JointTarget,
+        a_star: &JointTarget,
+        opening: f64,
+    ) -> Result<(TraceTruth, Option<LinkPoses>), PipelineError> {
+        let o = gt.scene.objects.get(gt.object).ok_or_else(|| {
+            PipelineError::Truth(format!(
+                "object {} out of range (the scene has {})",
+                gt.object,
+                gt.scene.objects.len()
+            ))
+        })?;
+        let expert = expert::plan(gt.scene, &self.robot, gt.object, skill)
+            .ok()
+            .map(|p| p.joints);
+        let poses = expert.map(|q| self.robot.fk(&q, opening));
+        let check = eval::check(gt.scene, &self.robot, gt.object, skill, a_star);
+        let check_a_in = eval::check(gt.scene, &self.robot, gt.object, skill, a_in);
+        Ok((
+            TraceTruth {
+                object: o.name.clone(),
+                bbox_px: o.bbox_px,
+                iou: box_iou(&gss.target.bbox_px, &o.bbox_px),
+                skill: o.grasp.skill,
+                expert,
+                check,
+                check_a_in,
+            },
+            poses,
+        ))
+    }
+}
+
+/// The gripper opening drawn for a skill (the expert's nominal opening, within the gripper's).
+pub fn skill_opening(robot: &Robot, skill: Skill) -> f64 {
+    expert::skill_opening(skill).min(robot.gripper_max_opening())
+}

@@ -1,0 +1,491 @@
+//! The skill library on disk: per skill a folder (`side_grasp/`, `lift_up/`, `top_pinch/`) with
+//! the ARGN checkpoint (`model.safetensors`, `config.json`, `normalization.json`), the GMM over
+//! the demonstrations' joint targets (`gmm.json`) and the training metadata (`skill.json`: data
+//! hash, demonstrations, epochs, validation error, the demonstration targets themselves).
+//!
+//! ```
+//! use rgmp::argn::{ArgnConfig, Preset, Sample, TrainConfig};
+//! use rgmp::skills::{train_skill, SkillLibrary, SkillTraining};
+//! use rgmp::{JointTarget, Skill};
+//! let mut argn = ArgnConfig::preset(Preset::Tiny);
+//! argn.input_size = 32;
+//! let samples: Vec<Sample> = (0..8)
+//!     .map(|i| Sample {
+//!         image: image::RgbImage::from_pixel(40, 30, image::Rgb([30 * i as u8, 90, 200])),
+//!         mask: None,
+//!         target: JointTarget([0.1 * i as f64, 0.2, -0.1 * i as f64, 0.0, 1.0, 0.05 * i as f64]),
+//!     })
+//!     .collect();
+//! let training = SkillTraining {
+//!     argn,
+//!     train: TrainConfig { epochs: 1, batch_size: 4, progress: false, ..Default::default() },
+//!     gmm_k: 2,
+//!     gmm_seed: 0,
+//! };
+//! let model = train_skill(Skill::LiftUp, &samples, &["squashed_coke".into()], &[], &training).unwrap();
+//! # let dir = tempfile::tempdir().unwrap();
+//! model.save(&dir.path().join("lift_up")).unwrap();
+//! let library = SkillLibrary::load(dir.path()).unwrap();
+//! assert_eq!(library.skills().collect::<Vec<_>>(), vec![Skill::LiftUp]);
+//! assert!(library.get(Skill::SideGrasp).is_err());
+//! ```
+
+use crate::argn::{self, Argn, ArgnConfig, ArgnError, EpochStats, Sample, TrainConfig};
+use crate::gmm::{Data, Dims, FitParams, Gmm, GmmError, RefineMode, Refinement, Refiner};
+use crate::robot::Robot;
+use crate::types::{JointTarget, Skill, DOF};
+use k::nalgebra::{Matrix3, Matrix3x6, Matrix6};
+use serde::{Deserialize, Serialize};
+use sha2::{Digest, Sha256};
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+/// File of the training metadata in a skill folder.
+pub const META_FILE: &str = "skill.json";
+/// File of the GMM in a skill folder.
+pub const GMM_FILE: &str = "gmm.json";
+/// Version of `skill.json`.
+pub const FORMAT_VERSION: u32 = 1;
+
+/// Errors of the skill library; each names the file or folder concerned.
+#[derive(Debug, thiserror::Error)]
+pub enum SkillError {
+    #[error("{}: {source}", path.display())]
+    Io {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    #[error("{}: {source}", path.display())]
+    Json {
+        path: PathBuf,
+        source: serde_json::Error,
+    },
+    #[error("{}: {problem}", path.display())]
+    Invalid { path: PathBuf, problem: String },
+    #[error("{}: ARGN: {source}", path.display())]
+    Argn { path: PathBuf, source: ArgnError },
+    #[error("{}: GMM: {source}", path.display())]
+    Gmm { path: PathBuf, source: GmmError },
+    #[error(
+        "{}: no `{skill}` skill in this library (it has: {})",
+        root.display(),
+        if available.is_empty() { "none".to_string() } else { available.join(", ") }
+    )]
+    Missing {
+        root: PathBuf,
+        skill: Skill,
+        available: Vec<String>,
+    },
+    #[error("training `{skill}`: {problem}")]
+    Training { skill: Skill, problem: String },
+}
+
+/// What `skill.json` records about how a skill was trained.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SkillMeta {
+    pub format: u32,
+    pub skill: Skill,
+    pub rgmp_version: String,
+    /// SHA-256 over the training images, masks and targets, in order.
+    pub data_sha256: String,
+    pub demos: usize,
+    /// Target objects of the demonstrations.
+    pub objects: Vec<String>,
+    /// Where the demonstrations came from (recordings, or "simulated").
+    pub sources: Vec<String>,
+    /// The network takes the GSS target mask as a fourth channel.
+    pub target_channel: bool,
+    pub epochs: usize,
+    pub best_epoch: usize,
+    /// Validation MSE on standardised targets of the kept weights.
+    pub val_mse: Option<f64>,
+    /// Validation MSE of predicting the training mean, for comparison.
+    pub mean_baseline_val_mse: Option<f64>,
+    pub train_samples: usize,
+    pub val_samples: usize,
+    pub train_seconds: f64,
+    pub history: Vec<EpochStats>,
+    /// The demonstrations' joint targets (the GMM's data), radians.
+    pub demo_targets: Vec<JointTarget>,
+}
+
+/// How to train a skill.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SkillTraining {
+    pub argn: ArgnConfig,
+    pub train: TrainConfig,
+    /// Mixture components (the paper's K = 6); lowered to the number of demonstrations when
+    /// there are fewer.
+    pub gmm_k: usize,
+    pub gmm_seed: u64,
+}
+
+impl Default for SkillTraining {
+    fn default() -> Self {
+        SkillTraining {
+            argn: ArgnConfig::default(),
+            train: TrainConfig::default(),
+            gmm_k: 6,
+            gmm_seed: 0,
+        }
+    }
+}
+
+/// One trained skill: network, mixture, metadata.
+pub struct SkillModel {
+    pub meta: SkillMeta,
+    pub argn: Argn,
+    pub gmm: Gmm,
+    refiner: Refiner,
+}
+
+/// Demonstration points and mixture components in end-effector space (the TCP position of
+/// each joint configuration, world frame): what the GMM views draw.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct GmmEeView {
+    /// TCP position of every demonstration target.
+    pub points: Vec<[f64; 3]>,
+    /// Most likely component of every demonstration target.
+    pub labels: Vec<usize>,
+    pub components: Vec<EeComponent>,
+}
+
+/// One mixture component mapped to end-effector space.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct EeComponent {
+    /// TCP position at the component's mean configuration.
+    pub centre: [f64; 3],
+    /// `J Σ Jᵀ`: the joint covariance pushed through the positional Jacobian at the mean
+    /// (first-order), m².
+    pub covariance: [[f64; 3]; 3],
+    pub weight: f64,
+}
+
+impl SkillModel {
+    /// Builds a model from its parts, checking that they fit together.
+    pub fn new(meta: SkillMeta, argn: Argn, gmm: Gmm) -> Result<Self, SkillError> {
+        let here = PathBuf::from(meta.skill.as_str());
+        if gmm.dim() != DOF {
+            return Err(SkillError::Invalid {
+                path: here.join(GMM_FILE),
+                problem: format!(
+                    "the mixture has dimension {}, the arm has {DOF} joints",
+                    gmm.dim()
+                ),
+            });
+        }
+        if argn.config().target_channel != meta.target_channel {
+            return Err(SkillError::Invalid {
+                path: here.join(META_FILE),
+                problem: "target_channel disagrees with the network's config.json".into(),
+            });
+        }
+        let refiner = Refiner::new(&gmm, &Dims::All).map_err(|source| SkillError::Gmm {
+            path: here.join(GMM_FILE),
+            source,
+        })?;
+        Ok(SkillModel {
+            meta,
+            argn,
+            gmm,
+            refiner,
+        })
+    }
+
+    pub fn skill(&self) -> Skill {
+        self.meta.skill
+    }
+
+    /// Loads a skill folder, checking every file (shapes, finiteness, dimensions).
+    pub fn load(dir: &Path) -> Result<Self, SkillError> {
+        if !dir.is_dir() {
+            return Err(SkillError::Invalid {
+                path: dir.to_path_buf(),
+                problem: "not a skill folder (it does not exist or is not a directory)".into(),
+            });
+        }
+        let meta_path = dir.join(META_FILE);
+        let text = std::fs::read_to_string(&meta_path).map_err(|source| SkillError::Io {
+            path: meta_path.clone(),
+            source,
+        })?;
+        let meta: SkillMeta = serde_json::from_str(&text).map_err(|source| SkillError::Json {
+            path: meta_path.clone(),
+            source,
+        })?;
+        if meta.format != FORMAT_VERSION {
+            return Err(SkillError::Invalid {
+                path: meta_path,
+                problem: format!(
+                    "format {} is not supported (this rgmp reads {FORMAT_VERSION})",
+                    meta.format
+                ),
+            });
+        }
+        let argn = Argn::load(dir).map_err(|source| SkillError::Argn {
+            path: dir.to_path_buf(),
+            source,
+        })?;
+        let gmm_path = dir.join(GMM_FILE);
+        let gmm = Gmm::load(&gmm_path).map_err(|source| SkillError::Gmm {
+            path: gmm_path.clone(),
+            source,
+        })?;
+        if gmm.dim() != DOF {
+            return Err(SkillError::Invalid {
+                path: gmm_path,
+                problem: format!(
+                    "the mixture has dimension {}, the arm has {DOF} joints",
+                    gmm.dim()
+                ),
+            });
+        }
+        SkillModel::new(meta, argn, gmm).map_err(|e| match e {
+            SkillError::Invalid { path, problem } => SkillError::Invalid {
+                path: dir.join(path.file_name().unwrap_or_default()),
+                problem,
+            },
+            other => other,
+        })
+    }
+
+    /// Writes the skill folder (created if needed).
+    pub fn save(&self, dir: &Path) -> Result<(), SkillError> {
+        std::fs::create_dir_all(dir).map_err(|source| SkillError::Io {
+            path: dir.to_path_buf(),
+            source,
+        })?;
+        self.argn.save(dir).map_err(|source| SkillError::Argn {
+            path: dir.to_path_buf(),
+            source,
+        })?;
+        let gmm_path = dir.join(GMM_FILE);
+        self.gmm.save(&gmm_path).map_err(|source| SkillError::Gmm {
+            path: gmm_path,
+            source,
+        })?;
+        let meta_path = dir.join(META_FILE);
+        let text = serde_json::to_string_pretty(&self.meta).map_err(|source| SkillError::Json {
+            path: meta_path.clone(),
+            source,
+        })?;
+        std::fs::write(&meta_path, text).map_err(|source| SkillError::Io {
+            path: meta_path,
+            source,
+        })
+    }
+
+    /// Mahalanobis refinement of `a_in` by this skill's mixture.
+    pub fn refine(&self, a_in: &JointTarget, mode: RefineMode) -> Result<Refinement, SkillError> {
+        self.refiner
+            .refine(&a_in.0, mode)
+            .map_err(|source| SkillError::Gmm {
+                path: PathBuf::from(self.meta.skill.as_str()).join(GMM_FILE),
+                source,
+            })
+    }
+
+    /// The demonstrations and mixture components in end-effector space (see [`GmmEeView`]).
+    pub fn ee_view(&self, robot: &Robot) -> GmmEeView {
+        let points = self
+            .meta
+            .demo_targets
+            .iter()
+            .map(|q| robot.tcp(q).translation.vector.into())
+            .collect();
+        let labels = Data::from_joint_targets(&self.meta.demo_targets)
+            .and_then(|d| self.gmm.predict(&d))
+            .unwrap_or_default();
+        let components = (0..self.gmm.k())
+            .map(|c| {
+                let mean = self.gmm.mean(c);
+                let q = JointTarget(std::array::from_fn(|i| mean[i]));
+                let (tcp, jac): (_, Matrix6<f64>) = robot.tcp_and_jacobian(&q);
+                let jp: Matrix3x6<f64> = jac.fixed_rows::<3>(0).into_owned();
+                let sigma = Matrix6::from_row_slice(self.gmm.covariance(c));
+                let cov: Matrix3<f64> = jp * sigma * jp.transpose();
+                EeComponent {
+                    centre: tcp.translation.vector.into(),
+                    covariance: std::array::from_fn(|r| std::array::from_fn(|k| cov[(r, k)])),
+                    weight: self.gmm.weights()[c],
+                }
+            })
+            .collect();
+        GmmEeView {
+            points,
+            labels,
+            components,
+        }
+    }
+}
+
+/// SHA-256 over the samples' images, masks and targets, in order (hex).
+pub fn data_hash(samples: &[Sample]) -> String {
+    let mut h = Sha256::new();
+    for s in samples {
+        h.update(s.image.width().to_le_bytes());
+        h.update(s.image.height().to_le_bytes());
+        h.update(s.image.as_raw());
+        match &s.mask {
+            Some(m) => {
+                h.update([1u8]);
+                h.update(m.as_raw());
+            }
+            None => h.update([0u8]),
+        }
+        for v in s.target.0 {
+            h.update(v.to_le_bytes());
+        }
+    }
+    h.finalize()
+        .iter()
+        .map(|b| format!("{b:02x}"))
+        .collect::<String>()
+}
+
+/// Trains ARGN on `samples` and fits the mixture on their joint targets.
+pub fn train_skill(
+    skill: Skill,
+    samples: &[Sample],
+    objects: &[String],
+    sources: &[String],
+    cfg: &SkillTraining,
+) -> Result<SkillModel, SkillError> {
+    let training = |problem: String| SkillError::Training { skill, problem };
+    if samples.is_empty() {
+        return Err(training("no demonstrations".into()));
+    }
+    let with_mask = samples.iter().filter(|s| s.mask.is_some()).count();
+    if cfg.argn.target_channel && with_mask != samples.len() {
+        return Err(training(format!(
+            "the network takes a target mask but {} of {} demonstrations have none",
+            samples.len() - with_mask,
+            samples.len()
+        )));
+    }
+    let started = std::time::Instant::now();
+    let (argn, report) = argn::train(&cfg.argn, &cfg.train, samples)
+        .map_err(|e| training(format!("ARGN: {e}")))?;
+    let train_seconds = started.elapsed().as_secs_f64();
+    let targets: Vec<JointTarget> = samples.iter().map(|s| s.target).collect();
+    let data = Data::from_joint_targets(&targets).map_err(|e| training(format!("GMM: {e}")))?;
+    let k = cfg.gmm_k.clamp(1, targets.len());
+    let gmm = Gmm::fit(&data, &FitParams::new(k).with_seed(cfg.gmm_seed))
+        .map_err(|e| training(format!("GMM (K = {k}): {e}")))?;
+    let meta = SkillMeta {
+        format: FORMAT_VERSION,
+        skill,
+        rgmp_version: env!("CARGO_PKG_VERSION").to_string(),
+        data_sha256: data_hash(samples),
+        demos: samples.len(),
+        objects: objects.to_vec(),
+        sources: sources.to_vec(),
+        target_channel: cfg.argn.target_channel,
+        epochs: report.history.len(),
+        best_epoch: report.best_epoch,
+        val_mse: report.best_val_mse,
+        mean_baseline_val_mse: report.mean_baseline_val_mse,
+        train_samples: report.train_samples,
+        val_samples: report.val_samples,
+        train_seconds,
+        history: report.history,
+        demo_targets: targets,
+    };
+    SkillModel::new(meta, argn, gmm)
+}
+
+impl std::fmt::Debug for SkillModel {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("SkillModel")
+            .field("skill", &self.meta.skill)
+            .field("demos", &self.meta.demos)
+            .field("parameters", &self.argn.parameter_count())
+            .field("gmm_k", &self.gmm.k())
+            .finish()
+    }
+}
+
+/// A folder of skill folders.
+#[derive(Debug)]
+pub struct SkillLibrary {
+    root: PathBuf,
+    models: BTreeMap<Skill, SkillModel>,
+}
+
+impl SkillLibrary {
+    /// An in-memory library (e.g. straight after training).
+    pub fn from_models(root: impl Into<PathBuf>, models: Vec<SkillModel>) -> Self {
+        SkillLibrary {
+            root: root.into(),
+            models: models.into_iter().map(|m| (m.skill(), m)).collect(),
+        }
+    }
+
+    /// Loads every skill folder under `root` (`side_grasp/`, `lift_up/`, `top_pinch/`); at
+    /// least one must exist. A folder that exists but does not load is an error.
+    pub fn load(root: &Path) -> Result<Self, SkillError> {
+        if !root.is_dir() {
+            return Err(SkillError::Invalid {
+                path: root.to_path_buf(),
+                problem: "skill library folder does not exist".into(),
+            });
+        }
+        let mut models = BTreeMap::new();
+        for skill in Skill::ALL {
+            let dir = root.join(skill.as_str());
+            if dir.exists() {
+                let model = SkillModel::load(&dir)?;
+                if model.skill() != skill {
+                    return Err(SkillError::Invalid {
+                        path: dir.join(META_FILE),
+                        problem: format!(
+                            "the folder is `{skill}` but the model is `{}`",
+                            model.skill()
+                        ),
+                    });
+                }
+                models.insert(skill, model);
+            }
+        }
+        if models.is_empty() {
+            return Err(SkillError::Invalid {
+                path: root.to_path_buf(),
+                problem: format!(
+                    "no skill folder in it (expected one of {})",
+                    Skill::ALL.map(|s| s.as_str()).join(", ")
+                ),
+            });
+        }
+        Ok(SkillLibrary {
+            root: root.to_path_buf(),
+            models,
+        })
+    }
+
+    pub fn root(&self) -> &Path {
+        &self.root
+    }
+
+    /// The trained skills, in order.
+    pub fn skills(&self) -> impl Iterator<Item = Skill> + '_ {
+        self.models.keys().copied()
+    }
+
+    /// The model of `skill`, or an error naming the library and what it has.
+    pub fn get(&self, skill: Skill) -> Result<&SkillModel, SkillError> {
+        self.models.get(&skill).ok_or_else(|| SkillError::Missing {
+            root: self.root.clone(),
+            skill,
+            available: self.skills().map(|s| s.as_str().to_string()).collect(),
+        })
+    }
+
+    /// Saves every skill under `root`.
+    pub fn save(&self, root: &Path) -> Result<(), SkillError> {
+        for (skill, model) in &self.models {
+            model.save(&root.join(skill.as_str()))?;
+        }
+        Ok(())
+    }
+}
