@@ -21,6 +21,9 @@ struct Cli {
 enum Command {
     /// Render a simulated tabletop scene to PNG (+ JSON with ground truth).
     Scene(cmd::scene::Args),
+    /// Geometric-prior skill selection: instruction + image → target, shape cues, rule trace
+    /// and skill.
+    Gss(cmd::gss::Args),
 }
 
 fn main() {
@@ -28,6 +31,7 @@ fn main() {
     let _ = cli.no_window;
     let result: Result<()> = match cli.command {
         Command::Scene(args) => cmd::scene::run(args),
+        Command::Gss(args) => cmd::gss::run(args),
     };
     if let Err(err) = result {
         eprintln!("error: {err:#}");

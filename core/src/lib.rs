@@ -14,6 +14,7 @@
 pub mod eval;
 pub mod expert;
 pub mod geometry;
+pub mod gss;
 pub mod robot;
 pub mod scene;
 pub mod types;

@@ -1,0 +1,880 @@
+//! Binary masks and the pixel geometry GSS runs on them: connected components, 3×3
+//! morphology, hole filling, outer-contour tracing, convex hull and the minimum-area rectangle.
+//!
+//! A [`Mask`] covers a window of an image (its tight box), so a mask of a small object stays
+//! small; full-image scratch buffers (`&[u8]`, one byte a pixel, row-major) are used inside the
+//! segmenters.
+
+use crate::scene::BoxPx;
+use serde::Serialize;
+
+/// A binary mask over a window `[x0, x0 + w) × [y0, y0 + h)` of an image of `image_size`.
+///
+/// ```
+/// use rgmp::gss::Mask;
+/// let m = Mask::from_fn([8, 6], [2, 1, 5, 4], |x, y| x + y < 7);
+/// assert_eq!(m.area(), 6);
+/// assert_eq!(m.bbox_px(), [2.0, 1.0, 5.0, 4.0]);
+/// assert!(m.contains(2, 1) && !m.contains(4, 3));
+/// ```
+#[derive(Clone, PartialEq, Eq)]
+pub struct Mask {
+    image_size: [u32; 2],
+    x0: u32,
+    y0: u32,
+    w: u32,
+    h: u32,
+    bits: Vec<u8>,
+    area: usize,
+}
+
+impl std::fmt::Debug for Mask {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "Mask {{ window: [{}, {}, {}, {}], area: {} }}",
+            self.x0,
+            self.y0,
+            self.x0 + self.w,
+            self.y0 + self.h,
+            self.area
+        )
+    }
+}
+
+/// What a [`Mask`] serialises to: its box and area (the bits go to a PNG, not JSON).
+#[derive(Serialize)]
+struct MaskSummary {
+    bbox_px: BoxPx,
+    area_px: usize,
+}
+
+impl Serialize for Mask {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        MaskSummary {
+            bbox_px: self.bbox_px(),
+            area_px: self.area,
+        }
+        .serialize(s)
+    }
+}
+
+impl Mask {
+    /// A mask of an image of `image_size` = `[width, height]` whose pixels in the window
+    /// `[x1, y1, x2, y2)` (clamped to the image) are set where `f(x, y)` holds; the window is
+    /// then shrunk to the tight box of the set pixels.
+    pub fn from_fn(
+        image_size: [u32; 2],
+        window: [u32; 4],
+        mut f: impl FnMut(u32, u32) -> bool,
+    ) -> Mask {
+        let x1 = window[0].min(image_size[0]);
+        let y1 = window[1].min(image_size[1]);
+        let x2 = window[2].min(image_size[0]).max(x1);
+        let y2 = window[3].min(image_size[1]).max(y1);
+        let (w, h) = (x2 - x1, y2 - y1);
+        let mut bits = vec![0u8; (w * h) as usize];
+        for y in 0..h {
+            for x in 0..w {
+                if f(x1 + x, y1 + y) {
+                    bits[(y * w + x) as usize] = 1;
+                }
+            }
+        }
+        Mask {
+            image_size,
+            x0: x1,
+            y0: y1,
+            w,
+            h,
+            area: 0,
+            bits,
+        }
+        .tightened()
+    }
+
+    /// The pixels of a full-image byte buffer equal to `value`, within `window`.
+    pub fn from_labels(
+        image_size: [u32; 2],
+        labels: &[u32],
+        value: u32,
+        window: [u32; 4],
+    ) -> Mask {
+        let iw = image_size[0] as usize;
+        Mask::from_fn(image_size, window, |x, y| {
+            labels[y as usize * iw + x as usize] == value
+        })
+    }
+
+    /// An empty mask.
+    pub fn empty(image_size: [u32; 2]) -> Mask {
+        Mask {
+            image_size,
+            x0: 0,
+            y0: 0,
+            w: 0,
+            h: 0,
+            bits: Vec::new(),
+            area: 0,
+        }
+    }
+
+    fn tightened(mut self) -> Mask {
+        let (mut bx1, mut by1, mut bx2, mut by2) = (u32::MAX, u32::MAX, 0, 0);
+        let mut area = 0;
+        for y in 0..self.h {
+            for x in 0..self.w {
+                if self.bits[(y * self.w + x) as usize] != 0 {
+                    area += 1;
+                    bx1 = bx1.min(x);
+                    by1 = by1.min(y);
+                    bx2 = bx2.max(x + 1);
+                    by2 = by2.max(y + 1);
+                }
+            }
+        }
+        if area == 0 {
+            return Mask::empty(self.image_size);
+        }
+        if (bx1, by1, bx2, by2) == (0, 0, self.w, self.h) {
+            self.area = area;
+            return self;
+        }
+        let (nw, nh) = (bx2 - bx1, by2 - by1);
+        let mut bits = vec![0u8; (nw * nh) as usize];
+        for y in 0..nh {
+            let src = ((y + by1) * self.w + bx1) as usize;
+            bits[(y * nw) as usize..((y + 1) * nw) as usize]
+                .copy_from_slice(&self.bits[src..src + nw as usize]);
+        }
+        Mask {
+            image_size: self.image_size,
+            x0: self.x0 + bx1,
+            y0: self.y0 + by1,
+            w: nw,
+            h: nh,
+            bits,
+            area,
+        }
+    }
+
+    /// `[width, height]` of the image the mask belongs to.
+    pub fn image_size(&self) -> [u32; 2] {
+        self.image_size
+    }
+
+    /// Number of set pixels.
+    pub fn area(&self) -> usize {
+        self.area
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.area == 0
+    }
+
+    /// Tight box `[x1, y1, x2, y2]` (x2/y2 exclusive), all zero when empty.
+    pub fn bbox_px(&self) -> BoxPx {
+        [
+            self.x0 as f64,
+            self.y0 as f64,
+            (self.x0 + self.w) as f64,
+            (self.y0 + self.h) as f64,
+        ]
+    }
+
+    /// The tight window as integers `[x1, y1, x2, y2)`.
+    pub fn window(&self) -> [u32; 4] {
+        [self.x0, self.y0, self.x0 + self.w, self.y0 + self.h]
+    }
+
+    /// Whether pixel (x, y) of the image is set.
+    #[inline]
+    pub fn contains(&self, x: u32, y: u32) -> bool {
+        x >= self.x0
+            && y >= self.y0
+            && x < self.x0 + self.w
+            && y < self.y0 + self.h
+            && self.bits[((y - self.y0) * self.w + (x - self.x0)) as usize] != 0
+    }
+
+    /// Whether pixel (x, y) (possibly outside the image) is set.
+    #[inline]
+    pub fn contains_i(&self, x: i64, y: i64) -> bool {
+        x >= 0 && y >= 0 && self.contains(x as u32, y as u32)
+    }
+
+    /// Set pixels, row by row.
+    pub fn pixels(&self) -> impl Iterator<Item = (u32, u32)> + '_ {
+        (0..self.h).flat_map(move |y| {
+            (0..self.w).filter_map(move |x| {
+                (self.bits[(y * self.w + x) as usize] != 0).then_some((self.x0 + x, self.y0 + y))
+            })
+        })
+    }
+
+    /// Intersection over union of the set pixels.
+    pub fn iou(&self, other: &Mask) -> f64 {
+        let inter = self.intersection_area(other);
+        let union = self.area + other.area - inter;
+        if union == 0 {
+            0.0
+        } else {
+            inter as f64 / union as f64
+        }
+    }
+
+    /// Number of pixels set in both.
+    pub fn intersection_area(&self, other: &Mask) -> usize {
+        let [ax1, ay1, ax2, ay2] = self.window();
+        let [bx1, by1, bx2, by2] = other.window();
+        let (x1, y1, x2, y2) = (ax1.max(bx1), ay1.max(by1), ax2.min(bx2), ay2.min(by2));
+        let mut n = 0;
+        for y in y1..y2.max(y1) {
+            for x in x1..x2.max(x1) {
+                if self.contains(x, y) && other.contains(x, y) {
+                    n += 1;
+                }
+            }
+        }
+        n
+    }
+
+    /// The pixels of this mask inside the box.
+    pub fn clipped(&self, b: &BoxPx) -> Mask {
+        let win = box_window(b, self.image_size);
+        Mask::from_fn(self.image_size, win, |x, y| self.contains(x, y))
+    }
+
+    /// A grey image of the whole frame: 255 where set.
+    pub fn to_image(&self) -> image::GrayImage {
+        let [w, h] = self.image_size;
+        image::GrayImage::from_fn(w, h, |x, y| image::Luma([if self.contains(x, y) { 255 } else { 0 }]))
+    }
+
+    /// The outer boundary as a closed chain of pixel centres, clockwise in image coordinates
+    /// (Moore-neighbour tracing from the top-left set pixel). Holes are ignored; for a mask of
+    /// several pieces only the piece holding the top-left pixel is traced.
+    pub fn outer_contour(&self) -> Vec<[i32; 2]> {
+        let Some(start) = self.pixels().next() else {
+            return Vec::new();
+        };
+        let start = [start.0 as i32, start.1 as i32];
+        // 8 neighbours clockwise starting at west.
+        const DIRS: [[i32; 2]; 8] = [
+            [-1, 0],
+            [-1, -1],
+            [0, -1],
+            [1, -1],
+            [1, 0],
+            [1, 1],
+            [0, 1],
+            [-1, 1],
+        ];
+        let set = |p: [i32; 2]| self.contains_i(p[0] as i64, p[1] as i64);
+        let dir_of = |d: [i32; 2]| DIRS.iter().position(|v| *v == d).unwrap_or(0);
+        // One Moore step from `p`, whose background neighbour in direction `back` is where
+        // the scan starts: the next boundary pixel and its own backtrack direction.
+        let step = |p: [i32; 2], back: usize| -> Option<([i32; 2], usize)> {
+            for k in 1..=8 {
+                let d = (back + k) % 8;
+                let q = [p[0] + DIRS[d][0], p[1] + DIRS[d][1]];
+                if set(q) {
+                    let prev = (back + k - 1) % 8;
+                    let b = [p[0] + DIRS[prev][0], p[1] + DIRS[prev][1]];
+                    return Some((q, dir_of([b[0] - q[0], b[1] - q[1]])));
+                }
+            }
+            None
+        };
+        // The start is the first set pixel in raster order: its west neighbour is background.
+        let mut contour = vec![start];
+        let Some((second, mut back)) = step(start, 0) else {
+            return contour; // a single isolated pixel
+        };
+        let mut cur = second;
+        for _ in 0..4 * self.area + 8 {
+            let Some((next, nb)) = step(cur, back) else {
+                break;
+            };
+            if cur == start && next == second {
+                break; // Jacob's stopping criterion: the walk repeats
+            }
+            contour.push(cur);
+            cur = next;
+            back = nb;
+        }
+        contour
+    }
+}
+
+/// Integer window `[x1, y1, x2, y2)` covering a box, clamped to the image.
+pub fn box_window(b: &BoxPx, image_size: [u32; 2]) -> [u32; 4] {
+    let cl = |v: f64, hi: u32| -> u32 {
+        if v.is_finite() {
+            v.clamp(0.0, hi as f64) as u32
+        } else {
+            0
+        }
+    };
+    [
+        cl(b[0].floor(), image_size[0]),
+        cl(b[1].floor(), image_size[1]),
+        cl(b[2].ceil(), image_size[0]),
+        cl(b[3].ceil(), image_size[1]),
+    ]
+}
+
+/// Intersection over union of two boxes.
+///
+/// ```
+/// assert_eq!(rgmp::gss::box_iou(&[0.0, 0.0, 2.0, 2.0], &[1.0, 0.0, 3.0, 2.0]), 1.0 / 3.0);
+/// ```
+pub fn box_iou(a: &BoxPx, b: &BoxPx) -> f64 {
+    let ix = (a[2].min(b[2]) - a[0].max(b[0])).max(0.0);
+    let iy = (a[3].min(b[3]) - a[1].max(b[1])).max(0.0);
+    let inter = ix * iy;
+    let area = |r: &BoxPx| (r[2] - r[0]).max(0.0) * (r[3] - r[1]).max(0.0);
+    let union = area(a) + area(b) - inter;
+    if union <= 0.0 {
+        0.0
+    } else {
+        inter / union
+    }
+}
+
+/// Length of a closed pixel chain (1 per axis step, √2 per diagonal step).
+pub fn chain_length(chain: &[[i32; 2]]) -> f64 {
+    if chain.len() < 2 {
+        return 0.0;
+    }
+    let mut len = 0.0;
+    for i in 0..chain.len() {
+        let a = chain[i];
+        let b = chain[(i + 1) % chain.len()];
+        let (dx, dy) = ((a[0] - b[0]).abs(), (a[1] - b[1]).abs());
+        len += if dx + dy == 2 {
+            std::f64::consts::SQRT_2
+        } else {
+            (dx + dy) as f64
+        };
+    }
+    len
+}
+
+/// Convex hull (counter-clockwise in a y-up frame, i.e. clockwise on screen), Andrew's
+/// monotone chain. Collinear points are dropped.
+pub fn convex_hull(points: &[[f64; 2]]) -> Vec<[f64; 2]> {
+    let mut p: Vec<[f64; 2]> = points.to_vec();
+    p.sort_by(|a, b| a[0].total_cmp(&b[0]).then(a[1].total_cmp(&b[1])));
+    p.dedup();
+    if p.len() < 3 {
+        return p;
+    }
+    let cross = |o: [f64; 2], a: [f64; 2], b: [f64; 2]| {
+        (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
+    };
+    let mut hull: Vec<[f64; 2]> = Vec::with_capacity(p.len() * 2);
+    for &q in &p {
+        while hull.len() >= 2 && cross(hull[hull.len() - 2], hull[hull.len() - 1], q) <= 0.0 {
+            hull.pop();
+        }
+        hull.push(q);
+    }
+    let lower = hull.len() + 1;
+    for &q in p.iter().rev().skip(1) {
+        while hull.len() >= lower && cross(hull[hull.len() - 2], hull[hull.len() - 1], q) <= 0.0
+        {
+            hull.pop();
+        }
+        hull.push(q);
+    }
+    hull.pop();
+    hull
+}
+
+/// Area of a simple polygon (shoelace, absolute value).
+pub fn polygon_area(poly: &[[f64; 2]]) -> f64 {
+    let n = poly.len();
+    if n < 3 {
+        return 0.0;
+    }
+    let mut s = 0.0;
+    for i in 0..n {
+        let a = poly[i];
+        let b = poly[(i + 1) % n];
+        s += a[0] * b[1] - a[1] * b[0];
+    }
+    s.abs() / 2.0
+}
+
+/// A rotated rectangle: centre, side lengths (`size[0]` ≥ `size[1]`) and the angle of the long
+/// side, radians.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct RotatedRect {
+    pub center: [f64; 2],
+    pub size: [f64; 2],
+    pub angle: f64,
+}
+
+/// The minimum-area rectangle around a convex hull (rotating calipers over the hull's edges).
+pub fn min_area_rect(hull: &[[f64; 2]]) -> RotatedRect {
+    match hull.len() {
+        0 => {
+            return RotatedRect {
+                center: [0.0, 0.0],
+                size: [0.0, 0.0],
+                angle: 0.0,
+            }
+        }
+        1 => {
+            return RotatedRect {
+                center: hull[0],
+                size: [0.0, 0.0],
+                angle: 0.0,
+            }
+        }
+        _ => {}
+    }
+    let mut best: Option<(f64, RotatedRect)> = None;
+    for i in 0..hull.len() {
+        let a = hull[i];
+        let b = hull[(i + 1) % hull.len()];
+        let (dx, dy) = (b[0] - a[0], b[1] - a[1]);
+        let len = (dx * dx + dy * dy).sqrt();
+        if len < 1e-12 {
+            continue;
+        }
+        let (ux, uy) = (dx / len, dy / len);
+        let (mut lo_u, mut hi_u, mut lo_v, mut hi_v) = (f64::MAX, f64::MIN, f64::MAX, f64::MIN);
+        for p in hull {
+            let u = p[0] * ux + p[1] * uy;
+            let v = -p[0] * uy + p[1] * ux;
+            lo_u = lo_u.min(u);
+            hi_u = hi_u.max(u);
+            lo_v = lo_v.min(v);
+            hi_v = hi_v.max(v);
+        }
+        let (su, sv) = (hi_u - lo_u, hi_v - lo_v);
+        let area = su * sv;
+        if best.as_ref().is_none_or(|(a, _)| area < *a) {
+            let (cu, cv) = ((hi_u + lo_u) / 2.0, (hi_v + lo_v) / 2.0);
+            let center = [cu * ux - cv * uy, cu * uy + cv * ux];
+            let (size, angle) = if su >= sv {
+                ([su, sv], uy.atan2(ux))
+            } else {
+                ([sv, su], ux.atan2(-uy))
+            };
+            best = Some((
+                area,
+                RotatedRect {
+                    center,
+                    size,
+                    angle,
+                },
+            ));
+        }
+    }
+    best.map(|b| b.1).unwrap_or(RotatedRect {
+        center: hull[0],
+        size: [0.0, 0.0],
+        angle: 0.0,
+    })
+}
+
+/// Statistics of one connected component of a label image.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Component {
+    pub label: u32,
+    pub area: usize,
+    /// `[x1, y1, x2, y2)` in pixels.
+    pub window: [u32; 4],
+}
+
+/// 8-connected components of the non-zero pixels of `fg` (w × h). Returns the label image
+/// (0 = background, components numbered from 1) and each component's statistics.
+pub fn connected_components(fg: &[u8], w: usize, h: usize) -> (Vec<u32>, Vec<Component>) {
+    let mut labels = vec![0u32; w * h];
+    let mut comps = Vec::new();
+    let mut stack: Vec<usize> = Vec::new();
+    for start in 0..w * h {
+        if fg[start] == 0 || labels[start] != 0 {
+            continue;
+        }
+        let label = comps.len() as u32 + 1;
+        let mut c = Component {
+            label,
+            area: 0,
+            window: [u32::MAX, u32::MAX, 0, 0],
+        };
+        labels[start] = label;
+        stack.push(start);
+        while let Some(i) = stack.pop() {
+            let (x, y) = (i % w, i / w);
+            c.area += 1;
+            c.window[0] = c.window[0].min(x as u32);
+            c.window[1] = c.window[1].min(y as u32);
+            c.window[2] = c.window[2].max(x as u32 + 1);
+            c.window[3] = c.window[3].max(y as u32 + 1);
+            let (x0, x1) = (x.saturating_sub(1), (x + 1).min(w - 1));
+            let (y0, y1) = (y.saturating_sub(1), (y + 1).min(h - 1));
+            for ny in y0..=y1 {
+                for nx in x0..=x1 {
+                    let j = ny * w + nx;
+                    if fg[j] != 0 && labels[j] == 0 {
+                        labels[j] = label;
+                        stack.push(j);
+                    }
+                }
+            }
+        }
+        comps.push(c);
+    }
+    (labels, comps)
+}
+
+/// 3×3 erosion (a pixel stays set when its whole 3×3 neighbourhood is set; outside = unset).
+pub fn erode3(src: &[u8], w: usize, h: usize) -> Vec<u8> {
+    morph3(src, w, h, true)
+}
+
+/// 3×3 dilation.
+pub fn dilate3(src: &[u8], w: usize, h: usize) -> Vec<u8> {
+    morph3(src, w, h, false)
+}
+
+fn morph3(src: &[u8], w: usize, h: usize, erode: bool) -> Vec<u8> {
+    // Separable: rows then columns.
+    let mut tmp = vec![0u8; w * h];
+    for y in 0..h {
+        let row = &src[y * w..(y + 1) * w];
+        let out = &mut tmp[y * w..(y + 1) * w];
+        for x in 0..w {
+            let a = if x > 0 { row[x - 1] } else { 0 };
+            let b = row[x];
+            let c = if x + 1 < w { row[x + 1] } else { 0 };
+            out[x] = if erode {
+                (a != 0 && b != 0 && c != 0) as u8
+            } else {
+                (a != 0 || b != 0 || c != 0) as u8
+            };
+        }
+    }
+    let mut out = vec![0u8; w * h];
+    for y in 0..h {
+        for x in 0..w {
+            let a = if y > 0 { tmp[(y - 1) * w + x] } else { 0 };
+            let b = tmp[y * w + x];
+            let c = if y + 1 < h { tmp[(y + 1) * w + x] } else { 0 };
+            out[y * w + x] = if erode {
+                (a != 0 && b != 0 && c != 0) as u8
+            } else {
+                (a != 0 || b != 0 || c != 0) as u8
+            };
+        }
+    }
+    out
+}
+
+/// Set the pixels of `mask` (w × h) that are unset and not connected (4-neighbourhood) to the
+/// image border through unset pixels: fills holes.
+pub fn fill_holes(mask: &mut [u8], w: usize, h: usize) {
+    let mut outside = vec![0u8; w * h];
+    let mut stack = Vec::new();
+    for x in 0..w {
+        for y in [0, h - 1] {
+            let i = y * w + x;
+            if mask[i] == 0 && outside[i] == 0 {
+                outside[i] = 1;
+                stack.push(i);
+            }
+        }
+    }
+    for y in 0..h {
+        for x in [0, w - 1] {
+            let i = y * w + x;
+            if mask[i] == 0 && outside[i] == 0 {
+                outside[i] = 1;
+                stack.push(i);
+            }
+        }
+    }
+    while let Some(i) = stack.pop() {
+        let (x, y) = (i % w, i / w);
+        let mut visit = |j: usize| {
+            if mask[j] == 0 && outside[j] == 0 {
+                outside[j] = 1;
+                stack.push(j);
+            }
+        };
+        if x > 0 {
+            visit(i - 1);
+        }
+        if x + 1 < w {
+            visit(i + 1);
+        }
+        if y > 0 {
+            visit(i - w);
+        }
+        if y + 1 < h {
+            visit(i + w);
+        }
+    }
+    for i in 0..w * h {
+        if outside[i] == 0 {
+            mask[i] = 1;
+        }
+    }
+}
+
+/// Chamfer (3-4) distance to the nearest unset pixel (outside the buffer counts as unset), in
+/// pixels (within about 8% of Euclidean).
+pub fn distance_transform(mask: &[u8], w: usize, h: usize) -> Vec<f32> {
+    const INF: u32 = u32::MAX / 4;
+    let mut d: Vec<u32> = mask.iter().map(|&m| if m != 0 { INF } else { 0 }).collect();
+    let at = |d: &[u32], x: i64, y: i64| -> u32 {
+        if x < 0 || y < 0 || x >= w as i64 || y >= h as i64 {
+            0
+        } else {
+            d[y as usize * w + x as usize]
+        }
+    };
+    for y in 0..h as i64 {
+        for x in 0..w as i64 {
+            let i = y as usize * w + x as usize;
+            if d[i] == 0 {
+                continue;
+            }
+            let v = (at(&d, x - 1, y) + 3)
+                .min(at(&d, x, y - 1) + 3)
+                .min(at(&d, x - 1, y - 1) + 4)
+                .min(at(&d, x + 1, y - 1) + 4);
+            d[i] = d[i].min(v);
+        }
+    }
+    for y in (0..h as i64).rev() {
+        for x in (0..w as i64).rev() {
+            let i = y as usize * w + x as usize;
+            if d[i] == 0 {
+                continue;
+            }
+            let v = (at(&d, x + 1, y) + 3)
+                .min(at(&d, x, y + 1) + 3)
+                .min(at(&d, x + 1, y + 1) + 4)
+                .min(at(&d, x - 1, y + 1) + 4);
+            d[i] = d[i].min(v);
+        }
+    }
+    d.into_iter().map(|v| v as f32 / 3.0).collect()
+}
+
+/// Split a blob (w × h buffer, non-zero = set) of objects that touch in the image at the necks
+/// between them: the distance transform has one peak per object, and the set
+/// `{distance ≥ t}` falls apart into one core per object once `t` exceeds the neck's
+/// half-width. A split is accepted at the lowest `t` where at least two cores have a peak of
+/// at least `t / neck_ratio` and `min_peak`, and parts of at least `min_area` pixels; pixels
+/// are then assigned to cores by flooding in order of decreasing distance (a watershed), so
+/// cuts run along the necks. Parts are split again, up to `depth` times. Returns a label per
+/// pixel (0 = unset, parts numbered from 1) and the number of parts.
+pub fn split_at_necks(
+    mask: &[u8],
+    w: usize,
+    h: usize,
+    neck_ratio: f32,
+    min_peak: f32,
+    min_area: usize,
+    depth: u32,
+) -> (Vec<u32>, u32) {
+    let mut labels: Vec<u32> = mask.iter().map(|&m| (m != 0) as u32).collect();
+    if depth == 0 {
+        return (labels, 1);
+    }
+    let dt = distance_transform(mask, w, h);
+    let peak = dt.iter().cloned().fold(0.0, f32::max);
+    let mut t = 1.0f32;
+    let mut markers: Option<(Vec<u32>, Vec<(u32, f32, usize)>)> = None;
+    while t < peak {
+        let core: Vec<u8> = dt.iter().map(|&d| (d >= t) as u8).collect();
+        let (lab, comps) = connected_components(&core, w, h);
+        if comps.len() >= 2 {
+            let mut stats: Vec<(u32, f32, usize)> = comps.iter().map(|c| (c.label, 0.0, 0)).collect();
+            for (i, &l) in lab.iter().enumerate() {
+                if l != 0 {
+                    let s = &mut stats[l as usize - 1];
+                    s.1 = s.1.max(dt[i]);
+                }
+            }
+            let big: Vec<(u32, f32, usize)> = stats
+                .into_iter()
+                .filter(|s| s.1 >= min_peak && s.1 * neck_ratio >= t)
+                .collect();
+            if big.len() >= 2 {
+                markers = Some((lab, big));
+                break;
+            }
+        }
+        t += 1.0;
+    }
+    let Some((lab, big)) = markers else {
+        return (labels, 1);
+    };
+    // Watershed: seeds are the significant cores; flood by decreasing distance.
+    let mut out = vec![0u32; w * h];
+    let mut heap = std::collections::BinaryHeap::new();
+    for (k, (l, _, _)) in big.iter().enumerate() {
+        for (i, &v) in lab.iter().enumerate() {
+            if v == *l {
+                out[i] = k as u32 + 1;
+                heap.push(((dt[i] * 16.0) as u32, i));
+            }
+        }
+    }
+    while let Some((_, i)) = heap.pop() {
+        let (x, y) = (i % w, i / w);
+        let l = out[i];
+        for (dx, dy) in [(-1i64, 0i64), (1, 0), (0, -1), (0, 1)] {
+            let (nx, ny) = (x as i64 + dx, y as i64 + dy);
+            if nx < 0 || ny < 0 || nx >= w as i64 || ny >= h as i64 {
+                continue;
+            }
+            let j = ny as usize * w + nx as usize;
+            if mask[j] != 0 && out[j] == 0 {
+                out[j] = l;
+                heap.push(((dt[j] * 16.0) as u32, j));
+            }
+        }
+    }
+    let mut areas = vec![0usize; big.len() + 1];
+    for &l in &out {
+        areas[l as usize] += 1;
+    }
+    if areas[1..].iter().any(|&a| a < min_area) {
+        return (labels, 1);
+    }
+    // Split each part again.
+    let mut n = 0u32;
+    labels.iter_mut().for_each(|v| *v = 0);
+    for part in 1..=big.len() as u32 {
+        let sub: Vec<u8> = out.iter().map(|&l| (l == part) as u8).collect();
+        let (sl, sn) = split_at_necks(&sub, w, h, neck_ratio, min_peak, min_area, depth - 1);
+        for (i, &v) in sl.iter().enumerate() {
+            if v != 0 {
+                labels[i] = n + v;
+            }
+        }
+        n += sn;
+    }
+    (labels, n)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn disc(r: f64) -> Mask {
+        let c = r + 2.0;
+        let s = (2.0 * c) as u32 + 1;
+        Mask::from_fn([s, s], [0, 0, s, s], |x, y| {
+            let (dx, dy) = (x as f64 + 0.5 - c, y as f64 + 0.5 - c);
+            dx * dx + dy * dy <= r * r
+        })
+    }
+
+    #[test]
+    fn contour_of_a_rectangle_walks_its_boundary() {
+        let m = Mask::from_fn([20, 20], [0, 0, 20, 20], |x, y| {
+            (3..13).contains(&x) && (5..9).contains(&y)
+        });
+        let c = m.outer_contour();
+        // boundary pixels of a 10×4 rectangle
+        assert_eq!(c.len(), 2 * 10 + 2 * 4 - 4);
+        assert!(c.iter().all(|p| m.contains(p[0] as u32, p[1] as u32)));
+        assert!((chain_length(&c) - 24.0).abs() < 1e-9);
+    }
+
+    #[test]
+    fn contour_of_a_disc_has_near_circular_perimeter() {
+        let m = disc(30.0);
+        let c = m.outer_contour();
+        let p = chain_length(&c);
+        // the chain through boundary pixel centres of a digital disc of radius r is about
+        // 2π(r - 0.5), within a few percent
+        let expect = 2.0 * std::f64::consts::PI * 29.5;
+        assert!((p - expect).abs() / expect < 0.06, "{p} vs {expect}");
+        let circ = 4.0 * std::f64::consts::PI * m.area() as f64 / (p * p);
+        assert!(circ > 0.9 && circ < 1.15, "{circ}");
+    }
+
+    #[test]
+    fn hull_and_min_rect_of_a_rotated_square() {
+        let a = 0.5f64;
+        let pts: Vec<[f64; 2]> = [[-1.0, -1.0], [1.0, -1.0], [1.0, 1.0], [-1.0, 1.0], [0.0, 0.0]]
+            .iter()
+            .map(|p| {
+                [
+                    3.0 * (p[0] * a.cos() - p[1] * a.sin()) + 10.0,
+                    (p[0] * a.sin() + p[1] * a.cos()) + 5.0,
+                ]
+            })
+            .collect();
+        let hull = convex_hull(&pts);
+        assert_eq!(hull.len(), 4);
+        assert!((polygon_area(&hull) - 12.0).abs() < 1e-9);
+        let r = min_area_rect(&hull);
+        assert!((r.size[0] - 6.0).abs() < 1e-9 && (r.size[1] - 2.0).abs() < 1e-9, "{r:?}");
+        assert!((r.center[0] - 10.0).abs() < 1e-9 && (r.center[1] - 5.0).abs() < 1e-9);
+        let ang = r.angle.rem_euclid(std::f64::consts::PI);
+        assert!((ang - a).abs() < 1e-9, "{}", r.angle);
+    }
+
+    #[test]
+    fn components_morphology_and_holes() {
+        let (w, h) = (12, 8);
+        let mut fg = vec![0u8; w * h];
+        // a ring (hole inside) and a separate dot
+        for y in 1..6 {
+            for x in 1..6 {
+                fg[y * w + x] = (x == 1 || x == 5 || y == 1 || y == 5) as u8;
+            }
+        }
+        fg[3 * w + 9] = 1;
+        let (labels, comps) = connected_components(&fg, w, h);
+        assert_eq!(comps.len(), 2);
+        assert_eq!(comps[0].area, 16);
+        assert_eq!(comps[0].window, [1, 1, 6, 6]);
+        assert_eq!(labels[3 * w + 9], 2);
+        fill_holes(&mut fg, w, h);
+        assert_eq!(fg[3 * w + 3], 1);
+        let opened = dilate3(&erode3(&fg, w, h), w, h);
+        assert_eq!(opened[3 * w + 9], 0, "opening removes the dot");
+        assert_eq!(opened[3 * w + 3], 1, "and keeps the filled square");
+    }
+
+    #[test]
+    fn touching_discs_split_at_the_neck_and_a_disc_does_not() {
+        let (w, h) = (120, 60);
+        let disc = |cx: f64, cy: f64, r: f64, x: usize, y: usize| {
+            let (dx, dy) = (x as f64 - cx, y as f64 - cy);
+            dx * dx + dy * dy <= r * r
+        };
+        let two: Vec<u8> = (0..w * h)
+            .map(|i| (disc(30.0, 30.0, 22.0, i % w, i / w) || disc(72.0, 30.0, 22.0, i % w, i / w)) as u8)
+            .collect();
+        let (labels, n) = split_at_necks(&two, w, h, 0.55, 5.0, 100, 2);
+        assert_eq!(n, 2);
+        assert_ne!(labels[30 * w + 30], labels[30 * w + 72]);
+        let one: Vec<u8> = (0..w * h).map(|i| disc(60.0, 30.0, 25.0, i % w, i / w) as u8).collect();
+        assert_eq!(split_at_necks(&one, w, h, 0.55, 5.0, 100, 2).1, 1);
+        let dt = distance_transform(&one, w, h);
+        assert!((dt[30 * w + 60] - 25.0).abs() < 2.5, "{}", dt[30 * w + 60]);
+    }
+
+    #[test]
+    fn mask_iou_and_clip() {
+        let a = Mask::from_fn([10, 10], [0, 0, 10, 10], |x, _| x < 4);
+        let b = Mask::from_fn([10, 10], [0, 0, 10, 10], |x, _| (2..6).contains(&x));
+        assert!((a.iou(&b) - 20.0 / 60.0).abs() < 1e-12);
+        let c = a.clipped(&[0.0, 0.0, 10.0, 5.0]);
+        assert_eq!(c.area(), 20);
+        assert_eq!(box_iou(&a.bbox_px(), &[0.0, 0.0, 4.0, 10.0]), 1.0);
+    }
+}

@@ -1,0 +1,477 @@
+//! Instance segmentation for GSS: the [`Segmenter`] trait and the built-in classical
+//! segmenter, which needs no model file.
+//!
+//! The classical segmenter works on tabletop images seen from a head camera:
+//! 1. **Table model**, fitted to each image: the table is the surface that fills most of the
+//!    frame, so its chromaticity is the mode of the image's chromaticity histogram (linear RGB
+//!    normalised by brightness, which shading and shadows leave unchanged). A pixel is table when
+//!    its chromaticity is within a few spreads of that mode and it is no brighter than the table
+//!    gets, or when it shows the table's fine texture.
+//! 2. **Foreground** = not table; cleaned with a 3×3 opening; regions touching the top border
+//!    (the floor beyond the far table edge) are dropped.
+//! 3. **Arm removal**: the arm enters the frame from the bottom edge and is grey/white. Its
+//!    pixels are the neutral foreground pixels flood-filled from the bottom row, kept inside the
+//!    columns where the arm crosses the bottom edge and stopped where the region, after
+//!    narrowing at the arm's end, widens again (an object behind it).
+//! 4. **Instances** = 8-connected components of what is left, holes filled, small ones dropped;
+//!    objects that touch in the image are split at the neck between them
+//!    ([`split_at_necks`]).
+
+use super::mask::{connected_components, dilate3, erode3, fill_holes, split_at_necks, Mask};
+use crate::scene::BoxPx;
+use image::RgbImage;
+use serde::Serialize;
+
+/// One segmented object.
+#[derive(Debug, Clone, Serialize)]
+pub struct Instance {
+    pub mask: Mask,
+    /// Tight box of the mask, `[x1, y1, x2, y2]`, x2/y2 exclusive.
+    pub bbox_px: BoxPx,
+    /// Detector confidence (1 for the classical segmenter).
+    pub score: f32,
+    /// A class name when the segmenter has one (YOLO); `None` for the classical segmenter.
+    pub class: Option<String>,
+}
+
+impl Instance {
+    pub fn new(mask: Mask, score: f32, class: Option<String>) -> Self {
+        Instance {
+            bbox_px: mask.bbox_px(),
+            mask,
+            score,
+            class,
+        }
+    }
+}
+
+/// A segmenter's output for one image.
+#[derive(Debug, Clone, Serialize)]
+pub struct Segmentation {
+    pub instances: Vec<Instance>,
+    /// The robot's own pixels when the segmenter finds them (not an instance).
+    pub robot: Option<Mask>,
+    /// The fitted table model, for the classical segmenter.
+    pub table: Option<TableModel>,
+}
+
+/// Why segmentation failed.
+#[derive(Debug, thiserror::Error)]
+pub enum SegmentError {
+    #[error("image is {width}x{height}; the segmenter needs at least 16x16")]
+    TooSmall { width: u32, height: u32 },
+    #[error(
+        "no table found: the most common colour covers only {fraction:.0}% of the image \
+         (the classical segmenter needs a tabletop filling most of the frame)"
+    )]
+    NoTable { fraction: f64 },
+    #[cfg(feature = "yolo")]
+    #[error(transparent)]
+    Yolo(#[from] super::yolo::YoloError),
+}
+
+/// Image → instance masks. `roi`, when given, limits the output to instances inside that box
+/// (each clipped to it).
+pub trait Segmenter: Send + Sync {
+    /// Short name for traces (`classical`, `yolov8-seg`).
+    fn name(&self) -> &str;
+    fn segment(&self, image: &RgbImage, roi: Option<&BoxPx>) -> Result<Segmentation, SegmentError>;
+}
+
+/// Keep the instances that overlap `roi`, clipped to it.
+pub(crate) fn restrict_to_roi(instances: Vec<Instance>, roi: &BoxPx, min_area: usize) -> Vec<Instance> {
+    instances
+        .into_iter()
+        .filter_map(|inst| {
+            let m = inst.mask.clipped(roi);
+            (m.area() >= min_area).then(|| Instance::new(m, inst.score, inst.class))
+        })
+        .collect()
+}
+
+/// The table's colour model fitted to one image.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct TableModel {
+    /// Mean chromaticity `(r, b) / (r + g + b)` of the table, linear RGB.
+    pub chroma: [f32; 2],
+    /// Spread (standard deviation) of the chromaticity.
+    pub chroma_sigma: f32,
+    /// Brightest the table gets (linear `r + g + b`), a high percentile of its pixels.
+    pub max_brightness: f32,
+    /// Fraction of the image the table model claims.
+    pub fraction: f32,
+}
+
+/// Tunables of the classical segmenter.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ClassicalParams {
+    /// A pixel is table when its chromaticity is within this many spreads of the table's.
+    pub chroma_sigmas: f32,
+    /// Chromaticity tolerance floor (absolute).
+    pub chroma_floor: f32,
+    /// Pixels brighter than the table's maximum times this are foreground even with table
+    /// chromaticity (e.g. a lit cardboard top).
+    pub brightness_margin: f32,
+    /// Neutral (grey/white) when both `|r/s − 1/3|` and `|b/s − 1/3|` are below this.
+    pub neutral_tolerance: f32,
+    /// Instances smaller than this fraction of the image are dropped.
+    pub min_area_fraction: f64,
+    /// Extra columns either side of where the arm crosses the bottom edge.
+    pub arm_margin_px: u32,
+    /// Touching objects are split where the blob's neck is narrower than this fraction of the
+    /// parts' widths (see [`split_at_necks`]).
+    pub neck_ratio: f32,
+    /// Each part of a split has a distance-transform peak of at least this, pixels.
+    pub min_peak_px: f32,
+    /// Each part of a split has at least this many pixels.
+    pub min_part_area: usize,
+}
+
+impl Default for ClassicalParams {
+    fn default() -> Self {
+        ClassicalParams {
+            chroma_sigmas: 4.0,
+            chroma_floor: 0.012,
+            brightness_margin: 1.06,
+            neutral_tolerance: 0.035,
+            min_area_fraction: 0.0006,
+            arm_margin_px: 3,
+            neck_ratio: 0.55,
+            min_peak_px: 6.0,
+            min_part_area: 350,
+        }
+    }
+}
+
+/// The built-in segmenter: table model, connected components, arm removal, cleanup.
+///
+/// ```
+/// use rgmp::gss::{ClassicalSegmenter, Segmenter};
+/// use rgmp::robot::Robot;
+/// use rgmp::scene::{RenderOptions, Scene, SceneConfig};
+/// let robot = Robot::default_arm().unwrap();
+/// let scene = Scene::generate(&SceneConfig::new(7, &["fanta", "tissue"]), &robot).unwrap();
+/// let frame = scene.render(&robot, &RenderOptions::default());
+/// let seg = ClassicalSegmenter::default().segment(&frame.rgb, None).unwrap();
+/// assert_eq!(seg.instances.len(), 2);
+/// assert!(seg.robot.is_some());
+/// ```
+#[derive(Debug, Clone, Default)]
+pub struct ClassicalSegmenter {
+    pub params: ClassicalParams,
+}
+
+/// sRGB byte → linear, tabulated.
+pub(crate) fn srgb_to_linear_table() -> &'static [f32; 256] {
+    static T: std::sync::OnceLock<[f32; 256]> = std::sync::OnceLock::new();
+    T.get_or_init(|| {
+        let mut t = [0f32; 256];
+        for (i, v) in t.iter_mut().enumerate() {
+            let c = i as f32 / 255.0;
+            *v = if c <= 0.04045 {
+                c / 12.92
+            } else {
+                ((c + 0.055) / 1.055).powf(2.4)
+            };
+        }
+        t
+    })
+}
+
+/// Per-pixel colour features of an image.
+pub(crate) struct PixelFeatures {
+    pub w: usize,
+    pub h: usize,
+    /// `r / s`, `b / s` (linear), `s = r + g + b`.
+    pub cr: Vec<f32>,
+    pub cb: Vec<f32>,
+    pub s: Vec<f32>,
+}
+
+impl PixelFeatures {
+    pub fn new(image: &RgbImage) -> Self {
+        let lut = srgb_to_linear_table();
+        let (w, h) = (image.width() as usize, image.height() as usize);
+        let n = w * h;
+        let (mut cr, mut cb, mut s) = (vec![0f32; n], vec![0f32; n], vec![0f32; n]);
+        for (i, px) in image.as_raw().chunks_exact(3).enumerate() {
+            let (r, g, b) = (lut[px[0] as usize], lut[px[1] as usize], lut[px[2] as usize]);
+            let sum = r + g + b;
+            s[i] = sum;
+            if sum > 1e-4 {
+                cr[i] = r / sum;
+                cb[i] = b / sum;
+            } else {
+                cr[i] = 1.0 / 3.0;
+                cb[i] = 1.0 / 3.0;
+            }
+        }
+        PixelFeatures { w, h, cr, cb, s }
+    }
+}
+
+impl ClassicalSegmenter {
+    /// Fit the table model: mode of the chromaticity histogram, then the mean, spread and
+    /// brightness range of the pixels near it.
+    fn fit_table(&self, f: &PixelFeatures) -> Result<TableModel, SegmentError> {
+        const BINS: usize = 128;
+        let mut hist = vec![0u32; BINS * BINS];
+        let n = f.w * f.h;
+        let stride = 3;
+        let mut counted = 0u32;
+        for i in (0..n).step_by(stride) {
+            if f.s[i] < 0.05 {
+                continue;
+            }
+            let a = ((f.cr[i] * BINS as f32) as usize).min(BINS - 1);
+            let b = ((f.cb[i] * BINS as f32) as usize).min(BINS - 1);
+            hist[a * BINS + b] += 1;
+            counted += 1;
+        }
+        // Mode over 3×3 bin neighbourhoods.
+        let mut best = (0u32, 0usize, 0usize);
+        for a in 1..BINS - 1 {
+            for b in 1..BINS - 1 {
+                let mut sum = 0;
+                for da in 0..3 {
+                    for db in 0..3 {
+                        sum += hist[(a + da - 1) * BINS + (b + db - 1)];
+                    }
+                }
+                if sum > best.0 {
+                    best = (sum, a, b);
+                }
+            }
+        }
+        let mode = [
+            (best.1 as f32 + 0.5) / BINS as f32,
+            (best.2 as f32 + 0.5) / BINS as f32,
+        ];
+        // Refine: mean and spread of the pixels within 2.5 bins of the mode.
+        let r0 = 2.5 / BINS as f32;
+        let (mut sa, mut sb, mut cnt) = (0f64, 0f64, 0u32);
+        let mut near = Vec::with_capacity(n / stride);
+        for i in (0..n).step_by(stride) {
+            if f.s[i] < 0.05 {
+                continue;
+            }
+            let (da, db) = (f.cr[i] - mode[0], f.cb[i] - mode[1]);
+            if da * da + db * db <= r0 * r0 {
+                sa += f.cr[i] as f64;
+                sb += f.cb[i] as f64;
+                cnt += 1;
+                near.push(i);
+            }
+        }
+        let fraction = cnt as f64 / counted.max(1) as f64;
+        if fraction < 0.25 {
+            return Err(SegmentError::NoTable {
+                fraction: fraction * 100.0,
+            });
+        }
+        let mean = [(sa / cnt as f64) as f32, (sb / cnt as f64) as f32];
+        let mut var = 0f64;
+        let mut bright: Vec<f32> = Vec::with_capacity(near.len());
+        for &i in &near {
+            let (da, db) = (f.cr[i] - mean[0], f.cb[i] - mean[1]);
+            var += (da * da + db * db) as f64;
+            bright.push(f.s[i]);
+        }
+        let sigma = ((var / cnt as f64 / 2.0).sqrt() as f32).max(0.002);
+        let k = (bright.len() as f64 * 0.995) as usize;
+        let k = k.min(bright.len() - 1);
+        let (_, max_b, _) = bright.select_nth_unstable_by(k, f32::total_cmp);
+        Ok(TableModel {
+            chroma: mean,
+            chroma_sigma: sigma,
+            max_brightness: *max_b,
+            fraction: fraction as f32,
+        })
+    }
+
+    /// Per-pixel: 1 = foreground (not table).
+    fn foreground(&self, f: &PixelFeatures, t: &TableModel) -> Vec<u8> {
+        let p = &self.params;
+        let tol = (p.chroma_sigmas * t.chroma_sigma).max(p.chroma_floor);
+        let max_b = t.max_brightness * p.brightness_margin;
+        let mut fg = vec![0u8; f.w * f.h];
+        for i in 0..f.w * f.h {
+            let s = f.s[i];
+            // Quantisation makes the chromaticity of dark pixels noisy: widen the tolerance.
+            let tol_i = tol + 0.004 / s.max(0.02);
+            let (da, db) = (f.cr[i] - t.chroma[0], f.cb[i] - t.chroma[1]);
+            let table = da * da + db * db <= tol_i * tol_i && s <= max_b && s > 0.03;
+            fg[i] = (!table) as u8;
+        }
+        fg
+    }
+
+    /// The arm: neutral foreground flood-filled from the bottom row inside the columns where
+    /// it crosses the bottom edge. Returns a full-image 0/1 buffer.
+    fn arm(&self, f: &PixelFeatures, fg: &[u8]) -> Vec<u8> {
+        let (w, h) = (f.w, f.h);
+        let p = &self.params;
+        let neutral = |i: usize| {
+            (f.cr[i] - 1.0 / 3.0).abs() < p.neutral_tolerance
+                && (f.cb[i] - 1.0 / 3.0).abs() < p.neutral_tolerance * 1.4
+        };
+        let mut arm = vec![0u8; w * h];
+        let y = h - 1;
+        let mut x = 0;
+        let min_run = (w / 40).max(4);
+        while x < w {
+            if fg[y * w + x] == 0 || !neutral(y * w + x) {
+                x += 1;
+                continue;
+            }
+            let start = x;
+            while x < w && fg[y * w + x] != 0 && neutral(y * w + x) {
+                x += 1;
+            }
+            if x - start < min_run {
+                continue;
+            }
+            let lo = start.saturating_sub(p.arm_margin_px as usize);
+            let hi = (x + p.arm_margin_px as usize).min(w);
+            self.flood_arm(f, fg, &neutral, lo, hi, start, x, &mut arm);
+        }
+        arm
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn flood_arm(
+        &self,
+        f: &PixelFeatures,
+        fg: &[u8],
+        neutral: &dyn Fn(usize) -> bool,
+        lo: usize,
+        hi: usize,
+        seed_lo: usize,
+        seed_hi: usize,
+        arm: &mut [u8],
+    ) {
+        let (w, h) = (f.w, f.h);
+        // Row by row upwards: a pixel joins when it is neutral foreground inside the band and
+        // touches (8-neighbourhood) an arm pixel of the row below or a joined pixel of its own
+        // row that is not much darker than it. The arm is shaded smoothly, and its parts get
+        // darker going up (white upper arm, grey joints); an object behind it shows as a jump
+        // up in brightness (a white tissue or cup rim, a can's silver top) and is not entered.
+        let step_ok = |from: usize, to: usize| f.s[to] <= f.s[from] * 1.3 + 0.03;
+        let joinable = |i: usize| fg[i] != 0 && neutral(i);
+        let mut prev: Vec<u8> = vec![0; w];
+        for x in seed_lo..seed_hi {
+            prev[x] = 1;
+            arm[(h - 1) * w + x] = 1;
+        }
+        let mut cur = vec![0u8; w];
+        for y in (0..h - 1).rev() {
+            cur.iter_mut().for_each(|v| *v = 0);
+            let below = (y + 1) * w;
+            for x in lo..hi {
+                let i = y * w + x;
+                if !joinable(i) {
+                    continue;
+                }
+                let from_below = (x.saturating_sub(1)..(x + 2).min(w))
+                    .any(|bx| prev[bx] != 0 && step_ok(below + bx, i));
+                if from_below {
+                    cur[x] = 1;
+                }
+            }
+            // Spread sideways along the row within the band.
+            for x in lo + 1..hi {
+                let i = y * w + x;
+                if cur[x] == 0 && cur[x - 1] != 0 && joinable(i) && step_ok(i - 1, i) {
+                    cur[x] = 1;
+                }
+            }
+            for x in (lo..hi - 1).rev() {
+                let i = y * w + x;
+                if cur[x] == 0 && cur[x + 1] != 0 && joinable(i) && step_ok(i + 1, i) {
+                    cur[x] = 1;
+                }
+            }
+            if cur[lo..hi].iter().all(|v| *v == 0) {
+                break;
+            }
+            for x in lo..hi {
+                if cur[x] != 0 {
+                    arm[y * w + x] = 1;
+                }
+            }
+            std::mem::swap(&mut prev, &mut cur);
+        }
+    }
+}
+
+impl Segmenter for ClassicalSegmenter {
+    fn name(&self) -> &str {
+        "classical"
+    }
+
+    fn segment(&self, image: &RgbImage, roi: Option<&BoxPx>) -> Result<Segmentation, SegmentError> {
+        let (w, h) = (image.width() as usize, image.height() as usize);
+        if w < 16 || h < 16 {
+            return Err(SegmentError::TooSmall {
+                width: image.width(),
+                height: image.height(),
+            });
+        }
+        let f = PixelFeatures::new(image);
+        let table = self.fit_table(&f)?;
+        let fg = self.foreground(&f, &table);
+        let fg = dilate3(&erode3(&fg, w, h), w, h);
+        let arm = self.arm(&f, &fg);
+        let mut objects: Vec<u8> = fg
+            .iter()
+            .zip(&arm)
+            .map(|(&a, &b)| (a != 0 && b == 0) as u8)
+            .collect();
+        // Remove slivers left along the arm's edge.
+        objects = dilate3(&erode3(&objects, w, h), w, h);
+        let (labels, comps) = connected_components(&objects, w, h);
+        let size = [w as u32, h as u32];
+        let min_area = ((w * h) as f64 * self.params.min_area_fraction).ceil() as usize;
+        let mut instances = Vec::new();
+        for c in comps {
+            if c.area < min_area || c.window[1] == 0 {
+                continue; // too small, or the floor beyond the table's far edge
+            }
+            let [x1, y1, x2, y2] = c.window;
+            let (cw, ch) = ((x2 - x1) as usize, (y2 - y1) as usize);
+            let mut local = vec![0u8; cw * ch];
+            for yy in 0..ch {
+                for xx in 0..cw {
+                    let i = (y1 as usize + yy) * w + x1 as usize + xx;
+                    local[yy * cw + xx] = (labels[i] == c.label) as u8;
+                }
+            }
+            fill_holes(&mut local, cw, ch);
+            let p = &self.params;
+            let (parts, n) = if c.area >= 2 * p.min_part_area {
+                split_at_necks(&local, cw, ch, p.neck_ratio, p.min_peak_px, p.min_part_area, 3)
+            } else {
+                (local.iter().map(|&v| v as u32).collect(), 1)
+            };
+            for part in 1..=n {
+                let mask = Mask::from_fn(size, c.window, |x, y| {
+                    parts[(y - y1) as usize * cw + (x - x1) as usize] == part
+                });
+                if mask.area() >= min_area {
+                    instances.push(Instance::new(mask, 1.0, None));
+                }
+            }
+        }
+        let robot = Mask::from_fn(size, [0, 0, size[0], size[1]], |x, y| {
+            arm[y as usize * w + x as usize] != 0
+        });
+        if let Some(r) = roi {
+            instances = restrict_to_roi(instances, r, min_area);
+        }
+        Ok(Segmentation {
+            instances,
+            robot: (!robot.is_empty()).then_some(robot),
+            table: Some(table),
+        })
+    }
+}

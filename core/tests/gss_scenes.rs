@@ -1,0 +1,327 @@
+//! The offline GSS on rendered scenes: target found (IoU ≥ 0.5 with the scene's `bbox_px`) and
+//! skill right (the catalog skill), for instructions from templates; the names-only selector
+//! measured on the same trials; and constructed scenes where another object blocks the
+//! robot-facing side of an upright can.
+//!
+//! The default run checks 60 scenes; the full 500:
+//! `cargo test -p rgmp --test gss_scenes -- --ignored --nocapture`.
+
+use k::nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
+use rand::{seq::SliceRandom, Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rayon::prelude::*;
+use rgmp::expert;
+use rgmp::gss::{box_iou, Gss, NamesOnlySelector, Posture};
+use rgmp::robot::Robot;
+use rgmp::scene::{
+    catalog, silhouette_box, Object, Part, RenderOptions, Scene, SceneConfig,
+    OBJECT_NAMES,
+};
+use rgmp::Skill;
+
+/// Names and paraphrases per catalog object.
+fn synonyms(name: &str) -> &'static [&'static str] {
+    match name {
+        "fanta" => &["fanta", "Fanta can", "orange soda"],
+        "sprite" => &["sprite", "Sprite can", "lemon soda"],
+        "coke" => &["coke", "Coca-Cola", "cola can"],
+        "squashed_coke" => &["crushed can", "squashed coke", "flattened coke can"],
+        "tissue" => &["tissue", "napkin", "tissue paper"],
+        "spray" => &["spray bottle", "spray", "sprayer"],
+        "hand" => &["hand", "human hand"],
+        "cup" => &["cup", "mug", "coffee cup"],
+        "box" => &["box", "cardboard box", "carton"],
+        other => panic!("no synonyms for {other}"),
+    }
+}
+
+const NAME_TEMPLATES: [&str; 8] = [
+    "hand me the {}",
+    "I want {}",
+    "pick up the {}",
+    "could you get me the {}?",
+    "grab the {}",
+    "please give me the {}",
+    "bring the {} over here",
+    "I'd like the {}",
+];
+
+/// An instruction for the target: by name or paraphrase, by colour, or by position when the
+/// target is the leftmost / rightmost object.
+fn instruction(rng: &mut ChaCha8Rng, scene: &Scene, target: usize) -> String {
+    let o = &scene.objects[target];
+    let cx = |i: usize| (scene.objects[i].bbox_px[0] + scene.objects[i].bbox_px[2]) / 2.0;
+    let n = scene.objects.len();
+    let leftmost = (0..n).all(|j| j == target || cx(j) > cx(target) + 10.0);
+    let rightmost = (0..n).all(|j| j == target || cx(j) < cx(target) - 10.0);
+    let has = |name: &str| scene.find(name).is_some();
+    let roll = rng.gen_range(0..10);
+    if roll == 0 && leftmost {
+        return "the one on the left, please".into();
+    }
+    if roll == 1 && rightmost {
+        return "give me the object on the right".into();
+    }
+    if roll == 2 {
+        let by_colour = match o.name.as_str() {
+            "fanta" => Some("the orange can"),
+            "sprite" => Some("the green can"),
+            "coke" if !has("squashed_coke") => Some("the red can"),
+            "spray" => Some("the blue and white bottle"),
+            _ => None,
+        };
+        if let Some(s) = by_colour {
+            return format!("hand me {s}");
+        }
+    }
+    let syn = synonyms(&o.name).choose(rng).unwrap();
+    NAME_TEMPLATES.choose(rng).unwrap().replace("{}", syn)
+}
+
+struct Outcome {
+    found: bool,
+    skill_ok: bool,
+    names_ok: bool,
+    note: Option<String>,
+}
+
+fn trial(robot: &Robot, gss: &Gss, names: &Gss, seed: u64) -> Option<Outcome> {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0xA5A5_0000);
+    let k = rng.gen_range(2..=4);
+    let mut pool = OBJECT_NAMES.to_vec();
+    pool.shuffle(&mut rng);
+    let objs = &pool[..k];
+    let scene = Scene::generate(&SceneConfig::new(seed, objs), robot).ok()?;
+    let target = rng.gen_range(0..scene.objects.len());
+    let text = instruction(&mut rng, &scene, target);
+    let frame = scene.render(robot, &RenderOptions::default());
+    let truth = &scene.objects[target];
+    let p = match gss.perceive(&frame.rgb, &scene.camera, None) {
+        Ok(p) => p,
+        Err(e) => {
+            return Some(Outcome {
+                found: false,
+                skill_ok: false,
+                names_ok: false,
+                note: Some(format!("seed {seed} {objs:?}: {e}")),
+            })
+        }
+    };
+    let (d, n) = (
+        gss.decide(&text, &frame.rgb, &p, None),
+        names.decide(&text, &frame.rgb, &p, None),
+    );
+    Some(match d {
+        Ok(d) => {
+            let iou = box_iou(&d.target.bbox_px, &truth.bbox_px);
+            let found = iou >= 0.5;
+            let skill_ok = found && d.skill == truth.skill;
+            let names_ok = found && n.as_ref().is_ok_and(|n| n.skill == truth.skill);
+            let note = (!found || !skill_ok).then(|| {
+                format!(
+                    "seed {seed} {objs:?} {text:?}: target {} IoU {iou:.2} (label {}), skill {} (rule {:?}) want {}; cues {:?} h {:?} w {:?} clearance {:?}",
+                    truth.name,
+                    d.target.label,
+                    d.skill,
+                    d.fired_rule,
+                    truth.skill,
+                    d.cues.posture,
+                    d.cues.height_m.map(|v| (v * 1000.0).round()),
+                    d.cues.width_m.map(|v| (v * 1000.0).round()),
+                    d.cues.clearance_m,
+                )
+            });
+            Outcome {
+                found,
+                skill_ok,
+                names_ok,
+                note,
+            }
+        }
+        Err(e) => Outcome {
+            found: false,
+            skill_ok: false,
+            names_ok: false,
+            note: Some(format!("seed {seed} {objs:?} {text:?}: target {}: {e}", truth.name)),
+        },
+    })
+}
+
+/// Run `n` scenes; returns (found, rules skill, names-only skill) fractions.
+fn evaluate(n: u64) -> (f64, f64, f64) {
+    let robot = Robot::default_arm().unwrap();
+    let gss = Gss::offline();
+    let names = Gss::offline().with_selector(NamesOnlySelector);
+    let outcomes: Vec<Outcome> = (0..n)
+        .into_par_iter()
+        .filter_map(|seed| trial(&robot, &gss, &names, seed))
+        .collect();
+    let m = outcomes.len() as f64;
+    let frac = |f: &dyn Fn(&Outcome) -> bool| outcomes.iter().filter(|o| f(o)).count() as f64 / m;
+    for o in &outcomes {
+        if let Some(note) = &o.note {
+            println!("  miss: {note}");
+        }
+    }
+    let (found, skill, names) = (frac(&|o| o.found), frac(&|o| o.skill_ok), frac(&|o| o.names_ok));
+    println!(
+        "GSS on {} rendered scenes (2-4 objects): target found {:.1}%, skill right: geometric-prior rules {:.1}%, names only {:.1}%",
+        outcomes.len(),
+        found * 100.0,
+        skill * 100.0,
+        names * 100.0
+    );
+    assert!(m >= n as f64 * 0.95, "only {m} of {n} scenes could be generated");
+    (found, skill, names)
+}
+
+#[test]
+fn offline_gss_finds_targets_and_skills_on_60_scenes() {
+    let (found, skill, names) = evaluate(60);
+    assert!(found >= 0.98, "target found in {:.1}%", found * 100.0);
+    assert!(skill >= 0.95, "skill right in {:.1}%", skill * 100.0);
+    // The names-only baseline cannot know a crushed can needs lift_up.
+    assert!(names < skill, "names only {names} vs rules {skill}");
+}
+
+#[test]
+#[ignore = "slow (about a minute in release): cargo test -p rgmp --test gss_scenes -- --ignored --nocapture"]
+fn offline_gss_finds_targets_and_skills_on_500_scenes() {
+    let (found, skill, names) = evaluate(500);
+    assert!(found >= 0.98, "target found in {:.1}%", found * 100.0);
+    assert!(skill >= 0.95, "skill right in {:.1}%", skill * 100.0);
+    assert!(names < skill);
+}
+
+/// A catalog object placed by hand (the scene generator keeps objects apart; these tests need
+/// them close).
+fn place(name: &str, x: f64, y: f64, yaw: f64, scene: &Scene) -> Object {
+    let e = catalog::entry(name).unwrap();
+    let world_from_object = Isometry3::from_parts(
+        Translation3::new(x, y, 0.0),
+        UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw),
+    );
+    let parts: Vec<Part> = e
+        .parts
+        .iter()
+        .map(|p| Part {
+            shape: p.shape.transformed(&world_from_object),
+            material: p.material,
+        })
+        .collect();
+    let bbox_px = silhouette_box(parts.iter().map(|p| &p.shape), &scene.camera);
+    Object {
+        name: e.name.to_string(),
+        skill: e.skill,
+        world_from_object,
+        parts,
+        grasp: e.grasp,
+        footprint_radius: e.footprint_radius,
+        bbox_px,
+    }
+}
+
+/// A scene with a Sprite can at (0.45, y) and `blockers` (name, x, y).
+fn blocked_scene(robot: &Robot, y: f64, blockers: &[(&str, f64, f64)]) -> Scene {
+    let mut scene = Scene::generate(&SceneConfig::new(1, &["cup"]).exact(), robot).unwrap();
+    scene.objects.clear();
+    let can = place("sprite", 0.45, y, 0.0, &scene);
+    scene.objects.push(can);
+    for (n, x, by) in blockers {
+        let o = place(n, *x, *by, 0.3, &scene);
+        scene.objects.push(o);
+    }
+    scene
+}
+
+/// Ground truth for the constructed cases comes from the world itself: the scripted expert
+/// (which tries side approaches up to ±30° from radial) cannot side-grasp the can without a
+/// collision, but can lift it from above. The catalog skill (side_grasp) is what the can gets
+/// when its side is free.
+#[test]
+fn blocked_side_access_selects_lift_up() {
+    let robot = Robot::default_arm().unwrap();
+    let gss = Gss::offline();
+    let cases: [(f64, &[(&str, f64, f64)]); 3] = [
+        // a box right in front of the can
+        (0.0, &[("box", 0.355, 0.0)]),
+        // a box in front and a cup beside it, off to one side of the table
+        (0.15, &[("box", 0.355, 0.14), ("cup", 0.37, 0.23)]),
+        // a spray bottle in front
+        (-0.12, &[("spray", 0.35, -0.1)]),
+    ];
+    for (y, blockers) in cases {
+        let scene = blocked_scene(&robot, y, blockers);
+        let side = expert::plan(&scene, &robot, 0, Skill::SideGrasp);
+        let top = expert::plan(&scene, &robot, 0, Skill::LiftUp);
+        assert!(side.is_err(), "case {blockers:?}: the expert still side-grasps: {side:?}");
+        assert!(top.is_ok(), "case {blockers:?}: the expert cannot lift it either: {top:?}");
+        let frame = scene.render(&robot, &RenderOptions::default());
+        let d = gss
+            .select("hand me the sprite", &frame.rgb, &scene.camera)
+            .unwrap();
+        assert!(box_iou(&d.target.bbox_px, &scene.objects[0].bbox_px) >= 0.5);
+        assert_eq!(d.cues.posture, Posture::Upright, "{blockers:?}: {:?}", d.cues);
+        assert_eq!(
+            d.skill,
+            Skill::LiftUp,
+            "{blockers:?}: rule {:?}, clearance {:?}",
+            d.fired_rule,
+            d.cues.clearance_m
+        );
+        assert_eq!(d.fired_rule.as_deref(), Some("side_blocked"));
+        let tested: Vec<&str> = d.rule_trace.iter().map(|r| r.rule.as_str()).collect();
+        assert!(tested.contains(&"side_blocked"));
+        assert!(d.rule_trace.last().unwrap().result);
+        assert!(d.rule_trace[..d.rule_trace.len() - 1].iter().all(|r| !r.result));
+    }
+    // Control: the same can with the box moved out of the way keeps its side grasp.
+    let scene = blocked_scene(&robot, 0.0, &[("box", 0.36, 0.2)]);
+    assert!(expert::plan(&scene, &robot, 0, Skill::SideGrasp).is_ok());
+    let frame = scene.render(&robot, &RenderOptions::default());
+    let d = gss
+        .select("hand me the sprite", &frame.rgb, &scene.camera)
+        .unwrap();
+    assert_eq!(d.skill, Skill::SideGrasp, "{:?} {:?}", d.fired_rule, d.cues);
+    // A flat tissue in front does not block: the gripper passes over it.
+    let scene = blocked_scene(&robot, 0.0, &[("tissue", 0.31, 0.0)]);
+    let frame = scene.render(&robot, &RenderOptions::default());
+    let d = gss
+        .select("hand me the sprite", &frame.rgb, &scene.camera)
+        .unwrap();
+    assert_eq!(d.skill, Skill::SideGrasp, "{:?} {:?}", d.fired_rule, d.cues);
+}
+
+#[test]
+fn unknown_missing_and_ambiguous_targets_are_errors() {
+    let robot = Robot::default_arm().unwrap();
+    let scene = Scene::generate(&SceneConfig::new(3, &["fanta", "sprite", "tissue"]), &robot)
+        .unwrap();
+    let frame = scene.render(&robot, &RenderOptions::default());
+    let gss = Gss::offline();
+    let err = gss
+        .select("do a little dance", &frame.rgb, &scene.camera)
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("names no object"), "{err}");
+    let err = gss
+        .select("give me the spray bottle", &frame.rgb, &scene.camera)
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("no object fits"), "{err}");
+    let err = gss
+        .select("give me a can", &frame.rgb, &scene.camera)
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("several objects"), "{err}");
+    // The position word resolves it.
+    let d = gss
+        .select("give me the can on the left", &frame.rgb, &scene.camera)
+        .unwrap();
+    let left = if scene.objects[0].bbox_px[0] < scene.objects[1].bbox_px[0] {
+        0
+    } else {
+        1
+    };
+    assert!(box_iou(&d.target.bbox_px, &scene.objects[left].bbox_px) > 0.5);
+}
