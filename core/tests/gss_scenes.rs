@@ -119,7 +119,7 @@ fn trial(robot: &Robot, gss: &Gss, names: &Gss, seed: u64) -> Option<Outcome> {
             let names_ok = found && n.as_ref().is_ok_and(|n| n.skill == truth.skill);
             let note = (!found || !skill_ok).then(|| {
                 format!(
-                    "seed {seed} {objs:?} {text:?}: target {} IoU {iou:.2} (label {}), skill {} (rule {:?}) want {}; cues {:?} h {:?} w {:?} clearance {:?}",
+                    "seed {seed} {objs:?} {text:?}: target {} IoU {iou:.2} (label {}), skill {} (rule {:?}) want {}; cues {:?} h {:?} edges {:?} far {:?} shading {:.2} w {:?} clearance {:?}",
                     truth.name,
                     d.target.label,
                     d.skill,
@@ -127,6 +127,9 @@ fn trial(robot: &Robot, gss: &Gss, names: &Gss, seed: u64) -> Option<Outcome> {
                     truth.skill,
                     d.cues.posture,
                     d.cues.height_m.map(|v| (v * 1000.0).round()),
+                    d.cues.edge_heights_m.map(|e| e.map(|v| (v * 1000.0).round())),
+                    d.cues.far_height_m.map(|v| (v * 1000.0).round()),
+                    d.cues.shading_variation,
                     d.cues.width_m.map(|v| (v * 1000.0).round()),
                     d.cues.clearance_m,
                 )

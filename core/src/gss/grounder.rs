@@ -266,11 +266,11 @@ pub const LEXICON: [LexEntry; 9] = [
         category: Category::Can,
         phrases: &["fanta", "orange soda", "orange drink", "orange pop", "fanta can"],
         colours: &[
-            (Colour::Orange, 0.6),
+            (Colour::Orange, 0.35),
             (Colour::Blue, 0.2),
-            (Colour::Grey, 0.08),
-            (Colour::White, 0.06),
-            (Colour::Green, 0.06),
+            (Colour::White, 0.38),
+            (Colour::Green, 0.04),
+            (Colour::Grey, 0.03),
         ],
         postures: &[Posture::Upright],
     },
@@ -286,11 +286,11 @@ pub const LEXICON: [LexEntry; 9] = [
             "sprite can",
         ],
         colours: &[
-            (Colour::Green, 0.6),
+            (Colour::Green, 0.35),
             (Colour::Yellow, 0.2),
-            (Colour::Grey, 0.08),
-            (Colour::White, 0.06),
-            (Colour::Blue, 0.06),
+            (Colour::White, 0.38),
+            (Colour::Blue, 0.04),
+            (Colour::Grey, 0.03),
         ],
         postures: &[Posture::Upright],
     },
@@ -315,19 +315,14 @@ pub const LEXICON: [LexEntry; 9] = [
             "squashed cola",
             "crushed cola",
         ],
-        colours: &[(Colour::Red, 0.82), (Colour::White, 0.1), (Colour::Black, 0.08)],
+        colours: &[(Colour::Red, 0.85), (Colour::White, 0.1), (Colour::Black, 0.05)],
         postures: &[Posture::Lying, Posture::Flat],
     },
     LexEntry {
         key: "coke",
         category: Category::Can,
         phrases: &["coke", "coca cola", "coca-cola", "cola", "coke can", "coca cola can"],
-        colours: &[
-            (Colour::Red, 0.72),
-            (Colour::White, 0.12),
-            (Colour::Grey, 0.1),
-            (Colour::Black, 0.06),
-        ],
+        colours: &[(Colour::Red, 0.5), (Colour::White, 0.45), (Colour::Grey, 0.05)],
         postures: &[Posture::Upright],
     },
     LexEntry {
@@ -344,7 +339,7 @@ pub const LEXICON: [LexEntry; 9] = [
             "piece of paper",
             "paper",
         ],
-        colours: &[(Colour::White, 0.9), (Colour::Grey, 0.1)],
+        colours: &[(Colour::White, 0.95), (Colour::Grey, 0.05)],
         postures: &[Posture::Flat],
     },
     LexEntry {
@@ -360,26 +355,27 @@ pub const LEXICON: [LexEntry; 9] = [
             "bottle",
             "blue bottle",
         ],
-        colours: &[(Colour::White, 0.5), (Colour::Blue, 0.38), (Colour::Grey, 0.12)],
+        colours: &[(Colour::Blue, 0.5), (Colour::White, 0.4), (Colour::Grey, 0.1)],
         postures: &[Posture::Upright],
     },
     LexEntry {
         key: "hand",
         category: Category::Hand,
         phrases: &["human hand", "hand", "palm", "fingers"],
-        colours: &[(Colour::Skin, 0.9), (Colour::Brown, 0.1)],
+        colours: &[(Colour::Skin, 0.95), (Colour::Brown, 0.05)],
         postures: &[Posture::Upright, Posture::Lying],
     },
     LexEntry {
         key: "cup",
         category: Category::Cup,
         phrases: &["coffee cup", "coffee mug", "tea cup", "teacup", "cup", "mug"],
+        // the dark inside of the cup reads as skin-coloured brown
         colours: &[
-            (Colour::White, 0.6),
-            (Colour::Grey, 0.13),
-            (Colour::Purple, 0.12),
-            (Colour::Brown, 0.1),
-            (Colour::Black, 0.05),
+            (Colour::White, 0.45),
+            (Colour::Skin, 0.35),
+            (Colour::Purple, 0.08),
+            (Colour::Grey, 0.08),
+            (Colour::Brown, 0.04),
         ],
         postures: &[Posture::Upright],
     },
@@ -387,7 +383,7 @@ pub const LEXICON: [LexEntry; 9] = [
         key: "box",
         category: Category::Box,
         phrases: &["cardboard box", "box", "carton", "package", "parcel", "cube"],
-        colours: &[(Colour::Brown, 0.85), (Colour::Skin, 0.1), (Colour::Grey, 0.05)],
+        colours: &[(Colour::Brown, 0.9), (Colour::Skin, 0.05), (Colour::White, 0.05)],
         postures: &[Posture::Upright, Posture::Lying],
     },
 ];
@@ -435,7 +431,7 @@ impl TargetQuery {
 fn tokens(text: &str) -> Vec<String> {
     text.to_lowercase()
         .replace(['\'', '’'], " ")
-        .split(|c: char| !(c.is_alphanumeric() || c == '-' || c == '_'))
+        .split(|c: char| !(c.is_alphanumeric() || c == '_'))
         .filter(|s| !s.is_empty())
         .map(|s| s.to_string())
         .collect()
@@ -468,7 +464,7 @@ pub fn parse_instruction(text: &str) -> TargetQuery {
         if toks[i] == "hand" {
             let prev = if i > 0 { toks[i - 1].as_str() } else { "" };
             let next = toks.get(i + 1).map(String::as_str).unwrap_or("");
-            let noun = HAND_NOUN_PREV.contains(&prev) && !["me", "us", "over"].contains(&next);
+            let noun = HAND_NOUN_PREV.contains(&prev);
             if !noun && (HAND_VERB_NEXT.contains(&next) || i == 0) {
                 toks[i] = "<verb>".into();
             }
@@ -526,8 +522,8 @@ pub fn parse_instruction(text: &str) -> TargetQuery {
             | "toppled" | "smashed" => posture = Some(Posture::Lying),
             "flat" | "thin" => posture = Some(Posture::Flat),
             "standing" | "upright" | "tall" => posture = Some(Posture::Upright),
-            "left" | "leftmost" | "left-hand" => position = Some(RelPosition::Left),
-            "right" | "rightmost" | "right-hand" => position = Some(RelPosition::Right),
+            "left" | "leftmost" => position = Some(RelPosition::Left),
+            "right" | "rightmost" => position = Some(RelPosition::Right),
             "middle" | "center" | "centre" | "central" => position = Some(RelPosition::Middle),
             "nearest" | "closest" | "near" | "front" | "nearer" | "closer" => {
                 position = Some(RelPosition::Nearest)
@@ -651,13 +647,15 @@ fn colour_match(a: &Appearance, expected: &[(Colour, f32)]) -> f32 {
         .sum()
 }
 
+/// How much a posture that is not among the expected ones lowers the match. Postures from one
+/// RGB view are estimates, so a mismatch weighs less than a colour mismatch.
 fn posture_factor(allowed: &[Posture], observed: Posture) -> f32 {
     if observed == Posture::Unknown {
-        0.5
+        0.7
     } else if allowed.contains(&observed) {
         1.0
     } else {
-        // Lying and flat are easily confused on low objects; upright versus the others is not.
+        // Lying and flat are easily confused on low objects; upright versus the others less so.
         let near = |a: Posture, b: Posture| {
             matches!(
                 (a, b),
@@ -665,9 +663,9 @@ fn posture_factor(allowed: &[Posture], observed: Posture) -> f32 {
             )
         };
         if allowed.iter().any(|p| near(*p, observed)) {
-            0.35
+            0.7
         } else {
-            0.1
+            0.45
         }
     }
 }
@@ -689,16 +687,32 @@ pub fn best_label(appearance: &Appearance, cues: &Cues) -> (&'static LexEntry, f
 impl OfflineGrounder {
     /// Score of instance `i` for the query and the label it would get.
     fn score(&self, q: &TargetQuery, a: &Appearance, c: &Cues) -> (f32, &'static str) {
+        // How much better the instance fits the asked-for entries than the best other entry:
+        // an object that looks more like something else is not the target.
+        let relative = |fit: f32, keys: &[&str]| {
+            let other = LEXICON
+                .iter()
+                .filter(|e| !keys.contains(&e.key))
+                .map(|e| entry_score(e, a, c))
+                .fold(0.0f32, f32::max);
+            fit * (fit / other.max(1e-3)).min(1.0)
+        };
         let (mut score, label) = if let Some(key) = q.entry {
             let e = lex_entry(key).expect("parser returns lexicon keys");
-            (entry_score(e, a, c), e.key)
+            (relative(entry_score(e, a, c), &[e.key]), e.key)
         } else if let Some(cat) = q.category {
-            LEXICON
+            let keys: Vec<&str> = LEXICON
+                .iter()
+                .filter(|e| e.category == cat)
+                .map(|e| e.key)
+                .collect();
+            let (fit, key) = LEXICON
                 .iter()
                 .filter(|e| e.category == cat)
                 .map(|e| (entry_score(e, a, c), e.key))
                 .max_by(|x, y| x.0.total_cmp(&y.0))
-                .unwrap_or((0.0, "object"))
+                .unwrap_or((0.0, "object"));
+            (relative(fit, &keys), key)
         } else {
             let (e, s) = best_label(a, c);
             // Without a name any object qualifies; the label still says what it looks like.

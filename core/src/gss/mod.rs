@@ -244,6 +244,7 @@ impl Gss {
         let t = Instant::now();
         let masks: Vec<&Mask> = segmentation.instances.iter().map(|i| &i.mask).collect();
         let cues = shape::cues_for_all(
+            image,
             &masks,
             &camera,
             depth,
@@ -423,6 +424,7 @@ impl Gss {
         let mut masks: Vec<&Mask> = vec![&biggest.mask];
         masks.extend(insts.iter().map(|i| &i.mask));
         let cues = shape::cues_for_all(
+            image,
             &masks,
             &p.camera,
             depth,

@@ -70,7 +70,7 @@ enum Ty {
 }
 
 /// Cues a rule may read, with their types and meaning (also the `rgmp gss` documentation).
-pub const CUE_NAMES: [(&str, &str); 19] = [
+pub const CUE_NAMES: [(&str, &str); 21] = [
     ("area_px", "mask area, pixels"),
     ("perimeter_px", "outer contour length, pixels"),
     ("circularity", "4πA/P² (1 = disc)"),
@@ -83,10 +83,12 @@ pub const CUE_NAMES: [(&str, &str); 19] = [
     ("footprint_m", "max(width_m, depth_m)"),
     ("height_ratio", "height_m / footprint_m"),
     ("distance_m", "horizontal distance from the robot base, m"),
-    ("clearance_m", "free gap on the robot-facing side, m (none: corridor empty)"),
+    ("clearance_m", "free gap on the robot-facing side, m (none: a way in is clear)"),
+    ("shading_variation", "relief in the shading (about 0 for a sheet lying face up)"),
     ("posture", "'upright', 'lying', 'flat' or 'unknown'"),
     ("occluded", "the lower edge is hidden by the arm or another object"),
     ("metric", "metric cues are available"),
+    ("depth_sensed", "the metric cues come from a depth image"),
     ("label", "the grounder's label (e.g. 'fanta')"),
     ("category", "the label's kind: 'can', 'sheet', 'bottle', 'hand', 'cup', 'box'"),
     ("grounding_score", "the grounder's score, 0..1"),
@@ -95,7 +97,7 @@ pub const CUE_NAMES: [(&str, &str); 19] = [
 fn cue_type(name: &str) -> Option<Ty> {
     Some(match name {
         "posture" | "label" | "category" => Ty::Str,
-        "occluded" | "metric" => Ty::Bool,
+        "occluded" | "metric" | "depth_sensed" => Ty::Bool,
         n if CUE_NAMES.iter().any(|(c, _)| *c == n) => Ty::Num,
         _ => return None,
     })
@@ -149,6 +151,11 @@ impl CueValues {
         m.insert("posture", CueValue::Str(c.posture.as_str().into()));
         m.insert("occluded", CueValue::Bool(c.occluded));
         m.insert("metric", CueValue::Bool(c.height_m.is_some()));
+        m.insert(
+            "depth_sensed",
+            CueValue::Bool(c.metric_source == super::shape::MetricSource::Depth),
+        );
+        m.insert("shading_variation", CueValue::Num(c.shading_variation));
         m.insert("label", CueValue::Str(label.to_string()));
         let category = lex_entry(label)
             .map(|e| serde_json::to_value(e.category).ok())
@@ -739,6 +746,9 @@ mod tests {
             width_m: Some(width),
             depth_m: Some(width),
             height_m: Some(height),
+            edge_heights_m: None,
+            far_height_m: None,
+            shading_variation: 0.3,
             footprint_m: Some(width),
             center_world: Some([0.4, 0.0, 0.0]),
             distance_m: Some(0.4),

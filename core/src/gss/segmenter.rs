@@ -131,7 +131,7 @@ impl Default for ClassicalParams {
     fn default() -> Self {
         ClassicalParams {
             chroma_sigmas: 4.0,
-            chroma_floor: 0.012,
+            chroma_floor: 0.008,
             brightness_margin: 1.06,
             neutral_tolerance: 0.035,
             min_area_fraction: 0.0006,
@@ -298,7 +298,7 @@ impl ClassicalSegmenter {
         for i in 0..f.w * f.h {
             let s = f.s[i];
             // Quantisation makes the chromaticity of dark pixels noisy: widen the tolerance.
-            let tol_i = tol + 0.004 / s.max(0.02);
+            let tol_i = tol + 0.002 / s.max(0.02);
             let (da, db) = (f.cr[i] - t.chroma[0], f.cb[i] - t.chroma[1]);
             let table = da * da + db * db <= tol_i * tol_i && s <= max_b && s > 0.03;
             fg[i] = (!table) as u8;

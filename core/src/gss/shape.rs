@@ -20,6 +20,7 @@
 
 use super::mask::{chain_length, convex_hull, min_area_rect, polygon_area, Mask};
 use crate::scene::Camera;
+use image::RgbImage;
 use k::nalgebra::{Point3, Vector2, Vector3};
 use serde::Serialize;
 
@@ -67,6 +68,17 @@ pub struct ShapeParams {
     pub flat_height_m: f64,
     /// Below this height / footprint ratio a non-flat object is `lying`.
     pub lying_ratio: f64,
+    /// RGB only: a surface whose [`Cues::shading_variation`] is below this, and whose far-side
+    /// and edge heights are below the next two ratios of its width, is a sheet lying face up.
+    pub flat_shading: f64,
+    pub flat_far_ratio: f64,
+    pub flat_edge_ratio: f64,
+    /// RGB only: a far-side height of at least this ratio of the width makes an object upright.
+    pub upright_far_ratio: f64,
+    /// RGB only: so do vertical edges at both ends of at least this ratio of the width.
+    pub upright_edge_ratio: f64,
+    /// RGB only: so does a width below this, for an object that is not a sheet, metres.
+    pub narrow_width_m: f64,
     /// The robot base on the table, world frame (the corridor's start), metres.
     pub robot_base_xy: [f64; 2],
     /// Half width of the approach corridor (half the open gripper plus the fingers), metres.
@@ -84,6 +96,12 @@ impl Default for ShapeParams {
         ShapeParams {
             flat_height_m: 0.012,
             lying_ratio: 0.6,
+            flat_shading: 0.05,
+            flat_far_ratio: 0.6,
+            flat_edge_ratio: 0.3,
+            upright_far_ratio: 0.9,
+            upright_edge_ratio: 0.45,
+            narrow_width_m: 0.09,
             robot_base_xy: [0.0, 0.0],
             corridor_half_width_m: 0.06,
             corridor_length_m: 0.12,
@@ -111,6 +129,16 @@ pub struct Cues {
     pub depth_m: Option<f64>,
     /// Height above the table, metres.
     pub height_m: Option<f64>,
+    /// RGB only: heights of the vertical silhouette edges at the left and right ends (the
+    /// height of a prism standing on the table), metres.
+    pub edge_heights_m: Option<[f64; 2]>,
+    /// RGB only: height of the topmost pixel's ray over the far side of a footprint as deep as
+    /// it is wide: about 0 for a sheet, at least the height for an upright object, metres.
+    pub far_height_m: Option<f64>,
+    /// Relief in the shading inside the mask (within-level brightness deviation over the mean,
+    /// after splitting lit from shadowed): near 0 for a flat surface lying face up, high for
+    /// curved, crumpled or many-faced ones.
+    pub shading_variation: f64,
     /// Larger of width and depth, metres.
     pub footprint_m: Option<f64>,
     /// Footprint centre on the table, world frame.
@@ -137,11 +165,17 @@ struct Metric {
     depth: f64,
     height: f64,
     center: Point3<f64>,
+    /// Height of the vertical silhouette edges at the left and right ends (table plane only).
+    edge_heights: Option<[f64; 2]>,
+    /// Height of the top pixel's ray over the far side of a footprint as deep as it is wide
+    /// (table plane only): ~0 for a sheet, the height for an upright object.
+    far_height: Option<f64>,
 }
 
 /// Cues for every instance (clearance needs them all). `occluders` marks pixels that hide
 /// what is behind them (the arm, other objects): `occluded` is measured against it.
 pub fn cues_for_all(
+    image: &RgbImage,
     masks: &[&Mask],
     camera: &Camera,
     depth: Option<&[f32]>,
@@ -159,7 +193,7 @@ pub fn cues_for_all(
                         .enumerate()
                         .any(|(j, o)| j != i && o.contains_i(x, y))
             };
-            single_cues(m, camera, depth, &others, params)
+            single_cues(image, m, camera, depth, &others, params)
         })
         .collect();
     for i in 0..out.len() {
@@ -172,6 +206,7 @@ pub fn cues_for_all(
 
 /// Cues of one mask; `clearance_m` is left empty (see [`cues_for_all`]).
 fn single_cues(
+    image: &RgbImage,
     m: &Mask,
     camera: &Camera,
     depth: Option<&[f32]>,
@@ -202,12 +237,26 @@ fn single_cues(
     } else {
         MetricSource::None
     };
-    let posture = match &metric {
-        None => Posture::Unknown,
-        Some(mm) if mm.height < params.flat_height_m => Posture::Flat,
-        Some(mm) if mm.height < params.lying_ratio * mm.width.max(mm.depth) => Posture::Lying,
-        Some(_) => Posture::Upright,
+    let shading_variation = shading_variation(image, m);
+    let posture = match (&metric, source) {
+        (None, _) => Posture::Unknown,
+        (Some(mm), MetricSource::Depth) => {
+            if mm.height < params.flat_height_m {
+                Posture::Flat
+            } else if mm.height < params.lying_ratio * mm.width.max(mm.depth) {
+                Posture::Lying
+            } else {
+                Posture::Upright
+            }
+        }
+        (Some(mm), _) => posture_from_silhouette(mm, shading_variation, params),
     };
+    let metric = metric.map(|mut mm| {
+        if source == MetricSource::TablePlane {
+            mm.height = rgb_height(&mm, posture);
+        }
+        mm
+    });
     let base = Vector2::from(params.robot_base_xy);
     Cues {
         area_px: area,
@@ -223,6 +272,9 @@ fn single_cues(
         width_m: metric.as_ref().map(|mm| mm.width),
         depth_m: metric.as_ref().map(|mm| mm.depth),
         height_m: metric.as_ref().map(|mm| mm.height),
+        edge_heights_m: metric.as_ref().and_then(|mm| mm.edge_heights),
+        far_height_m: metric.as_ref().and_then(|mm| mm.far_height),
+        shading_variation,
         footprint_m: metric.as_ref().map(|mm| mm.width.max(mm.depth)),
         center_world: metric
             .as_ref()
@@ -235,6 +287,110 @@ fn single_cues(
         blocker: None,
         occluded,
         metric_source,
+    }
+}
+
+/// Brightness variation over the mask's interior (pixels whose neighbours two pixels away are
+/// in the mask too, so edges do not count): the within-level standard deviation over the mean
+/// after splitting the brightness into two levels (Otsu), so that a shadow falling across a
+/// flat sheet does not count as relief.
+fn shading_variation(image: &RgbImage, m: &Mask) -> f64 {
+    let lut = super::segmenter::srgb_to_linear_table();
+    let mut vals: Vec<f32> = Vec::with_capacity(m.area());
+    for (x, y) in m.pixels() {
+        let (xi, yi) = (x as i64, y as i64);
+        if !(m.contains_i(xi - 2, yi)
+            && m.contains_i(xi + 2, yi)
+            && m.contains_i(xi, yi - 2)
+            && m.contains_i(xi, yi + 2))
+        {
+            continue;
+        }
+        let p = image.get_pixel(x, y).0;
+        vals.push(lut[p[0] as usize] + lut[p[1] as usize] + lut[p[2] as usize]);
+    }
+    if vals.len() < 8 {
+        return 0.0;
+    }
+    let n = vals.len() as f64;
+    let mean = vals.iter().map(|&v| v as f64).sum::<f64>() / n;
+    if mean <= 0.0 {
+        return 0.0;
+    }
+    // Otsu on a 64-bin histogram of brightness (0..3).
+    const B: usize = 64;
+    let mut hist = [0f64; B];
+    for &v in &vals {
+        hist[((v / 3.0 * B as f32) as usize).min(B - 1)] += 1.0;
+    }
+    let centre = |k: usize| (k as f64 + 0.5) * 3.0 / B as f64;
+    let total_mu: f64 = (0..B).map(|k| hist[k] * centre(k)).sum();
+    let (mut w0, mut mu0, mut best, mut split) = (0.0, 0.0, -1.0, 0.0);
+    for k in 0..B - 1 {
+        w0 += hist[k];
+        mu0 += hist[k] * centre(k);
+        let w1 = n - w0;
+        if w0 == 0.0 || w1 == 0.0 {
+            continue;
+        }
+        let (m0, m1) = (mu0 / w0, (total_mu - mu0) / w1);
+        let between = w0 * w1 * (m0 - m1) * (m0 - m1);
+        if between > best {
+            best = between;
+            split = (k + 1) as f64 * 3.0 / B as f64;
+        }
+    }
+    let (mut s, mut ss, mut c) = ([0f64; 2], [0f64; 2], [0f64; 2]);
+    for &v in &vals {
+        let k = (v as f64 >= split) as usize;
+        s[k] += v as f64;
+        ss[k] += (v as f64) * (v as f64);
+        c[k] += 1.0;
+    }
+    let within: f64 = (0..2)
+        .filter(|&k| c[k] > 0.0)
+        .map(|k| ss[k] - s[k] * s[k] / c[k])
+        .sum::<f64>()
+        .max(0.0);
+    (within / n).sqrt() / mean
+}
+
+/// Posture from a single RGB view.
+///
+/// The silhouette alone cannot tell a sheet from a low object of the same outline, so shading
+/// decides that: a sheet lying face up is evenly lit. An object stands upright when its top
+/// rises high over the far side of its footprint, or when the vertical edges at both ends of
+/// its silhouette are tall, relative to its width; a narrow object that is not a sheet is taken
+/// as standing too (its edges are short only when its sides are hidden or camouflaged). The
+/// thresholds are in [`ShapeParams`]; with depth, posture is measured instead.
+fn posture_from_silhouette(m: &Metric, shading: f64, params: &ShapeParams) -> Posture {
+    let edges = m.edge_heights.unwrap_or([0.0, 0.0]);
+    // Both ends: an overhang (a spray head, a cup handle, a crumpled end) raises only one.
+    let edge = edges[0].min(edges[1]) / m.width.max(1e-3);
+    let far = m.far_height.unwrap_or(m.height) / m.width.max(1e-3);
+    if shading < params.flat_shading && far < params.flat_far_ratio && edge < params.flat_edge_ratio
+    {
+        Posture::Flat
+    } else if far >= params.upright_far_ratio
+        || edge >= params.upright_edge_ratio
+        || m.width < params.narrow_width_m
+    {
+        Posture::Upright
+    } else {
+        Posture::Lying
+    }
+}
+
+/// The height reported for an RGB-only estimate, by posture: a sheet's far-side height (about
+/// 0), a lying object's lower end edge, an upright object's highest estimate.
+fn rgb_height(m: &Metric, posture: Posture) -> f64 {
+    let edges = m.edge_heights.unwrap_or([0.0, 0.0]);
+    let edge = edges[0].min(edges[1]);
+    let far = m.far_height.unwrap_or(m.height);
+    match posture {
+        Posture::Flat => far,
+        Posture::Lying => edge,
+        Posture::Upright | Posture::Unknown => far.max(edges[0]).max(edges[1]),
     }
 }
 
@@ -259,11 +415,6 @@ fn lowest_in_column(m: &Mask, x: u32) -> Option<u32> {
     (y1..y2).rev().find(|&y| m.contains(x, y))
 }
 
-fn highest_in_column(m: &Mask, x: u32) -> Option<u32> {
-    let [_, y1, _, y2] = m.window();
-    (y1..y2).find(|&y| m.contains(x, y))
-}
-
 /// Horizontal unit vector along the line of sight from the camera to `p`.
 fn view_dir(camera: &Camera, p: &Point3<f64>) -> Option<Vector2<f64>> {
     let eye = camera.world_from_camera.translation.vector;
@@ -272,65 +423,183 @@ fn view_dir(camera: &Camera, p: &Point3<f64>) -> Option<Vector2<f64>> {
     (n > 1e-9).then(|| d / n)
 }
 
-/// Metric size from the table plane (see the module doc).
-fn metric_from_table(m: &Mask, camera: &Camera) -> Option<Metric> {
-    let [x1, _, x2, _] = m.window();
-    if x2 <= x1 + 1 || m.area() < 12 {
-        return None;
-    }
-    // Table contacts: the bottom edge of the lowest pixel of each column.
-    let mut contacts: Vec<Point3<f64>> = Vec::with_capacity((x2 - x1) as usize);
-    for x in x1..x2 {
-        let Some(y) = lowest_in_column(m, x) else {
-            continue;
-        };
-        let u = if x == x1 {
-            x as f64
-        } else if x + 1 == x2 {
-            x as f64 + 1.0
+/// How world-vertical lines look in the image: they all pass through the nadir's vanishing
+/// point (the image of the direction straight down), or are parallel when the camera looks
+/// horizontally.
+#[derive(Debug, Clone, Copy)]
+enum Verticals {
+    /// Lines through this point (pixels); "down" is towards it.
+    Through([f64; 2]),
+    /// Parallel lines along this unit direction (pointing down).
+    Parallel([f64; 2]),
+}
+
+impl Verticals {
+    fn of(camera: &Camera) -> Option<Verticals> {
+        let k = &camera.intrinsics;
+        let d = camera.world_from_camera.rotation.inverse() * Vector3::new(0.0, 0.0, -1.0);
+        if d.z > 1e-6 {
+            Some(Verticals::Through([
+                k.fx * d.x / d.z + k.cx,
+                k.fy * d.y / d.z + k.cy,
+            ]))
+        } else if d.z > -1e-6 {
+            let v = Vector2::new(k.fx * d.x, k.fy * d.y);
+            let n = v.norm();
+            (n > 1e-12).then(|| Verticals::Parallel([v.x / n, v.y / n]))
         } else {
-            x as f64 + 0.5
-        };
-        contacts.push(camera.unproject_to_plane(u, y as f64 + 1.0, 0.0)?);
-    }
-    let (left, right) = (*contacts.first()?, *contacts.last()?);
-    let mid = Point3::from((left.coords + right.coords) / 2.0);
-    let dir = view_dir(camera, &mid)?;
-    let across = Vector2::new(-dir.y, dir.x);
-    let width = ((right - left).xy().dot(&across)).abs();
-    let nearest = contacts
-        .iter()
-        .map(|p| (p - mid).xy().dot(&dir))
-        .fold(f64::INFINITY, f64::min);
-    let depth = (-2.0 * nearest).max(0.0);
-    // Far side of the footprint and the topmost pixel.
-    let far = mid.coords.xy() + dir * (depth / 2.0);
-    let mut top: Option<(u32, u32)> = None;
-    for x in x1..x2 {
-        if let Some(y) = highest_in_column(m, x) {
-            if top.is_none_or(|(_, ty)| y < ty) {
-                top = Some((x, y));
-            }
+            None // looking up: the table is not below the objects in the image
         }
     }
-    let (tx, ty) = top?;
-    // Centre of the topmost run of pixels.
-    let mut tx2 = tx;
-    while tx2 + 1 < x2 && m.contains(tx2 + 1, ty) {
-        tx2 += 1;
+
+    /// (position across the verticals, height along them: larger = higher) of a pixel point,
+    /// relative to a reference direction so angles do not wrap.
+    fn coords(&self, p: [f64; 2], reference: [f64; 2]) -> (f64, f64) {
+        match *self {
+            Verticals::Through(v) => {
+                let (ax, ay) = (p[0] - v[0], p[1] - v[1]);
+                let (rx, ry) = (reference[0] - v[0], reference[1] - v[1]);
+                let rn = (rx * rx + ry * ry).sqrt().max(1e-9);
+                let (rx, ry) = (rx / rn, ry / rn);
+                let along = ax * rx + ay * ry;
+                let across = ax * ry - ay * rx;
+                // angle scaled to pixels at the reference distance: ≈ pixels across
+                (across.atan2(along) * rn, (ax * ax + ay * ay).sqrt())
+            }
+            Verticals::Parallel(d) => (p[0] * d[1] - p[1] * d[0], -(p[0] * d[0] + p[1] * d[1])),
+        }
     }
-    let (o, d) = camera.ray_through((tx + tx2 + 1) as f64 / 2.0, ty as f64);
+
+    /// Unit image direction pointing down the vertical through `p`.
+    fn down_at(&self, p: [f64; 2]) -> [f64; 2] {
+        match *self {
+            Verticals::Through(v) => {
+                let (ax, ay) = (v[0] - p[0], v[1] - p[1]);
+                let n = (ax * ax + ay * ay).sqrt().max(1e-9);
+                [ax / n, ay / n]
+            }
+            Verticals::Parallel(d) => d,
+        }
+    }
+}
+
+/// Metric size from the table plane (see the module doc). Each world-vertical line through
+/// the object is an image line through the nadir's vanishing point; along each, the lowest
+/// mask pixel is where the object meets the table and the highest is its top.
+fn metric_from_table(m: &Mask, camera: &Camera) -> Option<Metric> {
+    if m.area() < 12 {
+        return None;
+    }
+    let vert = Verticals::of(camera)?;
+    let (mut sx, mut sy) = (0.0, 0.0);
+    for (x, y) in m.pixels() {
+        sx += x as f64 + 0.5;
+        sy += y as f64 + 0.5;
+    }
+    let n = m.area() as f64;
+    let centroid = [sx / n, sy / n];
+    // Bin the mask's pixels by their vertical line (1 px wide bins), keeping per bin the
+    // lowest and the highest pixel.
+    let coords: Vec<((f64, f64), [f64; 2])> = m
+        .pixels()
+        .map(|(x, y)| {
+            let p = [x as f64 + 0.5, y as f64 + 0.5];
+            (vert.coords(p, centroid), p)
+        })
+        .collect();
+    let lo = coords.iter().map(|c| c.0 .0).fold(f64::INFINITY, f64::min);
+    let hi = coords.iter().map(|c| c.0 .0).fold(f64::NEG_INFINITY, f64::max);
+    let bins = ((hi - lo).floor() as usize + 1).min(4096);
+    if bins < 2 {
+        return None;
+    }
+    let mut lowest: Vec<Option<(f64, [f64; 2])>> = vec![None; bins];
+    let mut highest: Vec<Option<(f64, [f64; 2])>> = vec![None; bins];
+    for ((a, up), p) in &coords {
+        let b = ((a - lo).floor() as usize).min(bins - 1);
+        if lowest[b].is_none_or(|(u, _)| *up < u) {
+            lowest[b] = Some((*up, *p));
+        }
+        if highest[b].is_none_or(|(u, _)| *up > u) {
+            highest[b] = Some((*up, *p));
+        }
+    }
+    // Table contacts: the lower edge of each bin's lowest pixel, on z = 0.
+    let mut contacts: Vec<Point3<f64>> = Vec::with_capacity(bins);
+    for (_, p) in lowest.iter().flatten() {
+        let d = vert.down_at(*p);
+        contacts.push(camera.unproject_to_plane(p[0] + 0.5 * d[0], p[1] + 0.5 * d[1], 0.0)?);
+    }
+    let (left, right) = (*contacts.first()?, *contacts.last()?);
+    let mid0 = Point3::from((left.coords + right.coords) / 2.0);
+    let dir = view_dir(camera, &mid0)?;
+    let across = Vector2::new(-dir.y, dir.x);
+    // The extreme bins are half a pixel inside the silhouette: add one pixel's width.
+    let eye = Point3::from(camera.world_from_camera.translation.vector);
+    let px_m = (mid0 - eye).norm() / camera.intrinsics.fx;
+    let width = ((right - left).xy().dot(&across)).abs() + px_m;
+    // The nearest contact is the footprint's robot-facing side. A single view does not show
+    // how deep the footprint is: take it as deep as it is wide (a round or square footprint).
+    let nearest = contacts
+        .iter()
+        .min_by(|a, b| (*a - mid0).xy().dot(&dir).total_cmp(&(*b - mid0).xy().dot(&dir)))?;
+    let n_along = (nearest - mid0).xy().dot(&dir);
+    let depth = width;
+    let mid = Point3::new(
+        mid0.x + dir.x * (n_along + depth / 2.0),
+        mid0.y + dir.y * (n_along + depth / 2.0),
+        0.0,
+    );
+    // Height: the top of the vertical through the footprint's far side.
+    let far = Point3::new(mid.x + dir.x * depth / 2.0, mid.y + dir.y * depth / 2.0, 0.0);
+    let far_px = camera.project(&far)?;
+    let (fa, _) = vert.coords(far_px, centroid);
+    let fb = ((fa - lo).floor().max(0.0) as usize).min(bins - 1);
+    // The bin of the far side, or the nearest non-empty one.
+    let top = (0..bins)
+        .filter_map(|k| highest[k].map(|h| (k.abs_diff(fb), h)))
+        .min_by_key(|(dist, _)| *dist)
+        .map(|(_, h)| h.1)?;
+    let up = vert.down_at(top);
+    let (o, d) = camera.ray_through(top[0] - 0.5 * up[0], top[1] - 0.5 * up[1]);
     let denom = d.xy().dot(&dir);
     if denom.abs() < 1e-9 {
         return None;
     }
-    let t = (far - o.coords.xy()).dot(&dir) / denom;
-    let height = (o + d * t).z.max(0.0);
+    let t = (far.coords.xy() - o.coords.xy()).dot(&dir) / denom;
+    let far_height = (o + d * t).z.max(0.0);
+    // The silhouette's ends: on a prism they are vertical edges from the table to the top.
+    let filled: Vec<usize> = (0..bins).filter(|&k| lowest[k].is_some()).collect();
+    let edge = |ks: &[usize]| -> f64 {
+        ks.iter()
+            .filter_map(|&k| {
+                let (_, b) = lowest[k]?;
+                let (_, t) = highest[k]?;
+                let db = vert.down_at(b);
+                let g = camera.unproject_to_plane(b[0] + 0.5 * db[0], b[1] + 0.5 * db[1], 0.0)?;
+                let dt = vert.down_at(t);
+                let (o, d) = camera.ray_through(t[0] - 0.5 * dt[0], t[1] - 0.5 * dt[1]);
+                // closest approach of the ray to the vertical line through g
+                let dh = d.xy();
+                let denom = dh.norm_squared();
+                if denom < 1e-12 {
+                    return None;
+                }
+                let s = (g.coords.xy() - o.coords.xy()).dot(&dh) / denom;
+                Some((o + d * s).z.max(0.0))
+            })
+            .fold(0.0, f64::max)
+    };
+    let e = 2.min(filled.len());
+    let edges = [edge(&filled[..e]), edge(&filled[filled.len() - e..])];
+    let height = edges[0].max(edges[1]).max(far_height);
     Some(Metric {
         width,
         depth,
         height,
         center: mid,
+        edge_heights: Some(edges),
+        far_height: Some(far_height),
     })
 }
 
@@ -380,6 +649,8 @@ fn metric_from_depth(m: &Mask, camera: &Camera, depth: &[f32]) -> Option<Metric>
         depth: d_hi - d_lo,
         height,
         center,
+        edge_heights: None,
+        far_height: None,
     })
 }
 
@@ -465,11 +736,18 @@ mod tests {
             let (dx, dy) = (x as f64 - 320.0, y as f64 - 240.0);
             dx * dx + dy * dy < 900.0
         });
-        let c = cues_for_all(&[&m], &cam, None, None, &ShapeParams::default());
+        let img = RgbImage::from_pixel(640, 480, image::Rgb([200, 200, 200]));
+        let c = cues_for_all(&img, &[&m], &cam, None, None, &ShapeParams::default());
         let c = &c[0];
         assert!(c.circularity > 0.85, "{}", c.circularity);
         assert!(c.aspect_ratio < 1.1);
-        assert!(c.solidity > 0.95 && c.extent > 0.75 && c.extent < 0.8);
+        assert!(
+            c.solidity > 0.95 && c.extent > 0.76 && c.extent < 0.82,
+            "{} {}",
+            c.solidity,
+            c.extent
+        );
         assert_eq!(c.clearance_m, None);
+        assert!(c.shading_variation < 1e-6, "{}", c.shading_variation);
     }
 }
