@@ -24,6 +24,12 @@ enum Command {
     /// Geometric-prior skill selection: instruction + image → target, shape cues, rule trace
     /// and skill.
     Gss(cmd::gss::Args),
+    /// Gaussian mixtures of joint data: fit, score, snap.
+    Gmm(cmd::gmm::Args),
+    /// Record scripted demonstrations in the simulated world to MCAP.
+    Collect(cmd::collect::Args),
+    /// Inspect, recover and import demonstration recordings (MCAP).
+    Demos(cmd::demos::Args),
 }
 
 fn main() {
@@ -32,6 +38,9 @@ fn main() {
     let result: Result<()> = match cli.command {
         Command::Scene(args) => cmd::scene::run(args),
         Command::Gss(args) => cmd::gss::run(args),
+        Command::Gmm(args) => cmd::gmm::run(args),
+        Command::Collect(args) => cmd::collect::run(args),
+        Command::Demos(args) => cmd::demos::run(args),
     };
     if let Err(err) = result {
         eprintln!("error: {err:#}");

@@ -247,3 +247,56 @@ pub fn plan(
         reason: last_reason,
     })
 }
+
+/// One sample of a joint trajectory: time from the start (s), positions (rad), velocities (rad/s).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TrajectoryPoint {
+    pub t: f64,
+    pub position: JointTarget,
+    pub velocity: [f64; 6],
+}
+
+/// A minimum-jerk joint-space motion from `from` to `to`, sampled at `rate_hz`. Its duration
+/// keeps every joint within 60% of its velocity limit (at least 1 s).
+///
+/// ```
+/// use rgmp::{expert, robot::Robot, JointTarget};
+/// let robot = Robot::default_arm().unwrap();
+/// let to = JointTarget([0.3, 0.8, 1.2, 0.0, 1.0, 0.0]);
+/// let traj = expert::trajectory(&robot, &robot.home(), &to, 100.0);
+/// assert_eq!(traj.first().unwrap().position, robot.home());
+/// assert!(traj.last().unwrap().position.max_abs_diff(&to) < 1e-12);
+/// ```
+pub fn trajectory(
+    robot: &Robot,
+    from: &JointTarget,
+    to: &JointTarget,
+    rate_hz: f64,
+) -> Vec<TrajectoryPoint> {
+    let limits = robot.limits();
+    // Peak speed of a minimum-jerk profile is 1.875 × Δq / T.
+    let duration = (0..6)
+        .map(|i| 1.875 * (to.0[i] - from.0[i]).abs() / (0.6 * limits[i].velocity))
+        .fold(1.0, f64::max);
+    let n = (duration * rate_hz).ceil() as usize;
+    (0..=n)
+        .map(|k| {
+            let t = (k as f64 / rate_hz).min(duration);
+            let s = t / duration;
+            let pos = 10.0 * s.powi(3) - 15.0 * s.powi(4) + 6.0 * s.powi(5);
+            let vel = (30.0 * s.powi(2) - 60.0 * s.powi(3) + 30.0 * s.powi(4)) / duration;
+            let mut position = JointTarget::default();
+            let mut velocity = [0.0; 6];
+            for (i, v) in velocity.iter_mut().enumerate() {
+                let d = to.0[i] - from.0[i];
+                position.0[i] = from.0[i] + d * pos;
+                *v = d * vel;
+            }
+            TrajectoryPoint {
+                t,
+                position,
+                velocity,
+            }
+        })
+        .collect()
+}

@@ -15,6 +15,8 @@ pub mod eval;
 pub mod expert;
 pub mod geometry;
 pub mod gss;
+pub mod gmm;
+pub mod record;
 pub mod robot;
 pub mod scene;
 pub mod types;
