@@ -16,22 +16,39 @@ fn median(mut v: Vec<f64>) -> f64 {
 fn main() {
     let robot = Robot::default_arm().unwrap();
     let gss = Gss::offline();
-    let one = rayon::ThreadPoolBuilder::new().num_threads(1).build().unwrap();
+    let one = rayon::ThreadPoolBuilder::new()
+        .num_threads(1)
+        .build()
+        .unwrap();
     let mut all = Vec::new();
     for (seed, objs, text) in [
-        (7, &["fanta", "coke", "tissue", "spray"][..], "hand me the crushed can"),
-        (11, &["squashed_coke", "cup", "hand", "sprite"][..], "pick up the crushed can"),
+        (
+            7,
+            &["fanta", "coke", "tissue", "spray"][..],
+            "hand me the crushed can",
+        ),
+        (
+            11,
+            &["squashed_coke", "cup", "hand", "sprite"][..],
+            "pick up the crushed can",
+        ),
         (21, &["fanta", "tissue"][..], "I want Fanta"),
     ] {
         let scene = Scene::generate(&SceneConfig::new(seed, objs), &robot).unwrap();
         let frame = scene.render(&robot, &RenderOptions::default());
-        let text = if scene.find("squashed_coke").is_some() { text } else { "I want Fanta" };
+        let text = if scene.find("squashed_coke").is_some() {
+            text
+        } else {
+            "I want Fanta"
+        };
         let mut total = Vec::new();
         let mut seg = Vec::new();
         let mut cues = Vec::new();
         for _ in 0..60 {
             let t = Instant::now();
-            let d = one.install(|| gss.select(text, &frame.rgb, &scene.camera)).unwrap();
+            let d = one
+                .install(|| gss.select(text, &frame.rgb, &scene.camera))
+                .unwrap();
             total.push(t.elapsed().as_secs_f64() * 1e3);
             seg.push(d.timings.segment_ms);
             cues.push(d.timings.cues_ms);
@@ -45,5 +62,9 @@ fn main() {
         );
         all.extend(total);
     }
-    println!("all frames: median {:.2} ms, worst {:.2} ms", median(all.clone()), all.iter().cloned().fold(0.0, f64::max));
+    println!(
+        "all frames: median {:.2} ms, worst {:.2} ms",
+        median(all.clone()),
+        all.iter().cloned().fold(0.0, f64::max)
+    );
 }

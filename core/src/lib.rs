@@ -14,8 +14,8 @@
 pub mod eval;
 pub mod expert;
 pub mod geometry;
-pub mod gss;
 pub mod gmm;
+pub mod gss;
 pub mod record;
 pub mod robot;
 pub mod scene;

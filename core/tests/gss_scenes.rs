@@ -14,8 +14,7 @@ use rgmp::expert;
 use rgmp::gss::{box_iou, Gss, NamesOnlySelector, Posture};
 use rgmp::robot::Robot;
 use rgmp::scene::{
-    catalog, silhouette_box, Object, Part, RenderOptions, Scene, SceneConfig,
-    OBJECT_NAMES,
+    catalog, silhouette_box, Object, Part, RenderOptions, Scene, SceneConfig, OBJECT_NAMES,
 };
 use rgmp::Skill;
 
@@ -145,7 +144,10 @@ fn trial(robot: &Robot, gss: &Gss, names: &Gss, seed: u64) -> Option<Outcome> {
             found: false,
             skill_ok: false,
             names_ok: false,
-            note: Some(format!("seed {seed} {objs:?} {text:?}: target {}: {e}", truth.name)),
+            note: Some(format!(
+                "seed {seed} {objs:?} {text:?}: target {}: {e}",
+                truth.name
+            )),
         },
     })
 }
@@ -166,7 +168,11 @@ fn evaluate(n: u64) -> (f64, f64, f64) {
             println!("  miss: {note}");
         }
     }
-    let (found, skill, names) = (frac(&|o| o.found), frac(&|o| o.skill_ok), frac(&|o| o.names_ok));
+    let (found, skill, names) = (
+        frac(&|o| o.found),
+        frac(&|o| o.skill_ok),
+        frac(&|o| o.names_ok),
+    );
     println!(
         "GSS on {} rendered scenes (2-4 objects): target found {:.1}%, skill right: geometric-prior rules {:.1}%, names only {:.1}%",
         outcomes.len(),
@@ -174,7 +180,10 @@ fn evaluate(n: u64) -> (f64, f64, f64) {
         skill * 100.0,
         names * 100.0
     );
-    assert!(m >= n as f64 * 0.95, "only {m} of {n} scenes could be generated");
+    assert!(
+        m >= n as f64 * 0.95,
+        "only {m} of {n} scenes could be generated"
+    );
     (found, skill, names)
 }
 
@@ -224,8 +233,11 @@ fn place(name: &str, x: f64, y: f64, yaw: f64, scene: &Scene) -> Object {
     }
 }
 
+/// A catalog object by name at (x, y) on the table.
+type Placed<'a> = (&'a str, f64, f64);
+
 /// A scene with a Sprite can at (0.45, y) and `blockers` (name, x, y).
-fn blocked_scene(robot: &Robot, y: f64, blockers: &[(&str, f64, f64)]) -> Scene {
+fn blocked_scene(robot: &Robot, y: f64, blockers: &[Placed]) -> Scene {
     let mut scene = Scene::generate(&SceneConfig::new(1, &["cup"]).exact(), robot).unwrap();
     scene.objects.clear();
     let can = place("sprite", 0.45, y, 0.0, &scene);
@@ -245,7 +257,7 @@ fn blocked_scene(robot: &Robot, y: f64, blockers: &[(&str, f64, f64)]) -> Scene 
 fn blocked_side_access_selects_lift_up() {
     let robot = Robot::default_arm().unwrap();
     let gss = Gss::offline();
-    let cases: [(f64, &[(&str, f64, f64)]); 3] = [
+    let cases: [(f64, &[Placed]); 3] = [
         // a box right in front of the can
         (0.0, &[("box", 0.355, 0.0)]),
         // a box in front and a cup beside it, off to one side of the table
@@ -257,14 +269,25 @@ fn blocked_side_access_selects_lift_up() {
         let scene = blocked_scene(&robot, y, blockers);
         let side = expert::plan(&scene, &robot, 0, Skill::SideGrasp);
         let top = expert::plan(&scene, &robot, 0, Skill::LiftUp);
-        assert!(side.is_err(), "case {blockers:?}: the expert still side-grasps: {side:?}");
-        assert!(top.is_ok(), "case {blockers:?}: the expert cannot lift it either: {top:?}");
+        assert!(
+            side.is_err(),
+            "case {blockers:?}: the expert still side-grasps: {side:?}"
+        );
+        assert!(
+            top.is_ok(),
+            "case {blockers:?}: the expert cannot lift it either: {top:?}"
+        );
         let frame = scene.render(&robot, &RenderOptions::default());
         let d = gss
             .select("hand me the sprite", &frame.rgb, &scene.camera)
             .unwrap();
         assert!(box_iou(&d.target.bbox_px, &scene.objects[0].bbox_px) >= 0.5);
-        assert_eq!(d.cues.posture, Posture::Upright, "{blockers:?}: {:?}", d.cues);
+        assert_eq!(
+            d.cues.posture,
+            Posture::Upright,
+            "{blockers:?}: {:?}",
+            d.cues
+        );
         assert_eq!(
             d.skill,
             Skill::LiftUp,
@@ -276,7 +299,9 @@ fn blocked_side_access_selects_lift_up() {
         let tested: Vec<&str> = d.rule_trace.iter().map(|r| r.rule.as_str()).collect();
         assert!(tested.contains(&"side_blocked"));
         assert!(d.rule_trace.last().unwrap().result);
-        assert!(d.rule_trace[..d.rule_trace.len() - 1].iter().all(|r| !r.result));
+        assert!(d.rule_trace[..d.rule_trace.len() - 1]
+            .iter()
+            .all(|r| !r.result));
     }
     // Control: the same can with the box moved out of the way keeps its side grasp.
     let scene = blocked_scene(&robot, 0.0, &[("box", 0.36, 0.2)]);
@@ -298,8 +323,8 @@ fn blocked_side_access_selects_lift_up() {
 #[test]
 fn unknown_missing_and_ambiguous_targets_are_errors() {
     let robot = Robot::default_arm().unwrap();
-    let scene = Scene::generate(&SceneConfig::new(3, &["fanta", "sprite", "tissue"]), &robot)
-        .unwrap();
+    let scene =
+        Scene::generate(&SceneConfig::new(3, &["fanta", "sprite", "tissue"]), &robot).unwrap();
     let frame = scene.render(&robot, &RenderOptions::default());
     let gss = Gss::offline();
     let err = gss

@@ -4,7 +4,7 @@
 
 use base64::Engine as _;
 use rgmp::gss::vlm::{BoxConvention, VlmClient, VlmConfig, VlmError};
-use rgmp::gss::{Gss, GssError, GroundError, VlmGrounder, VlmSkillSelector};
+use rgmp::gss::{GroundError, Gss, GssError, VlmGrounder, VlmSkillSelector};
 use rgmp::robot::Robot;
 use rgmp::scene::{RenderOptions, Scene, SceneConfig};
 use rgmp::Skill;
@@ -169,7 +169,10 @@ fn image() -> image::RgbImage {
 
 fn assert_no_key(text: &str) {
     assert!(!text.contains(KEY), "the API key leaked into: {text}");
-    assert!(!text.contains("9f8e7d6c5b4a"), "part of the API key leaked into: {text}");
+    assert!(
+        !text.contains("9f8e7d6c5b4a"),
+        "part of the API key leaked into: {text}"
+    );
 }
 
 #[test]
@@ -186,17 +189,30 @@ fn qwen25_json_reply_is_mapped_back_from_the_resized_image() {
     // The request: endpoint, bearer key, model, the image as a PNG data URL, the instruction.
     let req = &s.requests()[0];
     assert_eq!(req.path, "/v1/chat/completions");
-    assert_eq!(req.header("authorization"), Some(format!("Bearer {KEY}").as_str()));
+    assert_eq!(
+        req.header("authorization"),
+        Some(format!("Bearer {KEY}").as_str())
+    );
     let body: serde_json::Value = serde_json::from_str(&req.body).unwrap();
     assert_eq!(body["model"], "qwen2.5-vl-7b-instruct");
     let content = &body["messages"][0]["content"];
     let url = content[0]["image_url"]["url"].as_str().unwrap();
-    let b64 = url.strip_prefix("data:image/png;base64,").expect("a PNG data URL");
-    let png = base64::engine::general_purpose::STANDARD.decode(b64).unwrap();
+    let b64 = url
+        .strip_prefix("data:image/png;base64,")
+        .expect("a PNG data URL");
+    let png = base64::engine::general_purpose::STANDARD
+        .decode(b64)
+        .unwrap();
     let decoded = image::load_from_memory(&png).unwrap();
     assert_eq!((decoded.width(), decoded.height()), (640, 480));
-    assert!(content[1]["text"].as_str().unwrap().contains("I want Fanta"));
-    assert_no_key(&format!("{c:?} {r:?} {}", serde_json::to_string(&r).unwrap()));
+    assert!(content[1]["text"]
+        .as_str()
+        .unwrap()
+        .contains("I want Fanta"));
+    assert_no_key(&format!(
+        "{c:?} {r:?} {}",
+        serde_json::to_string(&r).unwrap()
+    ));
 }
 
 #[test]
@@ -208,10 +224,19 @@ fn qwen3_relative_and_the_papers_plain_boxes() {
     ]);
     let img = image();
     let c3 = client(&s, "RGMP_TEST_KEY_Q3", BoxConvention::Relative1000);
-    assert_eq!(c3.ground("the tissue", &img).unwrap().boxes, vec![[320.0, 240.0, 480.0, 480.0]]);
+    assert_eq!(
+        c3.ground("the tissue", &img).unwrap().boxes,
+        vec![[320.0, 240.0, 480.0, 480.0]]
+    );
     let abs = client(&s, "RGMP_TEST_KEY_Q3", BoxConvention::Absolute);
-    assert_eq!(abs.ground("x", &img).unwrap().boxes, vec![[100.0, 120.0, 200.0, 220.0]]);
-    assert_eq!(abs.ground("x", &img).unwrap().boxes, vec![[100.0, 120.0, 200.0, 220.0]]);
+    assert_eq!(
+        abs.ground("x", &img).unwrap().boxes,
+        vec![[100.0, 120.0, 200.0, 220.0]]
+    );
+    assert_eq!(
+        abs.ground("x", &img).unwrap().boxes,
+        vec![[100.0, 120.0, 200.0, 220.0]]
+    );
 }
 
 #[test]
@@ -235,12 +260,18 @@ fn malformed_replies_are_errors_carrying_the_raw_text() {
         other => panic!("expected Unparsable for a 3-number box, got {other:?}"),
     }
     // Entirely outside the 640×480 image: empty after clamping, not a default box.
-    assert!(matches!(c.ground("x", &img), Err(VlmError::Degenerate { .. })));
+    assert!(matches!(
+        c.ground("x", &img),
+        Err(VlmError::Degenerate { .. })
+    ));
     match c.ground("x", &img) {
         Err(e @ VlmError::BadResponse { .. }) => assert!(e.to_string().contains("<html>")),
         other => panic!("expected BadResponse, got {other:?}"),
     }
-    assert!(matches!(c.ground("x", &img), Err(VlmError::BadResponse { .. })));
+    assert!(matches!(
+        c.ground("x", &img),
+        Err(VlmError::BadResponse { .. })
+    ));
     // No retries for answers that arrived: one request each.
     assert_eq!(s.requests().len(), 5);
 }
@@ -263,13 +294,20 @@ fn a_slow_server_times_out_after_the_retries() {
     let err = c.ground("x", &image()).unwrap_err();
     let took = t.elapsed();
     match &err {
-        VlmError::Timeout { attempts, timeout_ms, .. } => {
+        VlmError::Timeout {
+            attempts,
+            timeout_ms,
+            ..
+        } => {
             assert_eq!(*attempts, 2);
             assert_eq!(*timeout_ms, 300);
         }
         other => panic!("expected Timeout, got {other:?}"),
     }
-    assert!(took < Duration::from_millis(1400), "took {took:?}: the timeout was not applied");
+    assert!(
+        took < Duration::from_millis(1400),
+        "took {took:?}: the timeout was not applied"
+    );
     assert_no_key(&format!("{err} {err:?}"));
 }
 
@@ -291,7 +329,12 @@ fn server_errors_are_retried_and_client_errors_are_not() {
     let statuses: Vec<Option<u16>> = ok.reply.attempts.iter().map(|a| a.status).collect();
     assert_eq!(statuses, vec![Some(503), Some(502), Some(200)]);
     match c.ground("the coke", &img) {
-        Err(VlmError::Http { status, attempts, body, .. }) => {
+        Err(VlmError::Http {
+            status,
+            attempts,
+            body,
+            ..
+        }) => {
             assert_eq!((status, attempts), (401, 1));
             assert!(body.contains("invalid api key"));
         }
@@ -299,7 +342,12 @@ fn server_errors_are_retried_and_client_errors_are_not() {
     }
     match c.ground("the coke", &img) {
         Err(e @ VlmError::Http { .. }) => {
-            let VlmError::Http { status, attempts, .. } = &e else { unreachable!() };
+            let VlmError::Http {
+                status, attempts, ..
+            } = &e
+            else {
+                unreachable!()
+            };
             assert_eq!((*status, *attempts), (503, 3));
             assert_no_key(&format!("{e} {e:?}"));
         }
@@ -307,7 +355,10 @@ fn server_errors_are_retried_and_client_errors_are_not() {
     }
     assert_eq!(s.requests().len(), 7);
     for r in s.requests() {
-        assert_eq!(r.header("authorization"), Some(format!("Bearer {KEY}").as_str()));
+        assert_eq!(
+            r.header("authorization"),
+            Some(format!("Bearer {KEY}").as_str())
+        );
     }
 }
 
@@ -330,8 +381,11 @@ fn a_named_but_unset_key_variable_is_an_error() {
 #[test]
 fn gss_with_the_vlm_grounder_and_the_vlm_skill_selector() {
     let robot = Robot::default_arm().unwrap();
-    let scene = Scene::generate(&SceneConfig::new(7, &["fanta", "squashed_coke", "tissue"]), &robot)
-        .unwrap();
+    let scene = Scene::generate(
+        &SceneConfig::new(7, &["fanta", "squashed_coke", "tissue"]),
+        &robot,
+    )
+    .unwrap();
     let frame = scene.render(&robot, &RenderOptions::default());
     let i = scene.find("squashed_coke").unwrap();
     let b = scene.objects[i].bbox_px;
@@ -359,12 +413,20 @@ fn gss_with_the_vlm_grounder_and_the_vlm_skill_selector() {
         .unwrap();
     assert_eq!(d.skill, Skill::LiftUp);
     assert_eq!(d.target.label, "crushed coke can");
-    assert!(d.target.instance.is_some(), "the VLM box is matched to a segmented instance");
+    assert!(
+        d.target.instance.is_some(),
+        "the VLM box is matched to a segmented instance"
+    );
     assert!(rgmp::gss::box_iou(&d.mask.bbox_px(), &b) > 0.5);
-    assert_eq!(d.selector_reply.as_deref().map(|r| r.contains("lift_up")), Some(true));
+    assert_eq!(
+        d.selector_reply.as_deref().map(|r| r.contains("lift_up")),
+        Some(true)
+    );
     // The second call's prompt carries the box and the cues.
     let second: serde_json::Value = serde_json::from_str(&s.requests()[1].body).unwrap();
-    let prompt = second["messages"][0]["content"][1]["text"].as_str().unwrap();
+    let prompt = second["messages"][0]["content"][1]["text"]
+        .as_str()
+        .unwrap();
     assert!(prompt.contains("posture") && prompt.contains("height") && prompt.contains("box ["));
     let json = serde_json::to_string(&d).unwrap();
     assert_no_key(&format!("{json} {d:?} {gss:?}"));
@@ -383,7 +445,10 @@ fn gss_with_the_vlm_grounder_and_the_vlm_skill_selector() {
         client: client(&dead, "RGMP_TEST_KEY_GSS", BoxConvention::Relative1000),
     });
     match g.select("the fanta", &frame.rgb, &scene.camera) {
-        Err(GssError::Ground { grounder, source: GroundError::Vlm(VlmError::Unparsable { raw, .. }) }) => {
+        Err(GssError::Ground {
+            grounder,
+            source: GroundError::Vlm(VlmError::Unparsable { raw, .. }),
+        }) => {
             assert_eq!(grounder, "vlm");
             assert_eq!(raw, "no idea");
         }

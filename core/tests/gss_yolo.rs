@@ -9,7 +9,9 @@ use rgmp::gss::{Mask, Segmenter};
 use std::path::PathBuf;
 
 fn fixture(name: &str) -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/gss").join(name)
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/fixtures/gss")
+        .join(name)
 }
 
 #[test]
@@ -18,7 +20,11 @@ fn fixture_outputs_decode_to_the_expected_boxes_and_masks() {
         serde_json::from_str(&std::fs::read_to_string(fixture("yolo_tiny.json")).unwrap()).unwrap();
     let model = YoloSegmenter::load(&fixture("yolo_tiny.onnx"), YoloOptions::default()).unwrap();
     assert_eq!(model.classes(), 2);
-    assert_eq!(model.names, vec!["can", "tissue"], "names from the ONNX metadata");
+    assert_eq!(
+        model.names,
+        vec!["can", "tissue"],
+        "names from the ONNX metadata"
+    );
     let image = image::RgbImage::from_pixel(640, 480, image::Rgb([90, 120, 150]));
     let dets = model.detect(&image).unwrap();
     let want = expected["detections"].as_array().unwrap();
@@ -29,16 +35,35 @@ fn fixture_outputs_decode_to_the_expected_boxes_and_masks() {
         want.len()
     );
     for (d, w) in dets.iter().zip(want) {
-        let bbox: Vec<f64> = w["bbox_px"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect();
+        let bbox: Vec<f64> = w["bbox_px"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|v| v.as_f64().unwrap())
+            .collect();
         for k in 0..4 {
-            assert!((d.bbox_px[k] - bbox[k]).abs() < 1e-3, "{:?} vs {bbox:?}", d.bbox_px);
+            assert!(
+                (d.bbox_px[k] - bbox[k]).abs() < 1e-3,
+                "{:?} vs {bbox:?}",
+                d.bbox_px
+            );
         }
         assert_eq!(d.class as u64, w["class"].as_u64().unwrap());
         assert!((d.score as f64 - w["score"].as_f64().unwrap()).abs() < 1e-6);
-        let r: Vec<u32> = w["mask_rect"].as_array().unwrap().iter().map(|v| v.as_u64().unwrap() as u32).collect();
+        let r: Vec<u32> = w["mask_rect"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|v| v.as_u64().unwrap() as u32)
+            .collect();
         let rect = Mask::from_fn([640, 480], [r[0], r[1], r[2], r[3]], |_, _| true);
         let iou = d.mask.iou(&rect);
-        assert!(iou > 0.95, "mask of anchor {} has IoU {iou:.3} with {r:?}: {:?}", w["anchor"], d.mask);
+        assert!(
+            iou > 0.95,
+            "mask of anchor {} has IoU {iou:.3} with {r:?}: {:?}",
+            w["anchor"],
+            d.mask
+        );
         // cropped to its box
         let b = d.mask.bbox_px();
         assert!(b[0] >= d.bbox_px[0].floor() && b[2] <= d.bbox_px[2].ceil());
@@ -46,7 +71,10 @@ fn fixture_outputs_decode_to_the_expected_boxes_and_masks() {
     // Stricter thresholds drop detections; the same model as a segmenter gives instances.
     let strict = YoloSegmenter::load(
         &fixture("yolo_tiny.onnx"),
-        YoloOptions { confidence: 0.75, ..YoloOptions::default() },
+        YoloOptions {
+            confidence: 0.75,
+            ..YoloOptions::default()
+        },
     )
     .unwrap();
     assert_eq!(strict.detect(&image).unwrap().len(), 1);

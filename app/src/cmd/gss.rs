@@ -74,8 +74,8 @@ pub struct Args {
 fn load_camera(path: &Path) -> Result<Camera> {
     let text =
         std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
-    let v: serde_json::Value = serde_json::from_str(&text)
-        .with_context(|| format!("{} is not JSON", path.display()))?;
+    let v: serde_json::Value =
+        serde_json::from_str(&text).with_context(|| format!("{} is not JSON", path.display()))?;
     let cam = v.get("camera").cloned().unwrap_or(v);
     serde_json::from_value(cam).with_context(|| {
         format!(
@@ -132,7 +132,9 @@ fn vlm_client(args: &Args) -> Result<Option<VlmClient>> {
         .vlm_boxes
         .parse::<BoxConvention>()
         .context("--vlm-boxes")?;
-    Ok(Some(VlmClient::new(cfg).context("setting up the VLM client")?))
+    Ok(Some(
+        VlmClient::new(cfg).context("setting up the VLM client")?,
+    ))
 }
 
 pub fn run(args: Args) -> Result<()> {
@@ -217,7 +219,11 @@ fn print_human(d: &GssDecision, rules: Option<&Path>) {
         c.clearance_m
             .map(|x| format!("{x:.3} m"))
             .unwrap_or_else(|| "clear".into()),
-        if c.occluded { "  (partly occluded)" } else { "" }
+        if c.occluded {
+            "  (partly occluded)"
+        } else {
+            ""
+        }
     );
     println!(
         "          area {:.0} px  perimeter {:.0} px  circularity {:.2}  aspect {:.2}  solidity {:.2}  extent {:.2}",

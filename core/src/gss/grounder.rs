@@ -224,7 +224,14 @@ impl Category {
     fn nouns(self) -> &'static [&'static str] {
         match self {
             Category::Can => &[
-                "can", "cans", "soda", "drink", "beverage", "pop", "tin", "soft drink",
+                "can",
+                "cans",
+                "soda",
+                "drink",
+                "beverage",
+                "pop",
+                "tin",
+                "soft drink",
                 "cola can",
             ],
             Category::Sheet => &["sheet", "paper", "napkin"],
@@ -264,7 +271,13 @@ pub const LEXICON: [LexEntry; 9] = [
     LexEntry {
         key: "fanta",
         category: Category::Can,
-        phrases: &["fanta", "orange soda", "orange drink", "orange pop", "fanta can"],
+        phrases: &[
+            "fanta",
+            "orange soda",
+            "orange drink",
+            "orange pop",
+            "fanta can",
+        ],
         colours: &[
             (Colour::Orange, 0.35),
             (Colour::Blue, 0.2),
@@ -315,14 +328,29 @@ pub const LEXICON: [LexEntry; 9] = [
             "squashed cola",
             "crushed cola",
         ],
-        colours: &[(Colour::Red, 0.85), (Colour::White, 0.1), (Colour::Black, 0.05)],
+        colours: &[
+            (Colour::Red, 0.85),
+            (Colour::White, 0.1),
+            (Colour::Black, 0.05),
+        ],
         postures: &[Posture::Lying, Posture::Flat],
     },
     LexEntry {
         key: "coke",
         category: Category::Can,
-        phrases: &["coke", "coca cola", "coca-cola", "cola", "coke can", "coca cola can"],
-        colours: &[(Colour::Red, 0.5), (Colour::White, 0.45), (Colour::Grey, 0.05)],
+        phrases: &[
+            "coke",
+            "coca cola",
+            "coca-cola",
+            "cola",
+            "coke can",
+            "coca cola can",
+        ],
+        colours: &[
+            (Colour::Red, 0.5),
+            (Colour::White, 0.45),
+            (Colour::Grey, 0.05),
+        ],
         postures: &[Posture::Upright],
     },
     LexEntry {
@@ -355,7 +383,11 @@ pub const LEXICON: [LexEntry; 9] = [
             "bottle",
             "blue bottle",
         ],
-        colours: &[(Colour::Blue, 0.5), (Colour::White, 0.4), (Colour::Grey, 0.1)],
+        colours: &[
+            (Colour::Blue, 0.5),
+            (Colour::White, 0.4),
+            (Colour::Grey, 0.1),
+        ],
         postures: &[Posture::Upright],
     },
     LexEntry {
@@ -368,7 +400,14 @@ pub const LEXICON: [LexEntry; 9] = [
     LexEntry {
         key: "cup",
         category: Category::Cup,
-        phrases: &["coffee cup", "coffee mug", "tea cup", "teacup", "cup", "mug"],
+        phrases: &[
+            "coffee cup",
+            "coffee mug",
+            "tea cup",
+            "teacup",
+            "cup",
+            "mug",
+        ],
         // the dark inside of the cup reads as skin-coloured brown
         colours: &[
             (Colour::White, 0.45),
@@ -382,8 +421,19 @@ pub const LEXICON: [LexEntry; 9] = [
     LexEntry {
         key: "box",
         category: Category::Box,
-        phrases: &["cardboard box", "box", "carton", "package", "parcel", "cube"],
-        colours: &[(Colour::Brown, 0.9), (Colour::Skin, 0.05), (Colour::White, 0.05)],
+        phrases: &[
+            "cardboard box",
+            "box",
+            "carton",
+            "package",
+            "parcel",
+            "cube",
+        ],
+        colours: &[
+            (Colour::Brown, 0.9),
+            (Colour::Skin, 0.05),
+            (Colour::White, 0.05),
+        ],
         postures: &[Posture::Upright, Posture::Lying],
     },
 ];
@@ -586,9 +636,13 @@ pub struct Candidate {
 pub enum Grounding {
     Found(Target),
     /// Nothing fits the instruction well enough.
-    NotFound { candidates: Vec<Candidate> },
+    NotFound {
+        candidates: Vec<Candidate>,
+    },
     /// Several instances fit equally well.
-    Ambiguous { candidates: Vec<Candidate> },
+    Ambiguous {
+        candidates: Vec<Candidate>,
+    },
 }
 
 /// What a grounder may look at.
@@ -716,7 +770,14 @@ impl OfflineGrounder {
         } else {
             let (e, s) = best_label(a, c);
             // Without a name any object qualifies; the label still says what it looks like.
-            (if q.colours.is_empty() { 1.0 } else { s.max(0.5) }, e.key)
+            (
+                if q.colours.is_empty() {
+                    1.0
+                } else {
+                    s.max(0.5)
+                },
+                e.key,
+            )
         };
         for col in &q.colours {
             // A requested colour must cover a fair part of the object.
@@ -787,9 +848,8 @@ impl Grounder for OfflineGrounder {
                 .min_by(|a, b| {
                     let ia = a.instance.expect("offline candidates are instances");
                     let ib = b.instance.expect("offline candidates are instances");
-                    Self::position_key(p, &ctx.cues[ia], &ctx.instances[ia]).total_cmp(
-                        &Self::position_key(p, &ctx.cues[ib], &ctx.instances[ib]),
-                    )
+                    Self::position_key(p, &ctx.cues[ia], &ctx.instances[ia])
+                        .total_cmp(&Self::position_key(p, &ctx.cues[ib], &ctx.instances[ib]))
                 })
                 .copied()
                 .expect("the best candidate fits");

@@ -94,12 +94,7 @@ impl Mask {
     }
 
     /// The pixels of a full-image byte buffer equal to `value`, within `window`.
-    pub fn from_labels(
-        image_size: [u32; 2],
-        labels: &[u32],
-        value: u32,
-        window: [u32; 4],
-    ) -> Mask {
+    pub fn from_labels(image_size: [u32; 2], labels: &[u32], value: u32, window: [u32; 4]) -> Mask {
         let iw = image_size[0] as usize;
         Mask::from_fn(image_size, window, |x, y| {
             labels[y as usize * iw + x as usize] == value
@@ -248,7 +243,9 @@ impl Mask {
     /// A grey image of the whole frame: 255 where set.
     pub fn to_image(&self) -> image::GrayImage {
         let [w, h] = self.image_size;
-        image::GrayImage::from_fn(w, h, |x, y| image::Luma([if self.contains(x, y) { 255 } else { 0 }]))
+        image::GrayImage::from_fn(w, h, |x, y| {
+            image::Luma([if self.contains(x, y) { 255 } else { 0 }])
+        })
     }
 
     /// The outer boundary as a closed chain of pixel centres, clockwise in image coordinates
@@ -382,8 +379,7 @@ pub fn convex_hull(points: &[[f64; 2]]) -> Vec<[f64; 2]> {
     }
     let lower = hull.len() + 1;
     for &q in p.iter().rev().skip(1) {
-        while hull.len() >= lower && cross(hull[hull.len() - 2], hull[hull.len() - 1], q) <= 0.0
-        {
+        while hull.len() >= lower && cross(hull[hull.len() - 2], hull[hull.len() - 1], q) <= 0.0 {
             hull.pop();
         }
         hull.push(q);
@@ -691,12 +687,15 @@ pub fn split_at_necks(
     let dt = distance_transform(mask, w, h);
     let peak = dt.iter().cloned().fold(0.0, f32::max);
     let mut t = 1.0f32;
-    let mut markers: Option<(Vec<u32>, Vec<(u32, f32, usize)>)> = None;
+    // (labels, per core: (label, distance peak, area))
+    type Markers = (Vec<u32>, Vec<(u32, f32, usize)>);
+    let mut markers: Option<Markers> = None;
     while t < peak {
         let core: Vec<u8> = dt.iter().map(|&d| (d >= t) as u8).collect();
         let (lab, comps) = connected_components(&core, w, h);
         if comps.len() >= 2 {
-            let mut stats: Vec<(u32, f32, usize)> = comps.iter().map(|c| (c.label, 0.0, 0)).collect();
+            let mut stats: Vec<(u32, f32, usize)> =
+                comps.iter().map(|c| (c.label, 0.0, 0)).collect();
             for (i, &l) in lab.iter().enumerate() {
                 if l != 0 {
                     let s = &mut stats[l as usize - 1];
@@ -807,21 +806,30 @@ mod tests {
     #[test]
     fn hull_and_min_rect_of_a_rotated_square() {
         let a = 0.5f64;
-        let pts: Vec<[f64; 2]> = [[-1.0, -1.0], [1.0, -1.0], [1.0, 1.0], [-1.0, 1.0], [0.0, 0.0]]
-            .iter()
-            .map(|p| {
-                let (x, y) = (3.0 * p[0], p[1]);
-                [
-                    x * a.cos() - y * a.sin() + 10.0,
-                    x * a.sin() + y * a.cos() + 5.0,
-                ]
-            })
-            .collect();
+        let pts: Vec<[f64; 2]> = [
+            [-1.0, -1.0],
+            [1.0, -1.0],
+            [1.0, 1.0],
+            [-1.0, 1.0],
+            [0.0, 0.0],
+        ]
+        .iter()
+        .map(|p| {
+            let (x, y) = (3.0 * p[0], p[1]);
+            [
+                x * a.cos() - y * a.sin() + 10.0,
+                x * a.sin() + y * a.cos() + 5.0,
+            ]
+        })
+        .collect();
         let hull = convex_hull(&pts);
         assert_eq!(hull.len(), 4);
         assert!((polygon_area(&hull) - 12.0).abs() < 1e-9);
         let r = min_area_rect(&hull);
-        assert!((r.size[0] - 6.0).abs() < 1e-9 && (r.size[1] - 2.0).abs() < 1e-9, "{r:?}");
+        assert!(
+            (r.size[0] - 6.0).abs() < 1e-9 && (r.size[1] - 2.0).abs() < 1e-9,
+            "{r:?}"
+        );
         assert!((r.center[0] - 10.0).abs() < 1e-9 && (r.center[1] - 5.0).abs() < 1e-9);
         let ang = r.angle.rem_euclid(std::f64::consts::PI);
         assert!((ang - a).abs() < 1e-9, "{}", r.angle);
@@ -858,12 +866,16 @@ mod tests {
             dx * dx + dy * dy <= r * r
         };
         let two: Vec<u8> = (0..w * h)
-            .map(|i| (disc(30.0, 30.0, 22.0, i % w, i / w) || disc(72.0, 30.0, 22.0, i % w, i / w)) as u8)
+            .map(|i| {
+                (disc(30.0, 30.0, 22.0, i % w, i / w) || disc(72.0, 30.0, 22.0, i % w, i / w)) as u8
+            })
             .collect();
         let (labels, n) = split_at_necks(&two, w, h, 0.55, 5.0, 100, 2);
         assert_eq!(n, 2);
         assert_ne!(labels[30 * w + 30], labels[30 * w + 72]);
-        let one: Vec<u8> = (0..w * h).map(|i| disc(60.0, 30.0, 25.0, i % w, i / w) as u8).collect();
+        let one: Vec<u8> = (0..w * h)
+            .map(|i| disc(60.0, 30.0, 25.0, i % w, i / w) as u8)
+            .collect();
         assert_eq!(split_at_necks(&one, w, h, 0.55, 5.0, 100, 2).1, 1);
         let dt = distance_transform(&one, w, h);
         assert!((dt[30 * w + 60] - 25.0).abs() < 2.5, "{}", dt[30 * w + 60]);

@@ -76,7 +76,10 @@ pub enum GssError {
         instruction: String,
         candidates: Vec<Candidate>,
     },
-    #[error("{instruction:?} fits several objects equally well: {}", describe(candidates))]
+    #[error(
+        "{instruction:?} fits several objects equally well: {}",
+        describe(candidates)
+    )]
     Ambiguous {
         instruction: String,
         candidates: Vec<Candidate>,
@@ -96,7 +99,11 @@ pub enum GssError {
         camera_h: u32,
     },
     #[error("the depth image has {got} values; the {width}x{height} image needs {}", width * height)]
-    DepthSize { got: usize, width: usize, height: usize },
+    DepthSize {
+        got: usize,
+        width: usize,
+        height: usize,
+    },
 }
 
 fn describe(c: &[Candidate]) -> String {
@@ -233,13 +240,13 @@ impl Gss {
             }
         }
         let t = Instant::now();
-        let segmentation = self
-            .segmenter
-            .segment(image, None)
-            .map_err(|source| GssError::Segment {
-                segmenter: self.segmenter.name().to_string(),
-                source,
-            })?;
+        let segmentation =
+            self.segmenter
+                .segment(image, None)
+                .map_err(|source| GssError::Segment {
+                    segmenter: self.segmenter.name().to_string(),
+                    source,
+                })?;
         let segment_ms = ms(t);
         let t = Instant::now();
         let masks: Vec<&Mask> = segmentation.instances.iter().map(|i| &i.mask).collect();
@@ -355,7 +362,10 @@ impl Gss {
             .map(|(i, inst)| InstanceSummary {
                 bbox_px: inst.bbox_px,
                 area_px: inst.mask.area(),
-                looks_like: grounder::best_label(&p.appearance[i], &p.cues[i]).0.key.into(),
+                looks_like: grounder::best_label(&p.appearance[i], &p.cues[i])
+                    .0
+                    .key
+                    .into(),
                 posture: p.cues[i].posture,
             })
             .collect();

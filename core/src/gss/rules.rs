@@ -74,7 +74,10 @@ pub const CUE_NAMES: [(&str, &str); 21] = [
     ("area_px", "mask area, pixels"),
     ("perimeter_px", "outer contour length, pixels"),
     ("circularity", "4πA/P² (1 = disc)"),
-    ("aspect_ratio", "long/short side of the minimum-area rectangle"),
+    (
+        "aspect_ratio",
+        "long/short side of the minimum-area rectangle",
+    ),
     ("solidity", "area / convex-hull area"),
     ("extent", "area / box area"),
     ("width_m", "footprint across the line of sight, m"),
@@ -83,14 +86,26 @@ pub const CUE_NAMES: [(&str, &str); 21] = [
     ("footprint_m", "max(width_m, depth_m)"),
     ("height_ratio", "height_m / footprint_m"),
     ("distance_m", "horizontal distance from the robot base, m"),
-    ("clearance_m", "free gap on the robot-facing side, m (none: a way in is clear)"),
-    ("shading_variation", "relief in the shading (about 0 for a sheet lying face up)"),
+    (
+        "clearance_m",
+        "free gap on the robot-facing side, m (none: a way in is clear)",
+    ),
+    (
+        "shading_variation",
+        "relief in the shading (about 0 for a sheet lying face up)",
+    ),
     ("posture", "'upright', 'lying', 'flat' or 'unknown'"),
-    ("occluded", "the lower edge is hidden by the arm or another object"),
+    (
+        "occluded",
+        "the lower edge is hidden by the arm or another object",
+    ),
     ("metric", "metric cues are available"),
     ("depth_sensed", "the metric cues come from a depth image"),
     ("label", "the grounder's label (e.g. 'fanta')"),
-    ("category", "the label's kind: 'can', 'sheet', 'bottle', 'hand', 'cup', 'box'"),
+    (
+        "category",
+        "the label's kind: 'can', 'sheet', 'bottle', 'hand', 'cup', 'box'",
+    ),
     ("grounding_score", "the grounder's score, 0..1"),
 ];
 
@@ -141,10 +156,7 @@ impl CueValues {
         m.insert("footprint_m", num(c.footprint_m));
         m.insert(
             "height_ratio",
-            num(c
-                .height_m
-                .zip(c.footprint_m)
-                .map(|(h, f)| h / f.max(1e-6))),
+            num(c.height_m.zip(c.footprint_m).map(|(h, f)| h / f.max(1e-6))),
         );
         m.insert("distance_m", num(c.distance_m));
         m.insert("clearance_m", num(c.clearance_m));
@@ -234,10 +246,17 @@ fn lex(src: &str) -> Result<Vec<Tok>, String> {
                 .ok_or_else(|| format!("unterminated string starting at column {}", i + 1))?;
             out.push(Tok::Str(c[i + 1..i + 1 + end].iter().collect()));
             i += end + 2;
-        } else if ch.is_ascii_digit() || ch == '.' || (ch == '-' && c.get(i + 1).is_some_and(|d| d.is_ascii_digit() || *d == '.')) {
+        } else if ch.is_ascii_digit()
+            || ch == '.'
+            || (ch == '-'
+                && c.get(i + 1)
+                    .is_some_and(|d| d.is_ascii_digit() || *d == '.'))
+        {
             let start = i;
             i += 1;
-            while i < c.len() && (c[i].is_ascii_digit() || c[i] == '.' || c[i] == 'e' || c[i] == 'E') {
+            while i < c.len()
+                && (c[i].is_ascii_digit() || c[i] == '.' || c[i] == 'e' || c[i] == 'E')
+            {
                 i += 1;
             }
             let s: String = c[start..i].iter().collect();
@@ -363,7 +382,9 @@ impl Parser {
                     Lit::Bool(_) => Ty::Bool,
                 };
                 if lit_ty != ty {
-                    return Err(format!("cue {name:?} is a {ty:?} and cannot be compared with {lit:?}"));
+                    return Err(format!(
+                        "cue {name:?} is a {ty:?} and cannot be compared with {lit:?}"
+                    ));
                 }
                 if ty != Ty::Num && !matches!(op, Op::Eq | Op::Ne) {
                     return Err(format!("cue {name:?} only supports == and !="));
@@ -383,7 +404,10 @@ fn parse_condition(src: &str) -> Result<Expr, String> {
     let mut p = Parser { toks, pos: 0 };
     let e = p.or()?;
     if p.pos < p.toks.len() {
-        return Err(format!("unexpected {:?} after the condition", p.toks[p.pos]));
+        return Err(format!(
+            "unexpected {:?} after the condition",
+            p.toks[p.pos]
+        ));
     }
     Ok(e)
 }
@@ -485,7 +509,8 @@ impl RuleSet {
     /// assert_eq!(rules.rules.last().unwrap().when, "true");
     /// ```
     pub fn builtin() -> RuleSet {
-        RuleSet::from_toml(BUILTIN_RULES, "built-in").expect("the shipped rules.toml is valid (tested)")
+        RuleSet::from_toml(BUILTIN_RULES, "built-in")
+            .expect("the shipped rules.toml is valid (tested)")
     }
 
     /// Read a rules file.
@@ -525,7 +550,8 @@ impl RuleSet {
                 .skill
                 .parse::<Skill>()
                 .map_err(|e| invalid(e.to_string()))?;
-            let expr = parse_condition(&r.when).map_err(|m| invalid(format!("when = {:?}: {m}", r.when)))?;
+            let expr = parse_condition(&r.when)
+                .map_err(|m| invalid(format!("when = {:?}: {m}", r.when)))?;
             rules.push(Rule {
                 name: r.name,
                 when: r.when,
@@ -675,7 +701,10 @@ impl VlmSkillSelector {
     /// The text prompt of the second call.
     pub fn prompt(input: &SelectionInput) -> String {
         let c = input.cues;
-        let f = |v: Option<f64>| v.map(|x| format!("{x:.3} m")).unwrap_or_else(|| "unknown".into());
+        let f = |v: Option<f64>| {
+            v.map(|x| format!("{x:.3} m"))
+                .unwrap_or_else(|| "unknown".into())
+        };
         let b = input.target.bbox_px;
         format!(
             "Instruction: \"{}\". The target \"{}\" is in the box [{:.0}, {:.0}, {:.0}, {:.0}] \
@@ -813,18 +842,34 @@ reason = "r3"
             .unwrap_err()
             .to_string()
         };
-        assert!(one("hieght_m < 1").contains("unknown cue \"hieght_m\""), "{}", one("hieght_m < 1"));
+        assert!(
+            one("hieght_m < 1").contains("unknown cue \"hieght_m\""),
+            "{}",
+            one("hieght_m < 1")
+        );
         assert!(one("posture < 'flat'").contains("only supports =="));
         assert!(one("height_m < 'x'").contains("cannot be compared"));
         assert!(one("(height_m < 1").contains("missing ')'"));
         assert!(one("height_m").contains("must be compared"));
         assert!(one("height_m < 1 height_m").contains("after the condition"));
-        let e = RuleSet::from_toml("[[rule]]\nname = \"r\"\nwhen = \"true\"\nskill = \"grab\"\nreason = \"x\"\n", "f.toml")
-            .unwrap_err()
-            .to_string();
-        assert!(e.contains("f.toml") && e.contains("\"r\"") && e.contains("unknown skill"), "{e}");
-        assert!(matches!(RuleSet::from_toml("x = 1", "f"), Err(RulesError::Toml { .. })));
-        assert!(matches!(RuleSet::from_toml("", "f"), Err(RulesError::Empty { .. })));
+        let e = RuleSet::from_toml(
+            "[[rule]]\nname = \"r\"\nwhen = \"true\"\nskill = \"grab\"\nreason = \"x\"\n",
+            "f.toml",
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(
+            e.contains("f.toml") && e.contains("\"r\"") && e.contains("unknown skill"),
+            "{e}"
+        );
+        assert!(matches!(
+            RuleSet::from_toml("x = 1", "f"),
+            Err(RulesError::Toml { .. })
+        ));
+        assert!(matches!(
+            RuleSet::from_toml("", "f"),
+            Err(RulesError::Empty { .. })
+        ));
     }
 
     #[test]
@@ -838,10 +883,19 @@ reason = "r3"
             let (i, _) = rs.evaluate(&values(&c));
             rs.rules[i.unwrap()].skill
         };
-        assert_eq!(pick(cues(Posture::Upright, 0.122, 0.066, None)), Skill::SideGrasp);
-        assert_eq!(pick(cues(Posture::Upright, 0.122, 0.066, Some(0.005))), Skill::LiftUp);
+        assert_eq!(
+            pick(cues(Posture::Upright, 0.122, 0.066, None)),
+            Skill::SideGrasp
+        );
+        assert_eq!(
+            pick(cues(Posture::Upright, 0.122, 0.066, Some(0.005))),
+            Skill::LiftUp
+        );
         assert_eq!(pick(cues(Posture::Lying, 0.03, 0.09, None)), Skill::LiftUp);
-        assert_eq!(pick(cues(Posture::Flat, 0.004, 0.14, None)), Skill::TopPinch);
+        assert_eq!(
+            pick(cues(Posture::Flat, 0.004, 0.14, None)),
+            Skill::TopPinch
+        );
     }
 
     #[test]

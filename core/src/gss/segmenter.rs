@@ -79,7 +79,11 @@ pub trait Segmenter: Send + Sync {
 }
 
 /// Keep the instances that overlap `roi`, clipped to it.
-pub(crate) fn restrict_to_roi(instances: Vec<Instance>, roi: &BoxPx, min_area: usize) -> Vec<Instance> {
+pub(crate) fn restrict_to_roi(
+    instances: Vec<Instance>,
+    roi: &BoxPx,
+    min_area: usize,
+) -> Vec<Instance> {
     instances
         .into_iter()
         .filter_map(|inst| {
@@ -195,7 +199,11 @@ impl PixelFeatures {
         let n = w * h;
         let (mut cr, mut cb, mut s) = (vec![0f32; n], vec![0f32; n], vec![0f32; n]);
         for (i, px) in image.as_raw().chunks_exact(3).enumerate() {
-            let (r, g, b) = (lut[px[0] as usize], lut[px[1] as usize], lut[px[2] as usize]);
+            let (r, g, b) = (
+                lut[px[0] as usize],
+                lut[px[1] as usize],
+                lut[px[2] as usize],
+            );
             let sum = r + g + b;
             s[i] = sum;
             if sum > 1e-4 {
@@ -295,13 +303,13 @@ impl ClassicalSegmenter {
         let tol = (p.chroma_sigmas * t.chroma_sigma).max(p.chroma_floor);
         let max_b = t.max_brightness * p.brightness_margin;
         let mut fg = vec![0u8; f.w * f.h];
-        for i in 0..f.w * f.h {
+        for (i, out) in fg.iter_mut().enumerate() {
             let s = f.s[i];
             // Quantisation makes the chromaticity of dark pixels noisy: widen the tolerance.
             let tol_i = tol + 0.002 / s.max(0.02);
             let (da, db) = (f.cr[i] - t.chroma[0], f.cb[i] - t.chroma[1]);
             let table = da * da + db * db <= tol_i * tol_i && s <= max_b && s > 0.03;
-            fg[i] = (!table) as u8;
+            *out = (!table) as u8;
         }
         fg
     }
@@ -367,7 +375,7 @@ impl ClassicalSegmenter {
         for y in (0..h - 1).rev() {
             cur.iter_mut().for_each(|v| *v = 0);
             let below = (y + 1) * w;
-            for x in lo..hi {
+            for (x, c) in cur.iter_mut().enumerate().take(hi).skip(lo) {
                 let i = y * w + x;
                 if !joinable(i) {
                     continue;
@@ -375,7 +383,7 @@ impl ClassicalSegmenter {
                 let from_below = (x.saturating_sub(1)..(x + 2).min(w))
                     .any(|bx| prev[bx] != 0 && step_ok(below + bx, i));
                 if from_below {
-                    cur[x] = 1;
+                    *c = 1;
                 }
             }
             // Spread sideways along the row within the band.
@@ -449,7 +457,15 @@ impl Segmenter for ClassicalSegmenter {
             fill_holes(&mut local, cw, ch);
             let p = &self.params;
             let (parts, n) = if c.area >= 2 * p.min_part_area {
-                split_at_necks(&local, cw, ch, p.neck_ratio, p.min_peak_px, p.min_part_area, 3)
+                split_at_necks(
+                    &local,
+                    cw,
+                    ch,
+                    p.neck_ratio,
+                    p.min_peak_px,
+                    p.min_part_area,
+                    3,
+                )
             } else {
                 (local.iter().map(|&v| v as u32).collect(), 1)
             };

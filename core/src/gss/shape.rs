@@ -326,9 +326,9 @@ fn shading_variation(image: &RgbImage, m: &Mask) -> f64 {
     let centre = |k: usize| (k as f64 + 0.5) * 3.0 / B as f64;
     let total_mu: f64 = (0..B).map(|k| hist[k] * centre(k)).sum();
     let (mut w0, mut mu0, mut best, mut split) = (0.0, 0.0, -1.0, 0.0);
-    for k in 0..B - 1 {
-        w0 += hist[k];
-        mu0 += hist[k] * centre(k);
+    for (k, &count) in hist.iter().enumerate().take(B - 1) {
+        w0 += count;
+        mu0 += count * centre(k);
         let w1 = n - w0;
         if w0 == 0.0 || w1 == 0.0 {
             continue;
@@ -508,7 +508,10 @@ fn metric_from_table(m: &Mask, camera: &Camera) -> Option<Metric> {
         })
         .collect();
     let lo = coords.iter().map(|c| c.0 .0).fold(f64::INFINITY, f64::min);
-    let hi = coords.iter().map(|c| c.0 .0).fold(f64::NEG_INFINITY, f64::max);
+    let hi = coords
+        .iter()
+        .map(|c| c.0 .0)
+        .fold(f64::NEG_INFINITY, f64::max);
     let bins = ((hi - lo).floor() as usize + 1).min(4096);
     if bins < 2 {
         return None;
@@ -540,9 +543,12 @@ fn metric_from_table(m: &Mask, camera: &Camera) -> Option<Metric> {
     let width = ((right - left).xy().dot(&across)).abs() + px_m;
     // The nearest contact is the footprint's robot-facing side. A single view does not show
     // how deep the footprint is: take it as deep as it is wide (a round or square footprint).
-    let nearest = contacts
-        .iter()
-        .min_by(|a, b| (*a - mid0).xy().dot(&dir).total_cmp(&(*b - mid0).xy().dot(&dir)))?;
+    let nearest = contacts.iter().min_by(|a, b| {
+        (*a - mid0)
+            .xy()
+            .dot(&dir)
+            .total_cmp(&(*b - mid0).xy().dot(&dir))
+    })?;
     let n_along = (nearest - mid0).xy().dot(&dir);
     let depth = width;
     let mid = Point3::new(
@@ -551,7 +557,11 @@ fn metric_from_table(m: &Mask, camera: &Camera) -> Option<Metric> {
         0.0,
     );
     // Height: the top of the vertical through the footprint's far side.
-    let far = Point3::new(mid.x + dir.x * depth / 2.0, mid.y + dir.y * depth / 2.0, 0.0);
+    let far = Point3::new(
+        mid.x + dir.x * depth / 2.0,
+        mid.y + dir.y * depth / 2.0,
+        0.0,
+    );
     let far_px = camera.project(&far)?;
     let (fa, _) = vert.coords(far_px, centroid);
     let fb = ((fa - lo).floor().max(0.0) as usize).min(bins - 1);
@@ -688,8 +698,7 @@ fn clearance(i: usize, all: &[Cues], params: &ShapeParams) -> (Option<f64>, Opti
             if j == i {
                 continue;
             }
-            let (Some(co), Some(fo), Some(ho)) = (o.center_world, o.footprint_m, o.height_m)
-            else {
+            let (Some(co), Some(fo), Some(ho)) = (o.center_world, o.footprint_m, o.height_m) else {
                 continue;
             };
             if ho < reach_height {

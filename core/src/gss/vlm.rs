@@ -438,7 +438,10 @@ impl VlmClient {
         let url = cfg.endpoint();
         if !(url.starts_with("http://") || url.starts_with("https://")) {
             return Err(VlmError::Config {
-                message: format!("base URL {:?} must start with http:// or https://", cfg.base_url),
+                message: format!(
+                    "base URL {:?} must start with http:// or https://",
+                    cfg.base_url
+                ),
             });
         }
         if cfg.model.trim().is_empty() {
@@ -719,10 +722,19 @@ mod tests {
         assert_eq!(b.len(), 2);
         assert_eq!(b[0].label.as_deref(), Some("coke"));
         let single = r#"{"bbox_2d": ["10", "20", "30", "40"]}"#;
-        assert_eq!(parse_boxes(single).unwrap()[0].coords, [10.0, 20.0, 30.0, 40.0]);
-        assert_eq!(parse_boxes("[5, 6, 7, 8]").unwrap()[0].coords, [5.0, 6.0, 7.0, 8.0]);
+        assert_eq!(
+            parse_boxes(single).unwrap()[0].coords,
+            [10.0, 20.0, 30.0, 40.0]
+        );
+        assert_eq!(
+            parse_boxes("[5, 6, 7, 8]").unwrap()[0].coords,
+            [5.0, 6.0, 7.0, 8.0]
+        );
         let fenced = "Sure!\n```json\n[{\"bbox_2d\": [1, 2, 30, 40], \"label\": \"a\"}]\n```";
-        assert_eq!(parse_boxes(fenced).unwrap()[0].coords, [1.0, 2.0, 30.0, 40.0]);
+        assert_eq!(
+            parse_boxes(fenced).unwrap()[0].coords,
+            [1.0, 2.0, 30.0, 40.0]
+        );
         match parse_boxes("[1, 2, 3]") {
             Err(VlmError::Unparsable { raw, .. }) => assert_eq!(raw, "[1, 2, 3]"),
             other => panic!("{other:?}"),
@@ -731,13 +743,30 @@ mod tests {
 
     #[test]
     fn boxes_are_mapped_and_clamped() {
-        let b = map_box([-10.0, 10.0, 700.0, 500.0], BoxConvention::Absolute, 640, 480).unwrap();
+        let b = map_box(
+            [-10.0, 10.0, 700.0, 500.0],
+            BoxConvention::Absolute,
+            640,
+            480,
+        )
+        .unwrap();
         assert_eq!(b, [0.0, 10.0, 640.0, 480.0]);
         // swapped corners are put in order
-        let b = map_box([100.0, 200.0, 50.0, 20.0], BoxConvention::Absolute, 640, 480).unwrap();
+        let b = map_box(
+            [100.0, 200.0, 50.0, 20.0],
+            BoxConvention::Absolute,
+            640,
+            480,
+        )
+        .unwrap();
         assert_eq!(b, [50.0, 20.0, 100.0, 200.0]);
-        let q = map_box([322.0, 238.0, 644.0, 476.0], BoxConvention::QWEN25_DEFAULT, 640, 480)
-            .unwrap();
+        let q = map_box(
+            [322.0, 238.0, 644.0, 476.0],
+            BoxConvention::QWEN25_DEFAULT,
+            640,
+            480,
+        )
+        .unwrap();
         assert!((q[0] - 320.0).abs() < 1e-9 && (q[1] - 240.0).abs() < 1e-9);
         assert!(map_box([700.0, 0.0, 800.0, 10.0], BoxConvention::Absolute, 640, 480).is_err());
         assert!(map_box([f64::NAN, 0.0, 1.0, 1.0], BoxConvention::Absolute, 640, 480).is_err());

@@ -207,8 +207,14 @@ impl YoloSegmenter {
             path: path.to_path_buf(),
             shapes: shapes_text.clone(),
         };
-        let det = out_shapes.iter().position(|s| s.len() == 3).ok_or_else(bad_out)?;
-        let pro = out_shapes.iter().position(|s| s.len() == 4).ok_or_else(bad_out)?;
+        let det = out_shapes
+            .iter()
+            .position(|s| s.len() == 3)
+            .ok_or_else(bad_out)?;
+        let pro = out_shapes
+            .iter()
+            .position(|s| s.len() == 4)
+            .ok_or_else(bad_out)?;
         if out_shapes.len() != 2 || det != 0 || pro != 1 {
             return Err(bad_out());
         }
