@@ -21,6 +21,9 @@ struct Cli {
 enum Command {
     /// Render a simulated tabletop scene to PNG (+ JSON with ground truth).
     Scene(cmd::scene::Args),
+    /// Geometric-prior skill selection: instruction + image → target, shape cues, rule trace
+    /// and skill.
+    Gss(cmd::gss::Args),
     /// Gaussian mixtures of joint data: fit, score, snap.
     Gmm(cmd::gmm::Args),
     /// Record scripted demonstrations in the simulated world to MCAP.
@@ -34,6 +37,7 @@ fn main() {
     let _ = cli.no_window;
     let result: Result<()> = match cli.command {
         Command::Scene(args) => cmd::scene::run(args),
+        Command::Gss(args) => cmd::gss::run(args),
         Command::Gmm(args) => cmd::gmm::run(args),
         Command::Collect(args) => cmd::collect::run(args),
         Command::Demos(args) => cmd::demos::run(args),

@@ -17,6 +17,7 @@ pub mod eval;
 pub mod expert;
 pub mod geometry;
 pub mod gmm;
+pub mod gss;
 pub mod record;
 pub mod robot;
 pub mod pipeline;

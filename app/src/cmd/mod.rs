@@ -3,4 +3,5 @@
 pub mod collect;
 pub mod demos;
 pub mod gmm;
+pub mod gss;
 pub mod scene;

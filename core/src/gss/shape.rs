@@ -1,0 +1,762 @@
+//! Shape cues of a segmented object: what the geometric-prior rules reason over.
+//!
+//! Image cues come from the mask: area, perimeter (outer contour), circularity 4πA/P², the
+//! aspect ratio of the minimum-area rectangle, solidity (area / convex-hull area) and extent
+//! (area / box area).
+//!
+//! Metric cues come from the calibrated camera and the table plane z = 0 (world frame: origin
+//! at the robot base, z up). Without depth, the lowest mask pixel of each column is taken as a
+//! point where the object meets the table; the leftmost and rightmost of those bound the
+//! footprint across the view, their midpoint is its centre (exact for footprints symmetric
+//! about their centre: circles, rectangles, ellipses), and the nearest one gives half its depth
+//! along the view. The height is where the ray through the topmost mask pixel crosses the
+//! vertical plane at the footprint's far side. With a depth image, the mask's pixels are
+//! back-projected instead and the cues are measured on the 3D points.
+//!
+//! Posture follows from the metric size: `flat` (a sheet), `lying` (low and wide) or
+//! `upright`. Clearance is the free distance on the robot-facing side: the nearest other object
+//! tall enough to meet the gripper in the corridor from the robot base to the target, surface
+//! to surface, for the best of the approach directions a side grasp may take (±30°).
+
+use super::mask::{chain_length, convex_hull, min_area_rect, polygon_area, Mask};
+use crate::scene::Camera;
+use image::RgbImage;
+use k::nalgebra::{Point3, Vector2, Vector3};
+use serde::Serialize;
+
+/// How an object stands on the table.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Posture {
+    /// Taller than it is wide: side access at mid-height.
+    Upright,
+    /// Low and wide (a can on its side, a crushed can).
+    Lying,
+    /// A sheet: almost no height.
+    Flat,
+    /// No metric estimate.
+    Unknown,
+}
+
+impl Posture {
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Posture::Upright => "upright",
+            Posture::Lying => "lying",
+            Posture::Flat => "flat",
+            Posture::Unknown => "unknown",
+        }
+    }
+}
+
+/// Where the metric cues came from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum MetricSource {
+    /// Camera calibration + the table plane (RGB only).
+    TablePlane,
+    /// Back-projected depth.
+    Depth,
+    /// The mask was too small or the camera could not see the table.
+    None,
+}
+
+/// Tunables of the cue extraction.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct ShapeParams {
+    /// Below this height an object is `flat`, metres.
+    pub flat_height_m: f64,
+    /// Below this height / footprint ratio a non-flat object is `lying`.
+    pub lying_ratio: f64,
+    /// RGB only: a surface whose [`Cues::shading_variation`] is below this, and whose far-side
+    /// and edge heights are below the next two ratios of its width, is a sheet lying face up.
+    pub flat_shading: f64,
+    pub flat_far_ratio: f64,
+    pub flat_edge_ratio: f64,
+    /// RGB only: a far-side height of at least this ratio of the width makes an object upright.
+    pub upright_far_ratio: f64,
+    /// RGB only: so do vertical edges at both ends of at least this ratio of the width.
+    pub upright_edge_ratio: f64,
+    /// RGB only: so does a width below this, for an object that is not a sheet, metres.
+    pub narrow_width_m: f64,
+    /// The robot base on the table, world frame (the corridor's start), metres.
+    pub robot_base_xy: [f64; 2],
+    /// Half width of the approach corridor (half the open gripper plus the fingers), metres.
+    pub corridor_half_width_m: f64,
+    /// How far in front of the target's robot-facing surface the corridor reaches (the
+    /// gripper base and wrist behind the fingers), metres.
+    pub corridor_length_m: f64,
+    /// Half the gripper's height: neighbours lower than the target's mid-height minus this
+    /// are passed over, metres.
+    pub gripper_half_height_m: f64,
+}
+
+impl Default for ShapeParams {
+    fn default() -> Self {
+        ShapeParams {
+            flat_height_m: 0.012,
+            lying_ratio: 0.6,
+            flat_shading: 0.05,
+            flat_far_ratio: 0.6,
+            flat_edge_ratio: 0.3,
+            upright_far_ratio: 0.9,
+            upright_edge_ratio: 0.45,
+            narrow_width_m: 0.09,
+            robot_base_xy: [0.0, 0.0],
+            corridor_half_width_m: 0.06,
+            corridor_length_m: 0.12,
+            gripper_half_height_m: 0.025,
+        }
+    }
+}
+
+/// The cues of one instance.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Cues {
+    pub area_px: f64,
+    pub perimeter_px: f64,
+    /// 4πA/P²: 1 for a disc, lower for elongated or ragged shapes.
+    pub circularity: f64,
+    /// Long / short side of the minimum-area rectangle (≥ 1).
+    pub aspect_ratio: f64,
+    /// Area / convex-hull area.
+    pub solidity: f64,
+    /// Area / box area.
+    pub extent: f64,
+    /// Footprint across the line of sight, metres.
+    pub width_m: Option<f64>,
+    /// Footprint along the line of sight, metres.
+    pub depth_m: Option<f64>,
+    /// Height above the table, metres.
+    pub height_m: Option<f64>,
+    /// RGB only: heights of the vertical silhouette edges at the left and right ends (the
+    /// height of a prism standing on the table), metres.
+    pub edge_heights_m: Option<[f64; 2]>,
+    /// RGB only: height of the topmost pixel's ray over the far side of a footprint as deep as
+    /// it is wide: about 0 for a sheet, at least the height for an upright object, metres.
+    pub far_height_m: Option<f64>,
+    /// Relief in the shading inside the mask (within-level brightness deviation over the mean,
+    /// after splitting lit from shadowed): near 0 for a flat surface lying face up, high for
+    /// curved, crumpled or many-faced ones.
+    pub shading_variation: f64,
+    /// Larger of width and depth, metres.
+    pub footprint_m: Option<f64>,
+    /// Footprint centre on the table, world frame.
+    pub center_world: Option<[f64; 3]>,
+    /// Horizontal distance of the footprint centre from the robot base, metres.
+    pub distance_m: Option<f64>,
+    pub posture: Posture,
+    /// Free distance on the robot-facing side to the nearest object in the approach corridor
+    /// (the best of the approach directions a side grasp may take), metres; `None` when a
+    /// direction is clear.
+    pub clearance_m: Option<f64>,
+    /// Index of that nearest object among the instances.
+    pub blocker: Option<usize>,
+    /// The mask's lower edge touches the arm or another object: the table contact is hidden
+    /// and the metric cues are less reliable.
+    pub occluded: bool,
+    pub metric_source: MetricSource,
+}
+
+/// Image-only cues and the table contact of one mask (before the corridor is known).
+#[derive(Debug, Clone)]
+struct Metric {
+    width: f64,
+    depth: f64,
+    height: f64,
+    center: Point3<f64>,
+    /// Height of the vertical silhouette edges at the left and right ends (table plane only).
+    edge_heights: Option<[f64; 2]>,
+    /// Height of the top pixel's ray over the far side of a footprint as deep as it is wide
+    /// (table plane only): ~0 for a sheet, the height for an upright object.
+    far_height: Option<f64>,
+}
+
+/// Cues for every instance (clearance needs them all). `occluders` marks pixels that hide
+/// what is behind them (the arm, other objects): `occluded` is measured against it.
+pub fn cues_for_all(
+    image: &RgbImage,
+    masks: &[&Mask],
+    camera: &Camera,
+    depth: Option<&[f32]>,
+    robot: Option<&Mask>,
+    params: &ShapeParams,
+) -> Vec<Cues> {
+    let mut out: Vec<Cues> = masks
+        .iter()
+        .enumerate()
+        .map(|(i, m)| {
+            let others = |x: i64, y: i64| {
+                robot.is_some_and(|r| r.contains_i(x, y))
+                    || masks
+                        .iter()
+                        .enumerate()
+                        .any(|(j, o)| j != i && o.contains_i(x, y))
+            };
+            single_cues(image, m, camera, depth, &others, params)
+        })
+        .collect();
+    for i in 0..out.len() {
+        let (c, b) = clearance(i, &out, params);
+        out[i].clearance_m = c;
+        out[i].blocker = b;
+    }
+    out
+}
+
+/// Cues of one mask; `clearance_m` is left empty (see [`cues_for_all`]).
+fn single_cues(
+    image: &RgbImage,
+    m: &Mask,
+    camera: &Camera,
+    depth: Option<&[f32]>,
+    occluder: &dyn Fn(i64, i64) -> bool,
+    params: &ShapeParams,
+) -> Cues {
+    let area = m.area() as f64;
+    let contour = m.outer_contour();
+    let perimeter = chain_length(&contour).max(1.0);
+    // Hull of the pixel squares' corners: the shape's outline, not its pixel centres.
+    let mut corners: Vec<[f64; 2]> = Vec::with_capacity(contour.len() * 4);
+    for p in &contour {
+        let (x, y) = (p[0] as f64, p[1] as f64);
+        corners.extend_from_slice(&[[x, y], [x + 1.0, y], [x, y + 1.0], [x + 1.0, y + 1.0]]);
+    }
+    let hull = convex_hull(&corners);
+    let hull_area = polygon_area(&hull).max(1.0);
+    let rect = min_area_rect(&hull);
+    let b = m.bbox_px();
+    let box_area = ((b[2] - b[0]) * (b[3] - b[1])).max(1.0);
+    let occluded = lower_edge_occluded(m, occluder);
+    let (metric, source) = match depth {
+        Some(d) => (metric_from_depth(m, camera, d), MetricSource::Depth),
+        None => (metric_from_table(m, camera), MetricSource::TablePlane),
+    };
+    let metric_source = if metric.is_some() {
+        source
+    } else {
+        MetricSource::None
+    };
+    let shading_variation = shading_variation(image, m);
+    let posture = match (&metric, source) {
+        (None, _) => Posture::Unknown,
+        (Some(mm), MetricSource::Depth) => {
+            if mm.height < params.flat_height_m {
+                Posture::Flat
+            } else if mm.height < params.lying_ratio * mm.width.max(mm.depth) {
+                Posture::Lying
+            } else {
+                Posture::Upright
+            }
+        }
+        (Some(mm), _) => posture_from_silhouette(mm, shading_variation, params),
+    };
+    let metric = metric.map(|mut mm| {
+        if source == MetricSource::TablePlane {
+            mm.height = rgb_height(&mm, posture);
+        }
+        mm
+    });
+    let base = Vector2::from(params.robot_base_xy);
+    Cues {
+        area_px: area,
+        perimeter_px: perimeter,
+        circularity: 4.0 * std::f64::consts::PI * area / (perimeter * perimeter),
+        aspect_ratio: if rect.size[1] > 0.0 {
+            rect.size[0] / rect.size[1]
+        } else {
+            1.0
+        },
+        solidity: (area / hull_area).min(1.0),
+        extent: area / box_area,
+        width_m: metric.as_ref().map(|mm| mm.width),
+        depth_m: metric.as_ref().map(|mm| mm.depth),
+        height_m: metric.as_ref().map(|mm| mm.height),
+        edge_heights_m: metric.as_ref().and_then(|mm| mm.edge_heights),
+        far_height_m: metric.as_ref().and_then(|mm| mm.far_height),
+        shading_variation,
+        footprint_m: metric.as_ref().map(|mm| mm.width.max(mm.depth)),
+        center_world: metric
+            .as_ref()
+            .map(|mm| [mm.center.x, mm.center.y, mm.center.z]),
+        distance_m: metric
+            .as_ref()
+            .map(|mm| (mm.center.coords.xy() - base).norm()),
+        posture,
+        clearance_m: None,
+        blocker: None,
+        occluded,
+        metric_source,
+    }
+}
+
+/// Brightness variation over the mask's interior (pixels whose neighbours two pixels away are
+/// in the mask too, so edges do not count): the within-level standard deviation over the mean
+/// after splitting the brightness into two levels (Otsu), so that a shadow falling across a
+/// flat sheet does not count as relief.
+fn shading_variation(image: &RgbImage, m: &Mask) -> f64 {
+    let lut = super::segmenter::srgb_to_linear_table();
+    let mut vals: Vec<f32> = Vec::with_capacity(m.area());
+    for (x, y) in m.pixels() {
+        let (xi, yi) = (x as i64, y as i64);
+        if !(m.contains_i(xi - 2, yi)
+            && m.contains_i(xi + 2, yi)
+            && m.contains_i(xi, yi - 2)
+            && m.contains_i(xi, yi + 2))
+        {
+            continue;
+        }
+        let p = image.get_pixel(x, y).0;
+        vals.push(lut[p[0] as usize] + lut[p[1] as usize] + lut[p[2] as usize]);
+    }
+    if vals.len() < 8 {
+        return 0.0;
+    }
+    let n = vals.len() as f64;
+    let mean = vals.iter().map(|&v| v as f64).sum::<f64>() / n;
+    if mean <= 0.0 {
+        return 0.0;
+    }
+    // Otsu on a 64-bin histogram of brightness (0..3).
+    const B: usize = 64;
+    let mut hist = [0f64; B];
+    for &v in &vals {
+        hist[((v / 3.0 * B as f32) as usize).min(B - 1)] += 1.0;
+    }
+    let centre = |k: usize| (k as f64 + 0.5) * 3.0 / B as f64;
+    let total_mu: f64 = (0..B).map(|k| hist[k] * centre(k)).sum();
+    let (mut w0, mut mu0, mut best, mut split) = (0.0, 0.0, -1.0, 0.0);
+    for (k, &count) in hist.iter().enumerate().take(B - 1) {
+        w0 += count;
+        mu0 += count * centre(k);
+        let w1 = n - w0;
+        if w0 == 0.0 || w1 == 0.0 {
+            continue;
+        }
+        let (m0, m1) = (mu0 / w0, (total_mu - mu0) / w1);
+        let between = w0 * w1 * (m0 - m1) * (m0 - m1);
+        if between > best {
+            best = between;
+            split = (k + 1) as f64 * 3.0 / B as f64;
+        }
+    }
+    let (mut s, mut ss, mut c) = ([0f64; 2], [0f64; 2], [0f64; 2]);
+    for &v in &vals {
+        let k = (v as f64 >= split) as usize;
+        s[k] += v as f64;
+        ss[k] += (v as f64) * (v as f64);
+        c[k] += 1.0;
+    }
+    let within: f64 = (0..2)
+        .filter(|&k| c[k] > 0.0)
+        .map(|k| ss[k] - s[k] * s[k] / c[k])
+        .sum::<f64>()
+        .max(0.0);
+    (within / n).sqrt() / mean
+}
+
+/// Posture from a single RGB view.
+///
+/// The silhouette alone cannot tell a sheet from a low object of the same outline, so shading
+/// decides that: a sheet lying face up is evenly lit. An object stands upright when its top
+/// rises high over the far side of its footprint, or when the vertical edges at both ends of
+/// its silhouette are tall, relative to its width; a narrow object that is not a sheet is taken
+/// as standing too (its edges are short only when its sides are hidden or camouflaged). The
+/// thresholds are in [`ShapeParams`]; with depth, posture is measured instead.
+fn posture_from_silhouette(m: &Metric, shading: f64, params: &ShapeParams) -> Posture {
+    let edges = m.edge_heights.unwrap_or([0.0, 0.0]);
+    // Both ends: an overhang (a spray head, a cup handle, a crumpled end) raises only one.
+    let edge = edges[0].min(edges[1]) / m.width.max(1e-3);
+    let far = m.far_height.unwrap_or(m.height) / m.width.max(1e-3);
+    if shading < params.flat_shading && far < params.flat_far_ratio && edge < params.flat_edge_ratio
+    {
+        Posture::Flat
+    } else if far >= params.upright_far_ratio
+        || edge >= params.upright_edge_ratio
+        || m.width < params.narrow_width_m
+    {
+        Posture::Upright
+    } else {
+        Posture::Lying
+    }
+}
+
+/// The height reported for an RGB-only estimate, by posture: a sheet's far-side height (about
+/// 0), a lying object's lower end edge, an upright object's highest estimate.
+fn rgb_height(m: &Metric, posture: Posture) -> f64 {
+    let edges = m.edge_heights.unwrap_or([0.0, 0.0]);
+    let edge = edges[0].min(edges[1]);
+    let far = m.far_height.unwrap_or(m.height);
+    match posture {
+        Posture::Flat => far,
+        Posture::Lying => edge,
+        Posture::Upright | Posture::Unknown => far.max(edges[0]).max(edges[1]),
+    }
+}
+
+/// Whether a fifth or more of the mask's bottom boundary sits on an occluder.
+fn lower_edge_occluded(m: &Mask, occluder: &dyn Fn(i64, i64) -> bool) -> bool {
+    let [x1, _, x2, _] = m.window();
+    let (mut cols, mut hidden) = (0, 0);
+    for x in x1..x2 {
+        let Some(y) = lowest_in_column(m, x) else {
+            continue;
+        };
+        cols += 1;
+        if (y as i64 + 1..=y as i64 + 2).any(|yy| occluder(x as i64, yy)) {
+            hidden += 1;
+        }
+    }
+    cols > 0 && hidden * 5 >= cols
+}
+
+fn lowest_in_column(m: &Mask, x: u32) -> Option<u32> {
+    let [_, y1, _, y2] = m.window();
+    (y1..y2).rev().find(|&y| m.contains(x, y))
+}
+
+/// Horizontal unit vector along the line of sight from the camera to `p`.
+fn view_dir(camera: &Camera, p: &Point3<f64>) -> Option<Vector2<f64>> {
+    let eye = camera.world_from_camera.translation.vector;
+    let d = Vector2::new(p.x - eye.x, p.y - eye.y);
+    let n = d.norm();
+    (n > 1e-9).then(|| d / n)
+}
+
+/// How world-vertical lines look in the image: they all pass through the nadir's vanishing
+/// point (the image of the direction straight down), or are parallel when the camera looks
+/// horizontally.
+#[derive(Debug, Clone, Copy)]
+enum Verticals {
+    /// Lines through this point (pixels); "down" is towards it.
+    Through([f64; 2]),
+    /// Parallel lines along this unit direction (pointing down).
+    Parallel([f64; 2]),
+}
+
+impl Verticals {
+    fn of(camera: &Camera) -> Option<Verticals> {
+        let k = &camera.intrinsics;
+        let d = camera.world_from_camera.rotation.inverse() * Vector3::new(0.0, 0.0, -1.0);
+        if d.z > 1e-6 {
+            Some(Verticals::Through([
+                k.fx * d.x / d.z + k.cx,
+                k.fy * d.y / d.z + k.cy,
+            ]))
+        } else if d.z > -1e-6 {
+            let v = Vector2::new(k.fx * d.x, k.fy * d.y);
+            let n = v.norm();
+            (n > 1e-12).then(|| Verticals::Parallel([v.x / n, v.y / n]))
+        } else {
+            None // looking up: the table is not below the objects in the image
+        }
+    }
+
+    /// (position across the verticals, height along them: larger = higher) of a pixel point,
+    /// relative to a reference direction so angles do not wrap.
+    fn coords(&self, p: [f64; 2], reference: [f64; 2]) -> (f64, f64) {
+        match *self {
+            Verticals::Through(v) => {
+                let (ax, ay) = (p[0] - v[0], p[1] - v[1]);
+                let (rx, ry) = (reference[0] - v[0], reference[1] - v[1]);
+                let rn = (rx * rx + ry * ry).sqrt().max(1e-9);
+                let (rx, ry) = (rx / rn, ry / rn);
+                let along = ax * rx + ay * ry;
+                let across = ax * ry - ay * rx;
+                // angle scaled to pixels at the reference distance: ≈ pixels across
+                (across.atan2(along) * rn, (ax * ax + ay * ay).sqrt())
+            }
+            Verticals::Parallel(d) => (p[0] * d[1] - p[1] * d[0], -(p[0] * d[0] + p[1] * d[1])),
+        }
+    }
+
+    /// Unit image direction pointing down the vertical through `p`.
+    fn down_at(&self, p: [f64; 2]) -> [f64; 2] {
+        match *self {
+            Verticals::Through(v) => {
+                let (ax, ay) = (v[0] - p[0], v[1] - p[1]);
+                let n = (ax * ax + ay * ay).sqrt().max(1e-9);
+                [ax / n, ay / n]
+            }
+            Verticals::Parallel(d) => d,
+        }
+    }
+}
+
+/// Metric size from the table plane (see the module doc). Each world-vertical line through
+/// the object is an image line through the nadir's vanishing point; along each, the lowest
+/// mask pixel is where the object meets the table and the highest is its top.
+fn metric_from_table(m: &Mask, camera: &Camera) -> Option<Metric> {
+    if m.area() < 12 {
+        return None;
+    }
+    let vert = Verticals::of(camera)?;
+    let (mut sx, mut sy) = (0.0, 0.0);
+    for (x, y) in m.pixels() {
+        sx += x as f64 + 0.5;
+        sy += y as f64 + 0.5;
+    }
+    let n = m.area() as f64;
+    let centroid = [sx / n, sy / n];
+    // Bin the mask's pixels by their vertical line (1 px wide bins), keeping per bin the
+    // lowest and the highest pixel.
+    let coords: Vec<((f64, f64), [f64; 2])> = m
+        .pixels()
+        .map(|(x, y)| {
+            let p = [x as f64 + 0.5, y as f64 + 0.5];
+            (vert.coords(p, centroid), p)
+        })
+        .collect();
+    let lo = coords.iter().map(|c| c.0 .0).fold(f64::INFINITY, f64::min);
+    let hi = coords
+        .iter()
+        .map(|c| c.0 .0)
+        .fold(f64::NEG_INFINITY, f64::max);
+    let bins = ((hi - lo).floor() as usize + 1).min(4096);
+    if bins < 2 {
+        return None;
+    }
+    let mut lowest: Vec<Option<(f64, [f64; 2])>> = vec![None; bins];
+    let mut highest: Vec<Option<(f64, [f64; 2])>> = vec![None; bins];
+    for ((a, up), p) in &coords {
+        let b = ((a - lo).floor() as usize).min(bins - 1);
+        if lowest[b].is_none_or(|(u, _)| *up < u) {
+            lowest[b] = Some((*up, *p));
+        }
+        if highest[b].is_none_or(|(u, _)| *up > u) {
+            highest[b] = Some((*up, *p));
+        }
+    }
+    // Table contacts: the lower edge of each bin's lowest pixel, on z = 0.
+    let mut contacts: Vec<Point3<f64>> = Vec::with_capacity(bins);
+    for (_, p) in lowest.iter().flatten() {
+        let d = vert.down_at(*p);
+        contacts.push(camera.unproject_to_plane(p[0] + 0.5 * d[0], p[1] + 0.5 * d[1], 0.0)?);
+    }
+    let (left, right) = (*contacts.first()?, *contacts.last()?);
+    let mid0 = Point3::from((left.coords + right.coords) / 2.0);
+    let dir = view_dir(camera, &mid0)?;
+    let across = Vector2::new(-dir.y, dir.x);
+    // The extreme bins are half a pixel inside the silhouette: add one pixel's width.
+    let eye = Point3::from(camera.world_from_camera.translation.vector);
+    let px_m = (mid0 - eye).norm() / camera.intrinsics.fx;
+    let width = ((right - left).xy().dot(&across)).abs() + px_m;
+    // The nearest contact is the footprint's robot-facing side. A single view does not show
+    // how deep the footprint is: take it as deep as it is wide (a round or square footprint).
+    let nearest = contacts.iter().min_by(|a, b| {
+        (*a - mid0)
+            .xy()
+            .dot(&dir)
+            .total_cmp(&(*b - mid0).xy().dot(&dir))
+    })?;
+    let n_along = (nearest - mid0).xy().dot(&dir);
+    let depth = width;
+    let mid = Point3::new(
+        mid0.x + dir.x * (n_along + depth / 2.0),
+        mid0.y + dir.y * (n_along + depth / 2.0),
+        0.0,
+    );
+    // Height: the top of the vertical through the footprint's far side.
+    let far = Point3::new(
+        mid.x + dir.x * depth / 2.0,
+        mid.y + dir.y * depth / 2.0,
+        0.0,
+    );
+    let far_px = camera.project(&far)?;
+    let (fa, _) = vert.coords(far_px, centroid);
+    let fb = ((fa - lo).floor().max(0.0) as usize).min(bins - 1);
+    // The bin of the far side, or the nearest non-empty one.
+    let top = (0..bins)
+        .filter_map(|k| highest[k].map(|h| (k.abs_diff(fb), h)))
+        .min_by_key(|(dist, _)| *dist)
+        .map(|(_, h)| h.1)?;
+    let up = vert.down_at(top);
+    let (o, d) = camera.ray_through(top[0] - 0.5 * up[0], top[1] - 0.5 * up[1]);
+    let denom = d.xy().dot(&dir);
+    if denom.abs() < 1e-9 {
+        return None;
+    }
+    let t = (far.coords.xy() - o.coords.xy()).dot(&dir) / denom;
+    let far_height = (o + d * t).z.max(0.0);
+    // The silhouette's ends: on a prism they are vertical edges from the table to the top.
+    let filled: Vec<usize> = (0..bins).filter(|&k| lowest[k].is_some()).collect();
+    let edge = |ks: &[usize]| -> f64 {
+        ks.iter()
+            .filter_map(|&k| {
+                let (_, b) = lowest[k]?;
+                let (_, t) = highest[k]?;
+                let db = vert.down_at(b);
+                let g = camera.unproject_to_plane(b[0] + 0.5 * db[0], b[1] + 0.5 * db[1], 0.0)?;
+                let dt = vert.down_at(t);
+                let (o, d) = camera.ray_through(t[0] - 0.5 * dt[0], t[1] - 0.5 * dt[1]);
+                // closest approach of the ray to the vertical line through g
+                let dh = d.xy();
+                let denom = dh.norm_squared();
+                if denom < 1e-12 {
+                    return None;
+                }
+                let s = (g.coords.xy() - o.coords.xy()).dot(&dh) / denom;
+                Some((o + d * s).z.max(0.0))
+            })
+            .fold(0.0, f64::max)
+    };
+    let e = 2.min(filled.len());
+    let edges = [edge(&filled[..e]), edge(&filled[filled.len() - e..])];
+    let height = edges[0].max(edges[1]).max(far_height);
+    Some(Metric {
+        width,
+        depth,
+        height,
+        center: mid,
+        edge_heights: Some(edges),
+        far_height: Some(far_height),
+    })
+}
+
+/// Metric size from back-projected depth (camera z, metres, row-major, full image).
+fn metric_from_depth(m: &Mask, camera: &Camera, depth: &[f32]) -> Option<Metric> {
+    let w = camera.intrinsics.width as usize;
+    let eye = Point3::from(camera.world_from_camera.translation.vector);
+    let forward = camera.world_from_camera.rotation * Vector3::z();
+    let mut pts: Vec<Point3<f64>> = Vec::with_capacity(m.area());
+    for (x, y) in m.pixels() {
+        let z = *depth.get(y as usize * w + x as usize)? as f64;
+        if !z.is_finite() || z <= 0.0 {
+            continue;
+        }
+        let (_, d) = camera.ray_through(x as f64 + 0.5, y as f64 + 0.5);
+        let t = z / d.dot(&forward);
+        pts.push(eye + d * t);
+    }
+    if pts.len() < 12 {
+        return None;
+    }
+    let mut zs: Vec<f64> = pts.iter().map(|p| p.z).collect();
+    let k = ((zs.len() as f64) * 0.98) as usize;
+    let k = k.min(zs.len() - 1);
+    let (_, top, _) = zs.select_nth_unstable_by(k, f64::total_cmp);
+    let height = top.max(0.0);
+    let (mut lo_x, mut hi_x, mut lo_y, mut hi_y) = (f64::MAX, f64::MIN, f64::MAX, f64::MIN);
+    for p in &pts {
+        lo_x = lo_x.min(p.x);
+        hi_x = hi_x.max(p.x);
+        lo_y = lo_y.min(p.y);
+        hi_y = hi_y.max(p.y);
+    }
+    let center = Point3::new((lo_x + hi_x) / 2.0, (lo_y + hi_y) / 2.0, 0.0);
+    let dir = view_dir(camera, &center)?;
+    let across = Vector2::new(-dir.y, dir.x);
+    let (mut a_lo, mut a_hi, mut d_lo, mut d_hi) = (f64::MAX, f64::MIN, f64::MAX, f64::MIN);
+    for p in &pts {
+        let v = (p - center).xy();
+        a_lo = a_lo.min(v.dot(&across));
+        a_hi = a_hi.max(v.dot(&across));
+        d_lo = d_lo.min(v.dot(&dir));
+        d_hi = d_hi.max(v.dot(&dir));
+    }
+    Some(Metric {
+        width: a_hi - a_lo,
+        depth: d_hi - d_lo,
+        height,
+        center,
+        edge_heights: None,
+        far_height: None,
+    })
+}
+
+/// Free gap on the robot-facing side of instance `i` and the object that limits it.
+///
+/// A side grasp comes in horizontally from the robot at the target's mid-height; like the
+/// scripted expert it may turn the approach up to ±30° from radial. For each approach
+/// direction (0°, ±10°, ±20°, ±30°) the corridor is the strip as wide as the gripper leading
+/// to the target; an object inside it is an obstacle when it reaches up to the gripper
+/// (taller than the target's mid-height minus half the gripper's height). The clearance is the
+/// best direction's gap to its nearest obstacle; `None` when some direction has no obstacle
+/// within the corridor's length.
+fn clearance(i: usize, all: &[Cues], params: &ShapeParams) -> (Option<f64>, Option<usize>) {
+    const YAWS_DEG: [f64; 7] = [0.0, 10.0, -10.0, 20.0, -20.0, 30.0, -30.0];
+    let t = &all[i];
+    let (Some(ct), Some(ft), Some(ht)) = (t.center_world, t.footprint_m, t.height_m) else {
+        return (None, None);
+    };
+    let base = Vector2::from(params.robot_base_xy);
+    let ct = Vector2::new(ct[0], ct[1]);
+    let to_robot = base - ct;
+    let dist = to_robot.norm();
+    if dist < 1e-6 {
+        return (None, None);
+    }
+    let radial = to_robot / dist;
+    let rt = ft / 2.0;
+    let reach_height = ht / 2.0 - params.gripper_half_height_m;
+    let mut best: Option<(f64, usize)> = None;
+    for yaw in YAWS_DEG {
+        let (s, c) = yaw.to_radians().sin_cos();
+        let a = Vector2::new(c * radial.x - s * radial.y, s * radial.x + c * radial.y);
+        let mut nearest: Option<(f64, usize)> = None;
+        for (j, o) in all.iter().enumerate() {
+            if j == i {
+                continue;
+            }
+            let (Some(co), Some(fo), Some(ho)) = (o.center_world, o.footprint_m, o.height_m) else {
+                continue;
+            };
+            if ho < reach_height {
+                continue; // the gripper passes over it
+            }
+            let ro = fo / 2.0;
+            let v = Vector2::new(co[0], co[1]) - ct;
+            let along = v.dot(&a);
+            let lateral = (v.x * a.y - v.y * a.x).abs();
+            let gap = along - rt - ro;
+            if along <= 0.0
+                || gap > params.corridor_length_m
+                || lateral > params.corridor_half_width_m + ro
+            {
+                continue;
+            }
+            if nearest.is_none_or(|(g, _)| gap < g) {
+                nearest = Some((gap.max(0.0), j));
+            }
+        }
+        match nearest {
+            None => return (None, None), // a clear way in
+            Some((g, j)) => {
+                if best.is_none_or(|(bg, _)| g > bg) {
+                    best = Some((g, j));
+                }
+            }
+        }
+    }
+    match best {
+        Some((g, j)) => (Some(g), Some(j)),
+        None => (None, None),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_disc_mask_is_circular_and_solid() {
+        let cam = Camera::head(640, 480);
+        let m = Mask::from_fn([640, 480], [0, 0, 640, 480], |x, y| {
+            let (dx, dy) = (x as f64 - 320.0, y as f64 - 240.0);
+            dx * dx + dy * dy < 900.0
+        });
+        let img = RgbImage::from_pixel(640, 480, image::Rgb([200, 200, 200]));
+        let c = cues_for_all(&img, &[&m], &cam, None, None, &ShapeParams::default());
+        let c = &c[0];
+        assert!(c.circularity > 0.85, "{}", c.circularity);
+        assert!(c.aspect_ratio < 1.1);
+        assert!(
+            c.solidity > 0.95 && c.extent > 0.76 && c.extent < 0.82,
+            "{} {}",
+            c.solidity,
+            c.extent
+        );
+        assert_eq!(c.clearance_m, None);
+        assert!(c.shading_variation < 1e-6, "{}", c.shading_variation);
+    }
+}
