@@ -5,6 +5,7 @@ use anyhow::Result;
 use clap::{Parser, Subcommand};
 
 mod cmd;
+mod report;
 
 /// RGMP: geometric-prior skill selection + ARGN + GMM for robot manipulation.
 #[derive(Parser, Debug)]
@@ -30,6 +31,15 @@ enum Command {
     Collect(cmd::collect::Args),
     /// Inspect, recover and import demonstration recordings (MCAP).
     Demos(cmd::demos::Args),
+    /// Train a skill (ARGN + GMM) from demonstrations into a skill library.
+    Train(cmd::train::Args),
+    /// One GSS → ARGN → GMM step on an image with a skill library.
+    Run(cmd::run::Args),
+    /// The paper's protocol in the simulated world: Acc_s, Acc_t, Acc per object.
+    Eval(cmd::eval::Args),
+    /// The main job: collect demonstrations, train every skill, evaluate, write a report and a
+    /// Rerun recording.
+    Demo(cmd::demo::Args),
 }
 
 fn main() {
@@ -41,6 +51,10 @@ fn main() {
         Command::Gmm(args) => cmd::gmm::run(args),
         Command::Collect(args) => cmd::collect::run(args),
         Command::Demos(args) => cmd::demos::run(args),
+        Command::Train(args) => cmd::train::run(args),
+        Command::Run(args) => cmd::run::run(args),
+        Command::Eval(args) => cmd::eval::run(args),
+        Command::Demo(args) => cmd::demo::run(args),
     };
     if let Err(err) = result {
         eprintln!("error: {err:#}");

@@ -37,7 +37,7 @@ pub enum Distractors {
     /// These, in every episode.
     Fixed(Vec<String>),
     /// Between 0 and `max` drawn from `pool` per episode (from the episode's seed), never the
-    /// episode's target.
+    /// episode's target nor one [`confusable`] with it.
     Random { pool: Vec<String>, max: usize },
 }
 
@@ -200,13 +200,23 @@ impl CollectConfig {
     }
 }
 
+/// Objects that should not share a scene because one instruction names both ("the coke" and
+/// the squashed Coke can).
+pub fn confusable(a: &str, b: &str) -> bool {
+    let pair = |x: &str, y: &str| (a == x && b == y) || (a == y && b == x);
+    pair("coke", "squashed_coke")
+}
+
 /// The distractors of the episode with scene seed `seed` (deterministic).
 pub fn distractors_for(d: &Distractors, target: &str, seed: u64) -> Vec<String> {
     match d {
         Distractors::Fixed(v) => v.clone(),
         Distractors::Random { pool, max } => {
             let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0xD157_AC70);
-            let mut candidates: Vec<&String> = pool.iter().filter(|n| *n != target).collect();
+            let mut candidates: Vec<&String> = pool
+                .iter()
+                .filter(|n| *n != target && !confusable(n, target))
+                .collect();
             candidates.shuffle(&mut rng);
             let n = rng.gen_range(0..=(*max).min(candidates.len()));
             candidates.into_iter().take(n).cloned().collect()

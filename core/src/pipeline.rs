@@ -15,6 +15,7 @@ use crate::skills::{SkillError, SkillLibrary};
 use crate::types::{JointTarget, Skill};
 use image::RgbImage;
 use serde::Serialize;
+use std::sync::Arc;
 use std::time::Instant;
 
 /// What the robot sees: an RGB image, optional depth (camera z in metres, row-major, same size)
@@ -140,7 +141,8 @@ pub enum PipelineError {
 pub struct Rgmp {
     pub gss: Gss,
     pub skills: SkillLibrary,
-    pub robot: Robot,
+    /// Shared with views that draw the arm (e.g. a background logger).
+    pub robot: Arc<Robot>,
     pub config: PipelineConfig,
 }
 
@@ -153,7 +155,7 @@ impl Rgmp {
         Rgmp {
             gss,
             skills,
-            robot,
+            robot: Arc::new(robot),
             config: PipelineConfig::default(),
         }
     }

@@ -31,6 +31,8 @@
 //! ```
 
 use crate::argn::{self, Argn, ArgnConfig, ArgnError, EpochStats, Sample, TrainConfig};
+use crate::gss::Gss;
+use crate::scene::Camera;
 use crate::gmm::{Data, Dims, FitParams, Gmm, GmmError, RefineMode, Refinement, Refiner};
 use crate::robot::Robot;
 use crate::types::{JointTarget, Skill, DOF};
@@ -404,6 +406,59 @@ impl std::fmt::Debug for SkillModel {
             .field("gmm_k", &self.gmm.k())
             .finish()
     }
+}
+
+/// Training samples made from recorded demonstrations.
+#[derive(Debug, Clone)]
+pub struct DemoSamples {
+    pub samples: Vec<Sample>,
+    /// Distinct target objects, in order of first appearance.
+    pub objects: Vec<String>,
+    /// Episodes left out because GSS found no target mask in them, with the reason.
+    pub skipped: Vec<String>,
+}
+
+/// Turns demonstrations into training samples. With `masks`, each sample gets the target mask
+/// GSS finds for the episode's instruction (what the pipeline will give the network at run
+/// time); an episode where GSS fails is skipped and reported.
+pub fn demo_samples(episodes: &[crate::record::StoredEpisode], masks: Option<&Gss>) -> DemoSamples {
+    let mut out = DemoSamples {
+        samples: Vec::with_capacity(episodes.len()),
+        objects: Vec::new(),
+        skipped: Vec::new(),
+    };
+    for stored in episodes {
+        let e = &stored.episode;
+        let mask = match masks {
+            None => None,
+            Some(gss) => {
+                let camera = e
+                    .meta
+                    .provenance
+                    .camera
+                    .unwrap_or_else(|| Camera::head(e.rgb.width(), e.rgb.height()));
+                match gss.select(&e.meta.instruction, &e.rgb, &camera) {
+                    Ok(d) => Some(d.mask.to_image()),
+                    Err(err) => {
+                        out.skipped
+                            .push(format!("episode {}: {err}", stored.index));
+                        continue;
+                    }
+                }
+            }
+        };
+        if let Some(o) = &e.meta.object {
+            if !out.objects.contains(o) {
+                out.objects.push(o.clone());
+            }
+        }
+        out.samples.push(Sample {
+            image: e.rgb.clone(),
+            mask,
+            target: e.label,
+        });
+    }
+    out
 }
 
 /// A folder of skill folders.

@@ -71,7 +71,7 @@ pub struct Args {
     pub json: bool,
 }
 
-fn load_camera(path: &Path) -> Result<Camera> {
+pub fn load_camera(path: &Path) -> Result<Camera> {
     let text =
         std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
     let v: serde_json::Value =
@@ -86,7 +86,7 @@ fn load_camera(path: &Path) -> Result<Camera> {
     })
 }
 
-fn load_depth(path: &Path, w: u32, h: u32) -> Result<Vec<f32>> {
+pub fn load_depth(path: &Path, w: u32, h: u32) -> Result<Vec<f32>> {
     let img = image::open(path)
         .with_context(|| format!("reading depth {}", path.display()))?
         .into_luma16();

@@ -5,3 +5,7 @@ pub mod demos;
 pub mod gmm;
 pub mod gss;
 pub mod scene;
+pub mod demo;
+pub mod eval;
+pub mod run;
+pub mod train;

@@ -38,6 +38,9 @@ pub mod ops;
 pub mod optim;
 mod predict;
 pub mod train;
+mod view;
+
+pub use view::colormap;
 
 pub use config::{ArgnConfig, Head, Preset};
 pub use data::{Augment, Normalization, Sample};

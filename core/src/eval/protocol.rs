@@ -111,12 +111,6 @@ pub fn instruction(object: &str, trial: usize) -> String {
     }
 }
 
-/// Objects that must not share a scene because one instruction would name both.
-fn confusable(a: &str, b: &str) -> bool {
-    let pair = |x: &str, y: &str| (a == x && b == y) || (a == y && b == x);
-    pair("coke", "squashed_coke")
-}
-
 /// Scene seed of trial `trial` of object number `index`.
 fn trial_seed(seed: u64, index: usize, trial: usize) -> u64 {
     seed.wrapping_mul(1_000_003)
@@ -147,13 +141,8 @@ pub fn evaluate(
     let mut trials = Vec::new();
     let mut step_ms = Vec::new();
     for (index, object) in protocol.objects.iter().enumerate() {
-        let pool: Vec<String> = OBJECT_NAMES
-            .iter()
-            .filter(|n| **n != object && !confusable(n, object))
-            .map(|n| n.to_string())
-            .collect();
         let distractors = Distractors::Random {
-            pool,
+            pool: OBJECT_NAMES.iter().map(|n| n.to_string()).collect(),
             max: protocol.max_distractors,
         };
         for trial in 0..protocol.trials {

@@ -1,0 +1,100 @@
+//! `rgmp eval`: the paper's protocol in the simulated world with a skill library — per object
+//! Acc_s, Acc_t and Acc as a table (or JSON), every trial optionally logged to Rerun.
+
+use super::run::build_rgmp;
+use anyhow::{Context, Result};
+use rgmp::eval::{evaluate, EvalReport, Protocol};
+use rgmp::gmm::RefineMode;
+use std::path::PathBuf;
+use std::sync::Arc;
+
+#[derive(clap::Args, Debug)]
+pub struct Args {
+    /// Skill library folder.
+    #[arg(long)]
+    pub skills: PathBuf,
+    /// Target objects (comma-separated).
+    #[arg(long, value_delimiter = ',', default_value = "fanta,coke,spray,hand")]
+    pub objects: Vec<String>,
+    /// Trials per object.
+    #[arg(long, default_value_t = 20)]
+    pub trials: usize,
+    #[arg(long, default_value_t = 3)]
+    pub seed: u64,
+    /// At most this many distractors per scene.
+    #[arg(long, default_value_t = 2)]
+    pub distractors: usize,
+    /// GSS rules file (TOML) replacing the shipped rules.
+    #[arg(long)]
+    pub rules: Option<PathBuf>,
+    /// GMM refinement: project, snap or none.
+    #[arg(long, default_value = "project")]
+    pub refine: RefineMode,
+    /// Save every trial to a Rerun recording.
+    #[arg(long)]
+    pub rrd: Option<PathBuf>,
+    /// Stream every trial to a running Rerun viewer.
+    #[arg(long, num_args = 0..=1, default_missing_value = "")]
+    pub connect: Option<String>,
+    /// Print the report as JSON.
+    #[arg(long)]
+    pub json: bool,
+    /// Do not print per-trial progress.
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+pub fn run(args: Args) -> Result<()> {
+    let rgmp = build_rgmp(&args.skills, args.rules.as_deref(), args.refine)?;
+    let names: Vec<&str> = args.objects.iter().map(|s| s.trim()).collect();
+    let mut protocol = Protocol::new(&names, args.trials, args.seed);
+    protocol.max_distractors = args.distractors;
+    let logger = match (&args.rrd, &args.connect) {
+        (None, None) => None,
+        (rrd, connect) => Some(rgmp_rerun::TraceLogger::new(
+            rgmp_rerun::sink(rrd.as_deref(), connect.as_deref()),
+            &rgmp.skills,
+            &rgmp.robot,
+        )?),
+    };
+    let quiet = args.quiet || args.json;
+    let mut n = 0usize;
+    let report = evaluate(&rgmp, &protocol, |trial, trace| {
+        if let (Some(l), Some(t)) = (&logger, trace) {
+            l.log_trace(n as i64, Arc::new(t.clone()));
+            l.log_trial(n as i64, trial);
+        }
+        n += 1;
+        if !quiet {
+            eprintln!("{}", trial_line(trial));
+        }
+    })
+    .context("evaluating")?;
+    if let Some(l) = logger {
+        l.finish().context("writing the Rerun recording")?;
+    }
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&report)?);
+    } else {
+        print_report(&report);
+    }
+    Ok(())
+}
+
+/// One line per trial.
+pub fn trial_line(t: &rgmp::eval::TrialResult) -> String {
+    format!(
+        "{:<14} trial {:>2}  {:<28} skill {:<10} {}  {}",
+        t.object,
+        t.trial,
+        format!("{:?}", t.instruction),
+        t.chosen_skill.map_or("-".to_string(), |s| s.to_string()),
+        if t.skill_ok && t.executed { "ok  " } else { "FAIL" },
+        t.failure.as_deref().unwrap_or("")
+    )
+}
+
+pub fn print_report(r: &EvalReport) {
+    print!("{}", r.table());
+    println!("median step {:.1} ms", r.median_step_ms);
+}

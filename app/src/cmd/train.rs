@@ -1,0 +1,126 @@
+//! `rgmp train`: train one skill (ARGN + GMM) from recorded demonstrations into a skill folder.
+
+use anyhow::{bail, Context, Result};
+use rgmp::argn::{ArgnConfig, Preset, TrainConfig};
+use rgmp::gss::Gss;
+use rgmp::record::{read_episodes, EpisodeFilter};
+use rgmp::skills::{demo_samples, train_skill, SkillTraining};
+use rgmp::Skill;
+use std::path::PathBuf;
+
+#[derive(clap::Args, Debug)]
+pub struct Args {
+    /// Demonstration recordings (MCAP); only episodes of --skill are used.
+    #[arg(long, num_args = 1.., required = true)]
+    pub demos: Vec<PathBuf>,
+    /// The skill to train.
+    #[arg(long)]
+    pub skill: Skill,
+    /// Skill library folder; the skill is written to OUT/<skill>/.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Network size: paper (64/128/256), small (32/64/128) or tiny.
+    #[arg(long, default_value = "paper")]
+    pub preset: String,
+    /// Maximum epochs (early stopping on validation MSE may stop sooner).
+    #[arg(long, default_value_t = 60)]
+    pub epochs: usize,
+    /// Network input size (square, multiple of 16).
+    #[arg(long)]
+    pub size: Option<usize>,
+    /// Give the network the GSS target mask as a fourth channel (GSS runs on each
+    /// demonstration with its instruction, as it will at run time).
+    #[arg(long)]
+    pub target_channel: bool,
+    #[arg(long, default_value_t = 8)]
+    pub batch_size: usize,
+    /// Mixture components of the GMM.
+    #[arg(long, default_value_t = 6)]
+    pub gmm_k: usize,
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Do not draw a progress bar.
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+pub fn parse_preset(name: &str) -> Result<Preset> {
+    Preset::ALL
+        .into_iter()
+        .find(|p| p.as_str() == name)
+        .with_context(|| format!("unknown preset {name:?} (paper, small, tiny)"))
+}
+
+pub fn run(args: Args) -> Result<()> {
+    let mut argn = ArgnConfig::preset(parse_preset(&args.preset)?);
+    if let Some(s) = args.size {
+        argn.input_size = s;
+    }
+    argn.target_channel = args.target_channel;
+    argn.validate().context("--size / --preset")?;
+    let mut episodes = Vec::new();
+    for path in &args.demos {
+        let found = read_episodes(path, &EpisodeFilter::default().skill(args.skill))
+            .with_context(|| format!("reading {}", path.display()))?;
+        if found.is_empty() {
+            eprintln!(
+                "warning: {} has no {} episodes",
+                path.display(),
+                args.skill
+            );
+        }
+        episodes.extend(found);
+    }
+    if episodes.len() < 4 {
+        bail!(
+            "{} {} demonstrations in {}: need at least 4",
+            episodes.len(),
+            args.skill,
+            args.demos
+                .iter()
+                .map(|p| p.display().to_string())
+                .collect::<Vec<_>>()
+                .join(", ")
+        );
+    }
+    let gss = Gss::offline();
+    let data = demo_samples(&episodes, args.target_channel.then_some(&gss));
+    for s in &data.skipped {
+        eprintln!("warning: skipped {s}");
+    }
+    let training = SkillTraining {
+        argn,
+        train: TrainConfig {
+            epochs: args.epochs,
+            batch_size: args.batch_size,
+            seed: args.seed,
+            progress: !args.quiet,
+            ..Default::default()
+        },
+        gmm_k: args.gmm_k,
+        gmm_seed: args.seed,
+    };
+    let sources: Vec<String> = args.demos.iter().map(|p| p.display().to_string()).collect();
+    let model = train_skill(args.skill, &data.samples, &data.objects, &sources, &training)?;
+    let dir = args.out.join(args.skill.as_str());
+    model
+        .save(&dir)
+        .with_context(|| format!("saving the skill to {}", dir.display()))?;
+    let m = &model.meta;
+    println!(
+        "trained {} on {} demonstrations ({} train / {} validation), {} epochs (best {}), \
+         validation MSE {} (predicting the mean: {}), GMM K = {}; wrote {}",
+        args.skill,
+        m.demos,
+        m.train_samples,
+        m.val_samples,
+        m.epochs,
+        m.best_epoch,
+        m.val_mse.map_or("-".into(), |v| format!("{v:.4}")),
+        m.mean_baseline_val_mse
+            .map_or("-".into(), |v| format!("{v:.4}")),
+        model.gmm.k(),
+        dir.display()
+    );
+    Ok(())
+}
