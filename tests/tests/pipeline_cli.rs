@@ -47,7 +47,7 @@ fn demo_writes_skills_report_and_a_recording_with_every_view() {
     ] {
         assert!(paths.iter().any(|e| e.trim_start_matches('/') == p), "{p} not in {paths:?}");
     }
-    for prefix in ["gmm/", "robot/a_in", "robot/a_star", "robot/expert", "trial/"] {
+    for prefix in ["gmm/", "robot/a_in", "robot/a_star", "robot/expert", "scalars/"] {
         assert!(
             paths.iter().any(|e| e.trim_start_matches('/').starts_with(prefix)),
             "nothing under {prefix} in {paths:?}"

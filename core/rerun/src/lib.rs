@@ -31,6 +31,7 @@ pub mod paths;
 mod read;
 mod robot;
 mod text;
+mod trace;
 
 pub use blueprint::default_blueprint;
 pub use camera::{log_box, log_boxes, log_image, log_mask, TARGET_COLOUR};
@@ -42,6 +43,7 @@ pub use logger::{Job, Logger, Sink, DEFAULT_VIEWER_ADDR};
 pub use read::{blueprint_entity_paths, entity_paths, entity_paths_from_bytes};
 pub use robot::log_robot;
 pub use text::{log_scalar, log_text};
+pub use trace::{decision_markdown, sink, TraceLogger};
 
 /// The Rerun SDK this crate is built on (for `RecordingStream` in job signatures).
 pub use rerun;
