@@ -88,7 +88,11 @@ impl Logger {
         sink: Sink,
         blueprint: Option<rerun::blueprint::Blueprint>,
     ) -> Result<Logger, RerunError> {
-        let mut builder = RecordingStreamBuilder::new(app_id);
+        let app = rerun::ApplicationId::try_new(app_id).map_err(|e| RerunError::Data {
+            entity: format!("application id {app_id:?}"),
+            reason: e.to_string(),
+        })?;
+        let mut builder = RecordingStreamBuilder::new(app);
         if let Some(blueprint) = blueprint {
             builder = builder.with_blueprint(blueprint);
         }
