@@ -18,8 +18,10 @@ pub fn entity_paths(rrd: &Path) -> Result<BTreeSet<String>, RerunError> {
         file: rrd.display().to_string(),
         reason: e.to_string(),
     })?;
+    let len = file_len(&file, rrd)?;
     paths_of_kind(
         std::io::BufReader::new(file),
+        len,
         StoreKind::Recording,
         &rrd.display().to_string(),
     )
@@ -28,7 +30,7 @@ pub fn entity_paths(rrd: &Path) -> Result<BTreeSet<String>, RerunError> {
 /// [`entity_paths`] of an in-memory `.rrd` (what [`crate::Logger::finish`] returns for
 /// [`crate::Sink::Memory`]).
 pub fn entity_paths_from_bytes(rrd: &[u8]) -> Result<BTreeSet<String>, RerunError> {
-    paths_of_kind(rrd, StoreKind::Recording, "in-memory recording")
+    paths_of_kind(rrd, rrd.len() as u64, StoreKind::Recording, "in-memory recording")
 }
 
 /// The entity paths of the blueprint stored in an `.rrd` file (`viewport`, `container/..`,
@@ -38,15 +40,29 @@ pub fn blueprint_entity_paths(rrd: &Path) -> Result<BTreeSet<String>, RerunError
         file: rrd.display().to_string(),
         reason: e.to_string(),
     })?;
+    let len = file_len(&file, rrd)?;
     paths_of_kind(
         std::io::BufReader::new(file),
+        len,
         StoreKind::Blueprint,
         &rrd.display().to_string(),
     )
 }
 
+fn file_len(file: &std::fs::File, path: &Path) -> Result<u64, RerunError> {
+    file.metadata()
+        .map(|m| m.len())
+        .map_err(|e| RerunError::Read {
+            file: path.display().to_string(),
+            reason: e.to_string(),
+        })
+}
+
+/// Decodes every message; fails on a decoding error and on trailing bytes the decoder could
+/// not use (a truncated or partly corrupt file, which the decoder itself skips silently).
 fn paths_of_kind(
     reader: impl BufRead,
+    len: u64,
     kind: StoreKind,
     name: &str,
 ) -> Result<BTreeSet<String>, RerunError> {
@@ -56,7 +72,8 @@ fn paths_of_kind(
     };
     let mut paths = BTreeSet::new();
     let mut messages = 0usize;
-    for msg in DecoderApp::decode_lazy(reader) {
+    let mut decoder = DecoderApp::decode_lazy(reader);
+    for msg in &mut decoder {
         let msg = msg.map_err(|e| fail(format!("not a valid .rrd: {e}")))?;
         messages += 1;
         let LogMsg::ArrowMsg(store, arrow) = &msg else {
@@ -74,6 +91,12 @@ fn paths_of_kind(
     }
     if messages == 0 {
         return Err(fail("no Rerun messages (empty or not an .rrd)".into()));
+    }
+    let used = decoder.num_bytes_processed();
+    if used != len {
+        return Err(fail(format!(
+            "truncated or corrupt: only the first {used} of {len} bytes decode"
+        )));
     }
     Ok(paths)
 }

@@ -152,7 +152,12 @@ fn the_default_blueprint_is_saved_with_the_recording() {
     logger.submit(|rec| log_scalar(rec, "scalars/x", 1.0));
     logger.finish().unwrap();
     let bp = blueprint_entity_paths(&with).unwrap();
-    let count = |prefix: &str| bp.iter().filter(|p| p.starts_with(prefix)).count();
+    // `view/<id>` and `container/<id>` (views also have `view/<id>/ViewContents`).
+    let count = |prefix: &str| {
+        bp.iter()
+            .filter(|p| p.strip_prefix(prefix).is_some_and(|id| !id.contains('/')))
+            .count()
+    };
     assert!(bp.contains("viewport"), "{bp:?}");
     // camera, three decay stages, world, decision, scalars; five containers.
     assert_eq!(count("view/"), 7, "{bp:?}");
