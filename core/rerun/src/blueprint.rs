@@ -2,8 +2,7 @@
 //! GMM + robot view and the decision text and per-trial scalars on the right.
 
 use rerun::blueprint::{
-    Blueprint, Horizontal, Spatial2DView, Spatial3DView, TextDocumentView, TimeSeriesView,
-    Vertical,
+    Blueprint, Horizontal, Spatial2DView, Spatial3DView, TextDocumentView, TimeSeriesView, Vertical,
 };
 
 use crate::paths;
@@ -30,9 +29,10 @@ pub fn default_blueprint() -> Blueprint {
             .with_contents(["$origin/**"])
             .into()
     }));
-    let world = Spatial3DView::new("world")
-        .with_origin("/")
-        .with_contents([format!("/{}/**", paths::GMM), format!("/{}/**", paths::ROBOT)]);
+    let world = Spatial3DView::new("world").with_origin("/").with_contents([
+        format!("/{}/**", paths::GMM),
+        format!("/{}/**", paths::ROBOT),
+    ]);
     let decision = TextDocumentView::new("GSS decision").with_origin(paths::GSS_DECISION);
     let scalars = TimeSeriesView::new("per trial").with_origin(paths::SCALARS);
     let left = Vertical::new([camera.into(), stages.into()]).with_row_shares([2.0, 1.0]);

@@ -32,7 +32,11 @@ pub fn log_image(
     if w == 0 || h == 0 {
         return Err(RerunError::data(entity, "empty image"));
     }
-    log_at(rec, entity, &Image::from_rgb24(image.as_raw().clone(), [w, h]))
+    log_at(
+        rec,
+        entity,
+        &Image::from_rgb24(image.as_raw().clone(), [w, h]),
+    )
 }
 
 /// Logs one box `[x1, y1, x2, y2]` (pixels) with its label, in the target colour.
@@ -130,8 +134,5 @@ fn min_size(entity: &str, b: &BoxPx) -> Result<([f32; 2], [f32; 2]), RerunError>
             format!("box {b:?} is not [x1, y1, x2, y2] with x1 <= x2, y1 <= y2"),
         ));
     }
-    Ok((
-        [x1 as f32, y1 as f32],
-        [(x2 - x1) as f32, (y2 - y1) as f32],
-    ))
+    Ok(([x1 as f32, y1 as f32], [(x2 - x1) as f32, (y2 - y1) as f32]))
 }

@@ -59,7 +59,10 @@ pub fn log_decay_maps(
 /// The maps bilinearly upsampled to `[width, height]`, each normalised to its own 0..1 range,
 /// averaged, and coloured with inferno; alpha grows with the value so low-decay regions leave
 /// the image visible. Also usable for a PNG of the overlay (composite it over the image).
-pub fn decay_overlay(maps: &[DecayMap], image_size: [u32; 2]) -> Result<image::RgbaImage, RerunError> {
+pub fn decay_overlay(
+    maps: &[DecayMap],
+    image_size: [u32; 2],
+) -> Result<image::RgbaImage, RerunError> {
     let entity = paths::CAMERA_DECAY_OVERLAY;
     let [w, h] = image_size;
     if w == 0 || h == 0 {
@@ -166,7 +169,11 @@ mod tests {
     #[test]
     fn the_overlay_is_hot_and_opaque_where_the_maps_are_high() {
         // Hot spots in the top-left cell of every stage, at three resolutions.
-        let maps = [map(1, 8, 6, (0, 0)), map(2, 4, 3, (0, 0)), map(3, 2, 2, (0, 0))];
+        let maps = [
+            map(1, 8, 6, (0, 0)),
+            map(2, 4, 3, (0, 0)),
+            map(3, 2, 2, (0, 0)),
+        ];
         let overlay = decay_overlay(&maps, [80, 60]).unwrap();
         assert_eq!(overlay.dimensions(), (80, 60));
         let corner = overlay.get_pixel(0, 0).0;

@@ -51,10 +51,11 @@ pub(crate) fn log_at<AS: ?Sized + rerun::AsComponents>(
     entity: &str,
     archetype: &AS,
 ) -> Result<(), RerunError> {
-    rec.log(entity, archetype).map_err(|source| RerunError::Log {
-        entity: entity.to_owned(),
-        source,
-    })
+    rec.log(entity, archetype)
+        .map_err(|source| RerunError::Log {
+            entity: entity.to_owned(),
+            source,
+        })
 }
 
 /// Like [`log_at`], as static data (valid on every timeline).

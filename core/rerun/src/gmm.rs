@@ -38,7 +38,10 @@ pub fn log_gmm_ee(
 ) -> Result<(), RerunError> {
     let points_path = format!("{entity}/points");
     if let Some(p) = points.iter().find(|p| !p.iter().all(|v| v.is_finite())) {
-        return Err(RerunError::data(&points_path, format!("non-finite point {p:?}")));
+        return Err(RerunError::data(
+            &points_path,
+            format!("non-finite point {p:?}"),
+        ));
     }
     let components_path = format!("{entity}/components");
     if let Some(h) = highlight.filter(|&h| h >= components.len()) {
@@ -52,7 +55,12 @@ pub fn log_gmm_ee(
     let mut rotations = Vec::with_capacity(components.len());
     let mut labels = Vec::with_capacity(components.len());
     for (i, c) in components.iter().enumerate() {
-        let fail = |reason: String| RerunError::data(&components_path, format!("component {i} ({}): {reason}", c.label));
+        let fail = |reason: String| {
+            RerunError::data(
+                &components_path,
+                format!("component {i} ({}): {reason}", c.label),
+            )
+        };
         if !c.mean.iter().all(|v| v.is_finite()) {
             return Err(fail(format!("non-finite mean {:?}", c.mean)));
         }
@@ -63,7 +71,9 @@ pub fn log_gmm_ee(
         centres.push(c.mean.map(|v| v as f32));
         halves.push(half.map(|v| v as f32));
         let q = rotation.coords;
-        rotations.push(Quaternion::from_xyzw([q.x as f32, q.y as f32, q.z as f32, q.w as f32]));
+        rotations.push(Quaternion::from_xyzw([
+            q.x as f32, q.y as f32, q.z as f32, q.w as f32,
+        ]));
         labels.push(format!("{} (w={:.2})", c.label, c.weight));
     }
     let rgba = |[r, g, b, a]: [u8; 4]| Color::from_unmultiplied_rgba(r, g, b, a);
@@ -83,9 +93,15 @@ pub fn log_gmm_ee(
             .with_labels(labels)
             .with_fill_mode(FillMode::MajorWireframe)
             .with_colors((0..components.len()).map(|i| {
-                rgba(if chosen(i) { HIGHLIGHT_COLOUR } else { COMPONENT_COLOUR })
+                rgba(if chosen(i) {
+                    HIGHLIGHT_COLOUR
+                } else {
+                    COMPONENT_COLOUR
+                })
             }))
-            .with_line_radii((0..components.len()).map(|i| if chosen(i) { 0.003_f32 } else { 0.001 })),
+            .with_line_radii(
+                (0..components.len()).map(|i| if chosen(i) { 0.003_f32 } else { 0.001 }),
+            ),
     )
 }
 
@@ -128,7 +144,9 @@ mod tests {
     fn ellipsoid_axes_rebuild_the_covariance() {
         // A rotated, anisotropic covariance: R diag(4, 1, 0.25) R^T.
         let r = Rotation3::from_euler_angles(0.3, -0.7, 1.1);
-        let cov = r.matrix() * Matrix3::from_diagonal(&Vector3::new(4.0, 1.0, 0.25)) * r.matrix().transpose();
+        let cov = r.matrix()
+            * Matrix3::from_diagonal(&Vector3::new(4.0, 1.0, 0.25))
+            * r.matrix().transpose();
         let rows = std::array::from_fn(|i| std::array::from_fn(|j| cov[(i, j)]));
         let (half, q) = ellipsoid_axes(&rows, 2.0).unwrap();
         let mut sorted = half;
@@ -145,11 +163,15 @@ mod tests {
     #[test]
     fn ellipsoid_axes_reject_bad_covariances() {
         let asym = [[1.0, 0.5, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]];
-        assert!(ellipsoid_axes(&asym, 2.0).unwrap_err().contains("symmetric"));
+        assert!(ellipsoid_axes(&asym, 2.0)
+            .unwrap_err()
+            .contains("symmetric"));
         let neg = [[1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, 1.0]];
         assert!(ellipsoid_axes(&neg, 2.0).unwrap_err().contains("negative"));
         let nan = [[f64::NAN, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]];
-        assert!(ellipsoid_axes(&nan, 2.0).unwrap_err().contains("non-finite"));
+        assert!(ellipsoid_axes(&nan, 2.0)
+            .unwrap_err()
+            .contains("non-finite"));
         // Degenerate (rank 1) is fine: a flat ellipsoid.
         let flat = [[1.0, 0.0, 0.0], [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]];
         let (half, _) = ellipsoid_axes(&flat, 2.0).unwrap();

@@ -34,7 +34,11 @@ impl std::fmt::Display for Sink {
         match self {
             Sink::File(path) => write!(f, "file {}", path.display()),
             Sink::Connect(addr) => {
-                write!(f, "viewer at {}", addr.as_deref().unwrap_or(DEFAULT_VIEWER_ADDR))
+                write!(
+                    f,
+                    "viewer at {}",
+                    addr.as_deref().unwrap_or(DEFAULT_VIEWER_ADDR)
+                )
             }
             Sink::Memory => f.write_str("memory"),
         }

@@ -30,7 +30,12 @@ pub fn entity_paths(rrd: &Path) -> Result<BTreeSet<String>, RerunError> {
 /// [`entity_paths`] of an in-memory `.rrd` (what [`crate::Logger::finish`] returns for
 /// [`crate::Sink::Memory`]).
 pub fn entity_paths_from_bytes(rrd: &[u8]) -> Result<BTreeSet<String>, RerunError> {
-    paths_of_kind(rrd, rrd.len() as u64, StoreKind::Recording, "in-memory recording")
+    paths_of_kind(
+        rrd,
+        rrd.len() as u64,
+        StoreKind::Recording,
+        "in-memory recording",
+    )
 }
 
 /// The entity paths of the blueprint stored in an `.rrd` file (`viewport`, `container/..`,

@@ -80,9 +80,9 @@ pub fn log_robot(
         let path = format!("{entity}/spheres");
         let arch = Ellipsoids3D::from_centers_and_half_sizes(spheres.centers, spheres.half_sizes)
             .with_labels(spheres.labels)
-        .with_show_labels(false)
-        .with_fill_mode(FillMode::Solid)
-        .with_colors([colour]);
+            .with_show_labels(false)
+            .with_fill_mode(FillMode::Solid)
+            .with_colors([colour]);
         log_at(rec, &path, &arch)?;
     }
     if !mesh.triangles.is_empty() {
@@ -110,8 +110,9 @@ impl Prims {
         let t = pose.translation.vector;
         let q = pose.rotation.coords; // (i, j, k, w)
         self.centers.push([t.x as f32, t.y as f32, t.z as f32]);
-        self.quaternions
-            .push(Quaternion::from_xyzw([q.x as f32, q.y as f32, q.z as f32, q.w as f32]));
+        self.quaternions.push(Quaternion::from_xyzw([
+            q.x as f32, q.y as f32, q.z as f32, q.w as f32,
+        ]));
         self.half_sizes.push(half.map(|v| v as f32));
         self.lengths.push(length as f32);
         self.labels.push(label.to_owned());

@@ -103,9 +103,14 @@ fn log_everything(logger: &Logger) -> BTreeSet<String> {
             log_boxes(
                 rec,
                 paths::CAMERA_INSTANCES,
-                &[([10.0, 8.0, 30.0, 40.0], "fanta"), ([40.0, 5.0, 60.0, 20.0], "coke")],
+                &[
+                    ([10.0, 8.0, 30.0, 40.0], "fanta"),
+                    ([40.0, 5.0, 60.0, 20.0], "coke"),
+                ],
             )?;
-            let mask: Vec<u8> = (0..64 * 48).map(|i| if i % 64 < 20 { 255 } else { 0 }).collect();
+            let mask: Vec<u8> = (0..64 * 48)
+                .map(|i| if i % 64 < 20 { 255 } else { 0 })
+                .collect();
             log_mask(rec, paths::CAMERA_MASK, 64, 48, &mask, "fanta")?;
             log_decay_maps(rec, &decay_maps(), [64, 48])?;
             let q = JointTarget([0.1 * trial as f64, -0.4, 1.2, 0.0, 0.8, 0.0]);
@@ -119,7 +124,11 @@ fn log_everything(logger: &Logger) -> BTreeSet<String> {
                 &components(),
                 Some(1),
             )?;
-            log_text(rec, paths::GSS_DECISION, "**cues:** cylinder\n\n**rule:** side_grasp")?;
+            log_text(
+                rec,
+                paths::GSS_DECISION,
+                "**cues:** cylinder\n\n**rule:** side_grasp",
+            )?;
             log_scalar(rec, "scalars/acc_t", 0.5 * trial as f64)
         });
     }
@@ -163,7 +172,10 @@ fn the_default_blueprint_is_saved_with_the_recording() {
     assert_eq!(count("view/"), 7, "{bp:?}");
     assert_eq!(count("container/"), 5, "{bp:?}");
     // The blueprint is not part of the recording's entities.
-    assert_eq!(entity_paths(&with).unwrap(), BTreeSet::from(["scalars/x".to_owned()]));
+    assert_eq!(
+        entity_paths(&with).unwrap(),
+        BTreeSet::from(["scalars/x".to_owned()])
+    );
 
     let without = dir.path().join("without.rrd");
     let logger = Logger::with_blueprint("rgmp_test", Sink::File(without.clone()), None).unwrap();
@@ -193,7 +205,10 @@ fn corrupt_or_missing_rrd_is_an_error() {
     log_everything(&logger);
     let bytes = logger.finish().unwrap().unwrap();
     let cut = &bytes[..bytes.len() / 2];
-    assert!(matches!(entity_paths_from_bytes(cut), Err(RerunError::Read { .. })));
+    assert!(matches!(
+        entity_paths_from_bytes(cut),
+        Err(RerunError::Read { .. })
+    ));
 }
 
 #[test]
@@ -204,9 +219,15 @@ fn bad_data_is_reported_with_its_entity_and_later_jobs_still_run() {
     logger.submit(|rec| log_mask(rec, paths::CAMERA_MASK, 4, 4, &[1, 0, 1], "fanta"));
     logger.submit(|rec| log_text(rec, paths::GSS_DECISION, "still logged"));
     let err = logger.finish().unwrap_err();
-    assert!(matches!(&err, RerunError::Data { entity, .. } if entity == paths::CAMERA_MASK), "{err}");
+    assert!(
+        matches!(&err, RerunError::Data { entity, .. } if entity == paths::CAMERA_MASK),
+        "{err}"
+    );
     assert!(err.to_string().contains("needs 16 bytes, got 3"), "{err}");
-    assert_eq!(entity_paths(&rrd).unwrap(), BTreeSet::from([paths::GSS_DECISION.to_owned()]));
+    assert_eq!(
+        entity_paths(&rrd).unwrap(),
+        BTreeSet::from([paths::GSS_DECISION.to_owned()])
+    );
 }
 
 #[test]
@@ -219,7 +240,10 @@ fn bad_inputs_of_each_primitive_are_errors() {
         other => panic!("expected a data error for {want}, got {other:?}"),
     };
     is_data(log_box(&rec, "b", [5.0, 0.0, 1.0, 3.0], "x"), "b");
-    is_data(log_boxes(&rec, "bs", &[([0.0, f64::NAN, 1.0, 1.0], "x")]), "bs");
+    is_data(
+        log_boxes(&rec, "bs", &[([0.0, f64::NAN, 1.0, 1.0], "x")]),
+        "bs",
+    );
     is_data(log_image(&rec, "img", &image::RgbImage::new(0, 0)), "img");
     let mut maps = decay_maps();
     maps[1].mean.pop();
@@ -227,16 +251,28 @@ fn bad_inputs_of_each_primitive_are_errors() {
     let mut maps = decay_maps();
     maps[0].stage = 4;
     is_data(log_decay_maps(&rec, &maps, [64, 48]), "argn/decay/stage4");
-    is_data(log_decay_maps(&rec, &decay_maps(), [0, 48]), paths::CAMERA_DECAY_OVERLAY);
+    is_data(
+        log_decay_maps(&rec, &decay_maps(), [0, 48]),
+        paths::CAMERA_DECAY_OVERLAY,
+    );
     let mut comps = components();
     comps[0].covariance[0][1] = 1.0;
     is_data(log_gmm_ee(&rec, "gmm", &[], &comps, None), "gmm/components");
-    is_data(log_gmm_ee(&rec, "gmm", &[], &components(), Some(2)), "gmm/components");
-    is_data(log_gmm_ee(&rec, "gmm", &[[f64::INFINITY, 0.0, 0.0]], &[], None), "gmm/points");
+    is_data(
+        log_gmm_ee(&rec, "gmm", &[], &components(), Some(2)),
+        "gmm/components",
+    );
+    is_data(
+        log_gmm_ee(&rec, "gmm", &[[f64::INFINITY, 0.0, 0.0]], &[], None),
+        "gmm/points",
+    );
     let robot = Robot::default_arm().unwrap();
     let mut poses = robot.fk(&JointTarget::default(), 0.0);
     poses.world_from_link.pop();
-    is_data(log_robot(&rec, "robot/x", &robot, &poses, [0, 0, 0, 255]), "robot/x");
+    is_data(
+        log_robot(&rec, "robot/x", &robot, &poses, [0, 0, 0, 255]),
+        "robot/x",
+    );
 }
 
 #[test]
@@ -265,7 +301,8 @@ fn submit_returns_while_the_worker_is_busy() {
         logger.submit(move |rec| {
             // Blocks until the test has submitted everything; a submit that waited for this
             // job would make it time out and the test fail below.
-            gate.recv_timeout(Duration::from_secs(20)).expect("released by the test");
+            gate.recv_timeout(Duration::from_secs(20))
+                .expect("released by the test");
             first_done.store(true, Ordering::SeqCst);
             ran.fetch_add(1, Ordering::SeqCst);
             log_scalar(rec, "scalars/first", 1.0)
@@ -279,7 +316,10 @@ fn submit_returns_while_the_worker_is_busy() {
             log_scalar(rec, "scalars/busy", i as f64)
         });
     }
-    assert!(!first_done.load(Ordering::SeqCst), "submit waited for the worker");
+    assert!(
+        !first_done.load(Ordering::SeqCst),
+        "submit waited for the worker"
+    );
     assert_eq!(ran.load(Ordering::SeqCst), 0);
     release.send(()).unwrap();
     let bytes = logger.finish().unwrap().unwrap();
@@ -296,7 +336,10 @@ fn a_panicking_job_is_reported_and_does_not_stop_the_worker() {
     logger.submit(|_| panic!("boom in a job"));
     logger.submit(|rec| log_scalar(rec, "scalars/after", 2.0));
     let err = logger.finish().unwrap_err();
-    assert!(matches!(&err, RerunError::JobPanicked { message } if message.contains("boom")), "{err}");
+    assert!(
+        matches!(&err, RerunError::JobPanicked { message } if message.contains("boom")),
+        "{err}"
+    );
 }
 
 #[test]
@@ -307,5 +350,8 @@ fn dropping_the_logger_flushes_the_file() {
         let logger = Logger::new("rgmp_test", Sink::File(rrd.clone())).unwrap();
         logger.submit(|rec| log_text(rec, paths::GSS_DECISION, "dropped, not finished"));
     }
-    assert_eq!(entity_paths(&rrd).unwrap(), BTreeSet::from([paths::GSS_DECISION.to_owned()]));
+    assert_eq!(
+        entity_paths(&rrd).unwrap(),
+        BTreeSet::from([paths::GSS_DECISION.to_owned()])
+    );
 }
