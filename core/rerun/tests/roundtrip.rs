@@ -355,3 +355,66 @@ fn dropping_the_logger_flushes_the_file() {
         BTreeSet::from([paths::GSS_DECISION.to_owned()])
     );
 }
+
+/// Not a timed check: prints what a trial-sized logging job costs inline and what submitting
+/// it costs the caller. Run with
+/// `cargo test -p rgmp-rerun --test roundtrip -- --ignored --nocapture`.
+#[test]
+#[ignore]
+fn measure_submit_versus_inline_logging() {
+    use std::time::Instant;
+    let robot = Arc::new(Robot::default_arm().unwrap());
+    let image = Arc::new(image::RgbImage::from_fn(640, 480, |x, y| {
+        image::Rgb([x as u8, y as u8, 7])
+    }));
+    let maps: Arc<Vec<DecayMap>> = Arc::new(
+        (1..=3)
+            .map(|stage| {
+                let side = 32 >> (stage - 1);
+                DecayMap {
+                    stage,
+                    height: side,
+                    width: side,
+                    channels: 1,
+                    mean: (0..side * side).map(|i| (i % 7) as f32).collect(),
+                    per_channel: None,
+                }
+            })
+            .collect(),
+    );
+    let job = |robot: Arc<Robot>, image: Arc<image::RgbImage>, maps: Arc<Vec<DecayMap>>| {
+        move |rec: &rgmp_rerun::rerun::RecordingStream| {
+            log_image(rec, paths::CAMERA_IMAGE, &image)?;
+            log_decay_maps(rec, &maps, [640, 480])?;
+            let poses = robot.fk(&JointTarget([0.1, -0.4, 1.2, 0.0, 0.8, 0.0]), 0.02);
+            log_robot(
+                rec,
+                paths::ROBOT_A_STAR,
+                &robot,
+                &poses,
+                [200, 120, 40, 160],
+            )
+        }
+    };
+    let n = 50;
+    let (rec, _storage) = rgmp_rerun::rerun::RecordingStreamBuilder::new("rgmp_bench")
+        .memory()
+        .unwrap();
+    let t = Instant::now();
+    for i in 0..n {
+        rec.set_time_sequence(paths::TRIAL, i);
+        job(robot.clone(), image.clone(), maps.clone())(&rec).unwrap();
+    }
+    let inline = t.elapsed() / n as u32;
+    let logger = Logger::new("rgmp_bench", Sink::Memory).unwrap();
+    let t = Instant::now();
+    for _ in 0..n {
+        logger.submit(job(robot.clone(), image.clone(), maps.clone()));
+    }
+    let submit = t.elapsed() / n as u32;
+    logger.finish().unwrap();
+    println!(
+        "per trial-sized job: inline {inline:?}, submit {submit:?} ({:.0}x)",
+        inline.as_secs_f64() / submit.as_secs_f64()
+    );
+}
