@@ -34,7 +34,11 @@ impl std::fmt::Display for Sink {
         match self {
             Sink::File(path) => write!(f, "file {}", path.display()),
             Sink::Connect(addr) => {
-                write!(f, "viewer at {}", addr.as_deref().unwrap_or(DEFAULT_VIEWER_ADDR))
+                write!(
+                    f,
+                    "viewer at {}",
+                    addr.as_deref().unwrap_or(DEFAULT_VIEWER_ADDR)
+                )
             }
             Sink::Memory => f.write_str("memory"),
         }
@@ -88,7 +92,11 @@ impl Logger {
         sink: Sink,
         blueprint: Option<rerun::blueprint::Blueprint>,
     ) -> Result<Logger, RerunError> {
-        let mut builder = RecordingStreamBuilder::new(app_id);
+        let app = rerun::ApplicationId::try_new(app_id).map_err(|e| RerunError::Data {
+            entity: format!("application id {app_id:?}"),
+            reason: e.to_string(),
+        })?;
+        let mut builder = RecordingStreamBuilder::new(app);
         if let Some(blueprint) = blueprint {
             builder = builder.with_blueprint(blueprint);
         }
