@@ -353,3 +353,47 @@ fn unknown_missing_and_ambiguous_targets_are_errors() {
     };
     assert!(box_iou(&d.target.bbox_px, &scene.objects[left].bbox_px) > 0.5);
 }
+
+/// The decision is what a trace stores and the views draw: it survives JSON unchanged, with
+/// every instance's box, score and mask, the target's mask, the cues and the rule trace.
+#[test]
+fn the_decision_round_trips_through_json() {
+    let robot = Robot::default_arm().unwrap();
+    let scene = Scene::generate(
+        &SceneConfig::new(11, &["squashed_coke", "cup", "sprite"]),
+        &robot,
+    )
+    .unwrap();
+    let frame = scene.render(&robot, &RenderOptions::default());
+    let d = Gss::offline()
+        .select("hand me the crushed can", &frame.rgb, &scene.camera)
+        .unwrap();
+    let text = serde_json::to_string(&d).unwrap();
+    let back: rgmp::gss::GssDecision = serde_json::from_str(&text).unwrap();
+    assert_eq!(back, d);
+    let v: serde_json::Value = serde_json::from_str(&text).unwrap();
+    for key in [
+        "target",
+        "mask",
+        "cues",
+        "skill",
+        "fired_rule",
+        "rule_trace",
+        "instances",
+        "timings",
+    ] {
+        assert!(!v[key].is_null(), "{key} missing from {text}");
+    }
+    assert_eq!(v["target"]["bbox_px"].as_array().unwrap().len(), 4);
+    assert_eq!(v["instances"].as_array().unwrap().len(), 3);
+    let i = d.target.instance.unwrap();
+    assert_eq!(back.instances[i].mask, d.mask);
+    // The mask is stored compactly: far fewer numbers than its window has pixels.
+    let runs = v["mask"]["rle"].as_array().unwrap().len();
+    let [x1, y1, x2, y2] = d.mask.window();
+    assert!(runs * 4 < ((x2 - x1) * (y2 - y1)) as usize, "{runs} runs");
+    assert!(d.mask.area() > 200);
+    // A corrupted mask is an error, not a silently different mask.
+    let bad = text.replacen("\"area_px\":", "\"area_px\":1", 1);
+    assert!(serde_json::from_str::<rgmp::gss::GssDecision>(&bad).is_err());
+}

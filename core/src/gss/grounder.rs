@@ -610,7 +610,7 @@ fn find_words(toks: &[String], used: &[bool], words: &[&str]) -> Option<usize> {
 }
 
 /// What the grounder found.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, serde::Deserialize)]
 pub struct Target {
     pub bbox_px: BoxPx,
     pub label: String,

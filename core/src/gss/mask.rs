@@ -42,20 +42,47 @@ impl std::fmt::Debug for Mask {
     }
 }
 
-/// What a [`Mask`] serialises to: its box and area (the bits go to a PNG, not JSON).
-#[derive(Serialize)]
-struct MaskSummary {
-    bbox_px: BoxPx,
+/// What a [`Mask`] serialises to: the image size, the tight window, the area and the window's
+/// pixels run-length encoded row-major (COCO's uncompressed RLE, but by rows and over the
+/// window only): counts of alternating unset / set pixels, starting with unset (so the first
+/// count may be 0). A 100×60 object takes a few hundred numbers, not 6,000 flags.
+#[derive(serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+struct MaskRle {
+    image_size: [u32; 2],
+    /// `[x1, y1, x2, y2]`, x2/y2 exclusive.
+    window: [u32; 4],
     area_px: usize,
+    rle: Vec<u32>,
 }
 
 impl Serialize for Mask {
     fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
-        MaskSummary {
-            bbox_px: self.bbox_px(),
+        MaskRle {
+            image_size: self.image_size,
+            window: self.window(),
             area_px: self.area,
+            rle: self.rle(),
         }
         .serialize(s)
+    }
+}
+
+impl<'de> serde::Deserialize<'de> for Mask {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Mask, D::Error> {
+        let r = MaskRle::deserialize(d)?;
+        Mask::from_rle(r.image_size, r.window, &r.rle)
+            .and_then(|m| {
+                if m.area == r.area_px {
+                    Ok(m)
+                } else {
+                    Err(format!(
+                        "area_px is {} but the runs set {} pixels",
+                        r.area_px, m.area
+                    ))
+                }
+            })
+            .map_err(serde::de::Error::custom)
     }
 }
 
@@ -112,6 +139,68 @@ impl Mask {
             bits: Vec::new(),
             area: 0,
         }
+    }
+
+    /// Run lengths of the window's pixels, row-major, alternating unset / set, starting with
+    /// unset (see [`Mask::from_rle`]).
+    ///
+    /// ```
+    /// use rgmp::gss::Mask;
+    /// let m = Mask::from_fn([8, 6], [2, 1, 5, 4], |x, y| x + y < 7);
+    /// let rle = m.rle();
+    /// assert_eq!(rle, [0, 8, 1]); // eight set, then (4, 3) unset
+    /// assert_eq!(Mask::from_rle([8, 6], m.window(), &rle).unwrap(), m);
+    /// ```
+    pub fn rle(&self) -> Vec<u32> {
+        let mut out = Vec::new();
+        let (mut cur, mut run) = (0u8, 0u32);
+        for &b in &self.bits {
+            if b != cur {
+                out.push(run);
+                cur = b;
+                run = 0;
+            }
+            run += 1;
+        }
+        if run > 0 || out.is_empty() {
+            out.push(run);
+        }
+        out
+    }
+
+    /// The mask whose window `[x1, y1, x2, y2)` of an image of `image_size` holds the runs
+    /// `rle` (as [`Mask::rle`] writes them). The runs must cover the window exactly and the
+    /// window must lie in the image; the result is tightened.
+    pub fn from_rle(image_size: [u32; 2], window: [u32; 4], rle: &[u32]) -> Result<Mask, String> {
+        let [x1, y1, x2, y2] = window;
+        if x1 > x2 || y1 > y2 || x2 > image_size[0] || y2 > image_size[1] {
+            return Err(format!(
+                "window {window:?} is not inside the {}x{} image",
+                image_size[0], image_size[1]
+            ));
+        }
+        let (w, h) = (x2 - x1, y2 - y1);
+        let n = w as u64 * h as u64;
+        let total: u64 = rle.iter().map(|&r| r as u64).sum();
+        if total != n {
+            return Err(format!(
+                "the runs cover {total} pixels but the {w}x{h} window has {n}"
+            ));
+        }
+        let mut bits = Vec::with_capacity(n as usize);
+        for (k, &r) in rle.iter().enumerate() {
+            bits.resize(bits.len() + r as usize, (k % 2) as u8);
+        }
+        Ok(Mask {
+            image_size,
+            x0: x1,
+            y0: y1,
+            w,
+            h,
+            bits,
+            area: 0,
+        }
+        .tightened())
     }
 
     fn tightened(mut self) -> Mask {

@@ -50,7 +50,7 @@ pub use vlm::{BoxConvention, VlmClient, VlmConfig, VlmError, VlmGrounder};
 use crate::scene::{BoxPx, Camera};
 use crate::types::Skill;
 use image::RgbImage;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use std::time::Instant;
 
 /// Why GSS could not decide.
@@ -123,7 +123,7 @@ fn describe(c: &[Candidate]) -> String {
 }
 
 /// Wall-clock time of each step, milliseconds.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
 pub struct Timings {
     pub segment_ms: f64,
     pub cues_ms: f64,
@@ -145,21 +145,32 @@ pub struct Perception {
 }
 
 /// One segmented object as reported in a decision.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct InstanceSummary {
     pub bbox_px: BoxPx,
-    pub area_px: usize,
-    /// What it looks like (the lexicon entry it matches best).
+    /// The instance's pixels (run-length encoded in JSON, see [`Mask`]).
+    pub mask: Mask,
+    /// The segmenter's confidence (1 for the classical segmenter).
+    pub score: f32,
+    /// The segmenter's class name (YOLO), if any.
+    pub class: Option<String>,
+    /// What it looks like (the lexicon entry its colours and posture match best) and how well.
     pub looks_like: String,
-    pub posture: Posture,
+    pub looks_like_score: f32,
+    pub cues: Cues,
 }
 
-/// Everything GSS decided for one instruction and image.
-#[derive(Debug, Clone, Serialize)]
+/// Everything GSS decided for one instruction and image; what a trace stores and the views
+/// draw (target box and mask, every instance, the cues, the rule trace). Serialises to JSON and
+/// back without loss.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct GssDecision {
     pub instruction: String,
+    /// `[width, height]` of the image the decision was made on (boxes and masks are in its
+    /// pixels).
+    pub image_size: [u32; 2],
     pub target: Target,
-    /// The target's mask (serialised as its box and area).
+    /// The target's mask (run-length encoded in JSON, see [`Mask`]).
     pub mask: Mask,
     pub cues: Cues,
     pub skill: Skill,
@@ -173,6 +184,7 @@ pub struct GssDecision {
     pub segmenter: String,
     pub grounder: String,
     pub selector: String,
+    /// Every segmented object, in the segmenter's order (`target.instance` indexes this).
     pub instances: Vec<InstanceSummary>,
     pub timings: Timings,
 }
@@ -359,18 +371,22 @@ impl Gss {
             .instances
             .iter()
             .enumerate()
-            .map(|(i, inst)| InstanceSummary {
-                bbox_px: inst.bbox_px,
-                area_px: inst.mask.area(),
-                looks_like: grounder::best_label(&p.appearance[i], &p.cues[i])
-                    .0
-                    .key
-                    .into(),
-                posture: p.cues[i].posture,
+            .map(|(i, inst)| {
+                let (entry, score) = grounder::best_label(&p.appearance[i], &p.cues[i]);
+                InstanceSummary {
+                    bbox_px: inst.bbox_px,
+                    mask: inst.mask.clone(),
+                    score: inst.score,
+                    class: inst.class.clone(),
+                    looks_like: entry.key.into(),
+                    looks_like_score: score,
+                    cues: p.cues[i].clone(),
+                }
             })
             .collect();
         Ok(GssDecision {
             instruction: instruction.to_string(),
+            image_size: [image.width(), image.height()],
             target,
             mask,
             cues,

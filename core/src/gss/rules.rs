@@ -466,7 +466,7 @@ pub struct Rule {
 }
 
 /// One rule as tested for a target.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, serde::Deserialize)]
 pub struct RuleEval {
     pub rule: String,
     pub when: String,

@@ -22,10 +22,10 @@ use super::mask::{chain_length, convex_hull, min_area_rect, polygon_area, Mask};
 use crate::scene::Camera;
 use image::RgbImage;
 use k::nalgebra::{Point3, Vector2, Vector3};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 /// How an object stands on the table.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Posture {
     /// Taller than it is wide: side access at mid-height.
@@ -50,7 +50,7 @@ impl Posture {
 }
 
 /// Where the metric cues came from.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum MetricSource {
     /// Camera calibration + the table plane (RGB only).
@@ -111,7 +111,7 @@ impl Default for ShapeParams {
 }
 
 /// The cues of one instance.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Cues {
     pub area_px: f64,
     pub perimeter_px: f64,

@@ -461,20 +461,24 @@ impl WoodTexture {
 
     fn get() -> &'static WoodTexture {
         static TEX: std::sync::OnceLock<WoodTexture> = std::sync::OnceLock::new();
-        TEX.get_or_init(|| {
-            let n = Self::N;
-            let texels = (0..n * n)
-                .into_par_iter()
-                .map(|i| {
-                    let (iy, ix) = (i % n, i / n);
-                    wood(
-                        ix as f64 * Self::SIZE / n as f64,
-                        iy as f64 * Self::SIZE / n as f64,
-                    )
-                })
-                .collect();
-            WoodTexture { texels }
-        })
+        if let Some(t) = TEX.get() {
+            return t;
+        }
+        // Built outside the lock: a rayon job inside `get_or_init` deadlocks when rayon
+        // workers also render (they block on the lock while its holder waits for them).
+        // Racing first callers may each build it; one wins.
+        let n = Self::N;
+        let texels = (0..n * n)
+            .into_par_iter()
+            .map(|i| {
+                let (iy, ix) = (i % n, i / n);
+                wood(
+                    ix as f64 * Self::SIZE / n as f64,
+                    iy as f64 * Self::SIZE / n as f64,
+                )
+            })
+            .collect();
+        TEX.get_or_init(|| WoodTexture { texels })
     }
 
     /// Nearest texel; the tile wraps (N is a power of two, so wrapping is a mask).
