@@ -855,6 +855,19 @@ impl Grounder for OfflineGrounder {
                 .expect("the best candidate fits");
             i.clone()
         } else {
+            // "a can" with nothing else said: every instance that looks most like a can fits,
+            // however well each matches its own can's colours.
+            let kind_only = q.entry.is_none() && q.colours.is_empty() && q.posture.is_none();
+            let of_kind = |c: &Candidate| {
+                let i = c.instance.expect("offline candidates are instances");
+                c.score >= self.min_score
+                    && q.category.is_some_and(|cat| {
+                        best_label(&ctx.appearance[i], &ctx.cues[i]).0.category == cat
+                    })
+            };
+            if kind_only && cands.iter().filter(|c| of_kind(c)).count() >= 2 {
+                return Ok(Grounding::Ambiguous { candidates: cands });
+            }
             if cands
                 .get(1)
                 .is_some_and(|c| c.score >= best.score * self.ambiguity_ratio)
