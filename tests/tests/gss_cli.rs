@@ -24,14 +24,14 @@ fn iou(a: [f64; 4], b: [f64; 4]) -> f64 {
     i / (area(a) + area(b) - i)
 }
 
-/// Renders seed 7 with a crushed can, a Sprite can and a tissue; returns the scene JSON.
+/// Renders seed 5 with a crushed can, a Sprite can and a tissue; returns the scene JSON.
 fn scene(d: &Path) -> Value {
     run_ok(
         d,
         &[
             "scene",
             "--seed",
-            "7",
+            "5",
             "--objects",
             "squashed_coke,sprite,tissue",
             "--out",
