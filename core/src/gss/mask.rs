@@ -13,7 +13,7 @@ use serde::Serialize;
 /// ```
 /// use rgmp::gss::Mask;
 /// let m = Mask::from_fn([8, 6], [2, 1, 5, 4], |x, y| x + y < 7);
-/// assert_eq!(m.area(), 6);
+/// assert_eq!(m.area(), 8); // all of the 3×3 window but (4, 3)
 /// assert_eq!(m.bbox_px(), [2.0, 1.0, 5.0, 4.0]);
 /// assert!(m.contains(2, 1) && !m.contains(4, 3));
 /// ```
