@@ -175,7 +175,12 @@ pub fn curves(history: &[EpochStats]) -> RgbImage {
     let mut img = RgbImage::from_pixel(w, h, Rgb([255, 255, 255]));
     let axis = Rgb([90, 90, 90]);
     line(&mut img, (l, t), (l, h as f64 - b), axis);
-    line(&mut img, (l, h as f64 - b), (w as f64 - r, h as f64 - b), axis);
+    line(
+        &mut img,
+        (l, h as f64 - b),
+        (w as f64 - r, h as f64 - b),
+        axis,
+    );
     let values: Vec<f64> = history
         .iter()
         .flat_map(|e| std::iter::once(e.train_loss).chain(e.val_mse))

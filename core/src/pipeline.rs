@@ -186,12 +186,9 @@ impl Rgmp {
         let mut timings = StepTimings::default();
 
         let t = Instant::now();
-        let gss = self.gss.select_with_depth(
-            instruction,
-            &obs.rgb,
-            &obs.camera,
-            obs.depth.as_deref(),
-        )?;
+        let gss =
+            self.gss
+                .select_with_depth(instruction, &obs.rgb, &obs.camera, obs.depth.as_deref())?;
         timings.gss_ms = ms(t);
 
         let skill = gss.skill;
@@ -208,7 +205,9 @@ impl Rgmp {
         if !a_in.is_finite() {
             return Err(PipelineError::Argn {
                 skill,
-                source: ArgnError::Data(format!("the network predicted non-finite joints {a_in:?}")),
+                source: ArgnError::Data(format!(
+                    "the network predicted non-finite joints {a_in:?}"
+                )),
             });
         }
 

@@ -31,10 +31,10 @@
 //! ```
 
 use crate::argn::{self, Argn, ArgnConfig, ArgnError, EpochStats, Sample, TrainConfig};
-use crate::gss::Gss;
-use crate::scene::Camera;
 use crate::gmm::{Data, Dims, FitParams, Gmm, GmmError, RefineMode, Refinement, Refiner};
+use crate::gss::Gss;
 use crate::robot::Robot;
+use crate::scene::Camera;
 use crate::types::{JointTarget, Skill, DOF};
 use k::nalgebra::{Matrix3, Matrix3x6, Matrix6};
 use serde::{Deserialize, Serialize};
@@ -367,14 +367,17 @@ pub fn train_skill(
         )));
     }
     let started = std::time::Instant::now();
-    let (argn, report) = argn::train(&cfg.argn, &cfg.train, samples)
-        .map_err(|e| training(format!("ARGN: {e}")))?;
+    let (argn, report) =
+        argn::train(&cfg.argn, &cfg.train, samples).map_err(|e| training(format!("ARGN: {e}")))?;
     let train_seconds = started.elapsed().as_secs_f64();
     let targets: Vec<JointTarget> = samples.iter().map(|s| s.target).collect();
     let data = Data::from_joint_targets(&targets).map_err(|e| training(format!("GMM: {e}")))?;
     let k = cfg.gmm_k.clamp(1, targets.len());
-    let gmm = Gmm::fit(&data, &FitParams::new(k).with_seed(cfg.gmm_seed))
-        .map_err(|e| training(format!("GMM (K = {k}): {e}")))?;
+    // A joint the expert never moves for this skill (e.g. the wrist roll of an overhead
+    // grasp) is constant: keep it, with the regularisation as its variance.
+    let mut params = FitParams::new(k).with_seed(cfg.gmm_seed);
+    params.allow_zero_variance = true;
+    let gmm = Gmm::fit(&data, &params).map_err(|e| training(format!("GMM (K = {k}): {e}")))?;
     let meta = SkillMeta {
         format: FORMAT_VERSION,
         skill,
@@ -440,8 +443,7 @@ pub fn demo_samples(episodes: &[crate::record::StoredEpisode], masks: Option<&Gs
                 match gss.select(&e.meta.instruction, &e.rgb, &camera) {
                     Ok(d) => Some(d.mask.to_image()),
                     Err(err) => {
-                        out.skipped
-                            .push(format!("episode {}: {err}", stored.index));
+                        out.skipped.push(format!("episode {}: {err}", stored.index));
                         continue;
                     }
                 }

@@ -22,14 +22,26 @@ fn demo() -> &'static Path {
 fn demo_writes_skills_report_and_a_recording_with_every_view() {
     let d = demo();
     for skill in ["side_grasp", "lift_up", "top_pinch"] {
-        for f in ["model.safetensors", "config.json", "normalization.json", "gmm.json", "skill.json"] {
-            assert!(d.join("skills").join(skill).join(f).is_file(), "{skill}/{f}");
+        for f in [
+            "model.safetensors",
+            "config.json",
+            "normalization.json",
+            "gmm.json",
+            "skill.json",
+        ] {
+            assert!(
+                d.join("skills").join(skill).join(f).is_file(),
+                "{skill}/{f}"
+            );
         }
         assert!(d.join(format!("curves_{skill}.png")).is_file());
     }
     let report = std::fs::read_to_string(d.join("report.md")).unwrap();
     for object in ["fanta", "coke", "spray", "hand", "squashed_coke", "tissue"] {
-        assert!(report.contains(&format!("| {object} |")), "{object} missing:\n{report}");
+        assert!(
+            report.contains(&format!("| {object} |")),
+            "{object} missing:\n{report}"
+        );
     }
     assert!(report.contains("decay_overlay.png"));
     assert!(d.join("decay_overlay.png").is_file());
@@ -45,11 +57,22 @@ fn demo_writes_skills_report_and_a_recording_with_every_view() {
         "argn/decay/stage3",
         "gss/decision",
     ] {
-        assert!(paths.iter().any(|e| e.trim_start_matches('/') == p), "{p} not in {paths:?}");
-    }
-    for prefix in ["gmm/", "robot/a_in", "robot/a_star", "robot/expert", "scalars/"] {
         assert!(
-            paths.iter().any(|e| e.trim_start_matches('/').starts_with(prefix)),
+            paths.iter().any(|e| e.trim_start_matches('/') == p),
+            "{p} not in {paths:?}"
+        );
+    }
+    for prefix in [
+        "gmm/",
+        "robot/a_in",
+        "robot/a_star",
+        "robot/expert",
+        "scalars/",
+    ] {
+        assert!(
+            paths
+                .iter()
+                .any(|e| e.trim_start_matches('/').starts_with(prefix)),
             "nothing under {prefix} in {paths:?}"
         );
     }
@@ -58,7 +81,17 @@ fn demo_writes_skills_report_and_a_recording_with_every_view() {
 fn scene(dir: &Path, seed: &str, objects: &str) -> serde_json::Value {
     run_ok(
         dir,
-        &["scene", "--seed", seed, "--objects", objects, "--out", "s.png", "--json", "s.json"],
+        &[
+            "scene",
+            "--seed",
+            seed,
+            "--objects",
+            objects,
+            "--out",
+            "s.png",
+            "--json",
+            "s.json",
+        ],
     );
     serde_json::from_str(&std::fs::read_to_string(dir.join("s.json")).unwrap()).unwrap()
 }
@@ -71,7 +104,11 @@ fn iou(a: &[f64], b: &[f64]) -> f64 {
 }
 
 fn boxed(v: &serde_json::Value) -> Vec<f64> {
-    v.as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect()
+    v.as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x.as_f64().unwrap())
+        .collect()
 }
 
 #[test]
@@ -80,21 +117,35 @@ fn run_finds_the_target_and_picks_its_skill() {
     let dir = tempfile::tempdir().unwrap();
     for (seed, objects, instruction, skill) in [
         ("21", "fanta,cup", "I want Fanta", "side_grasp"),
-        ("22", "squashed_coke,sprite", "pick up the crushed can", "lift_up"),
+        (
+            "22",
+            "squashed_coke,sprite",
+            "pick up the crushed can",
+            "lift_up",
+        ),
         ("23", "tissue,box", "hand me the tissue", "top_pinch"),
     ] {
         let truth = scene(dir.path(), seed, objects);
         let out = run_ok(
             dir.path(),
             &[
-                "run", "--instruction", instruction, "--image", "s.png", "--skills",
-                skills.to_str().unwrap(), "--json",
+                "run",
+                "--instruction",
+                instruction,
+                "--image",
+                "s.png",
+                "--skills",
+                skills.to_str().unwrap(),
+                "--json",
             ],
         );
         let t: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
         let got = boxed(&t["gss"]["target"]["bbox_px"]);
         let want = boxed(&truth["objects"][0]["bbox_px"]);
-        assert!(iou(&got, &want) >= 0.7, "{instruction}: {got:?} vs {want:?}");
+        assert!(
+            iou(&got, &want) >= 0.7,
+            "{instruction}: {got:?} vs {want:?}"
+        );
         assert_eq!(t["skill"], skill, "{instruction}");
         let a_star = t["a_star"].as_array().unwrap();
         assert_eq!(a_star.len(), 6);
@@ -103,15 +154,26 @@ fn run_finds_the_target_and_picks_its_skill() {
     // The human summary names every stage.
     let out = run_ok(
         dir.path(),
-        &["run", "--instruction", "hand me the tissue", "--image", "s.png", "--skills",
-          skills.to_str().unwrap(), "--rrd", "one.rrd"],
+        &[
+            "run",
+            "--instruction",
+            "hand me the tissue",
+            "--image",
+            "s.png",
+            "--skills",
+            skills.to_str().unwrap(),
+            "--rrd",
+            "one.rrd",
+        ],
     );
     let text = String::from_utf8_lossy(&out.stdout);
     for key in ["target", "skill", "a_in", "a*", "timings"] {
         assert!(text.contains(key), "{key} missing:\n{text}");
     }
     let paths = rgmp_rerun::entity_paths(&dir.path().join("one.rrd")).unwrap();
-    assert!(paths.iter().any(|p| p.trim_start_matches('/') == "camera/target"));
+    assert!(paths
+        .iter()
+        .any(|p| p.trim_start_matches('/') == "camera/target"));
 }
 
 #[test]
@@ -120,8 +182,19 @@ fn eval_prints_accuracy_per_object() {
     let dir = tempfile::tempdir().unwrap();
     let out = run_ok(
         dir.path(),
-        &["eval", "--skills", skills.to_str().unwrap(), "--objects", "fanta,tissue",
-          "--trials", "2", "--seed", "5", "--json", "--quiet"],
+        &[
+            "eval",
+            "--skills",
+            skills.to_str().unwrap(),
+            "--objects",
+            "fanta,tissue",
+            "--trials",
+            "2",
+            "--seed",
+            "5",
+            "--json",
+            "--quiet",
+        ],
     );
     let r: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     let objects = r["objects"].as_array().unwrap();
@@ -143,18 +216,67 @@ fn bad_inputs_are_refused_clearly() {
     scene(p, "31", "fanta,cup");
     let s = skills.to_str().unwrap();
     // A missing skill folder.
-    let err = run_err(p, &["run", "--instruction", "I want Fanta", "--image", "s.png", "--skills", "nope"]);
-    assert!(err.contains("nope") && err.contains("does not exist"), "{err}");
+    let err = run_err(
+        p,
+        &[
+            "run",
+            "--instruction",
+            "I want Fanta",
+            "--image",
+            "s.png",
+            "--skills",
+            "nope",
+        ],
+    );
+    assert!(
+        err.contains("nope") && err.contains("does not exist"),
+        "{err}"
+    );
     // Not an image.
     std::fs::write(p.join("bad.png"), b"not a png").unwrap();
-    let err = run_err(p, &["run", "--instruction", "I want Fanta", "--image", "bad.png", "--skills", s]);
+    let err = run_err(
+        p,
+        &[
+            "run",
+            "--instruction",
+            "I want Fanta",
+            "--image",
+            "bad.png",
+            "--skills",
+            s,
+        ],
+    );
     assert!(err.contains("bad.png"), "{err}");
     // An image whose shape does not fit the camera.
-    image::RgbImage::new(300, 300).save(p.join("square.png")).unwrap();
-    let err = run_err(p, &["run", "--instruction", "I want Fanta", "--image", "square.png", "--skills", s]);
+    image::RgbImage::new(300, 300)
+        .save(p.join("square.png"))
+        .unwrap();
+    let err = run_err(
+        p,
+        &[
+            "run",
+            "--instruction",
+            "I want Fanta",
+            "--image",
+            "square.png",
+            "--skills",
+            s,
+        ],
+    );
     assert!(err.contains("300"), "{err}");
     // Nothing in view matches.
-    let err = run_err(p, &["run", "--instruction", "I want the hand", "--image", "s.png", "--skills", s]);
+    let err = run_err(
+        p,
+        &[
+            "run",
+            "--instruction",
+            "I want the hand",
+            "--image",
+            "s.png",
+            "--skills",
+            s,
+        ],
+    );
     assert!(err.to_lowercase().contains("hand"), "{err}");
     // Weights with a NaN, and a GMM of another dimension, in a copy of the library.
     let broken = p.join("broken");
@@ -164,15 +286,51 @@ fn bad_inputs_are_refused_clearly() {
     let n = bytes.len();
     bytes[n - 4..].copy_from_slice(&f32::NAN.to_le_bytes());
     std::fs::write(&model, bytes).unwrap();
-    let err = run_err(p, &["run", "--instruction", "I want Fanta", "--image", "s.png", "--skills", broken.to_str().unwrap()]);
-    assert!(err.contains("model.safetensors") || err.contains("side_grasp"), "{err}");
-    assert!(err.to_lowercase().contains("finite") || err.contains("NaN"), "{err}");
+    let err = run_err(
+        p,
+        &[
+            "run",
+            "--instruction",
+            "I want Fanta",
+            "--image",
+            "s.png",
+            "--skills",
+            broken.to_str().unwrap(),
+        ],
+    );
+    assert!(
+        err.contains("model.safetensors") || err.contains("side_grasp"),
+        "{err}"
+    );
+    assert!(
+        err.to_lowercase().contains("finite") || err.contains("NaN"),
+        "{err}"
+    );
     copy_dir(&skills.join("side_grasp"), &broken.join("side_grasp"));
     std::fs::write(p.join("two.csv"), "0,0\n1,1\n0,1\n1,0\n2,2\n").unwrap();
-    run_ok(p, &["gmm", "fit", "--csv", "two.csv", "--k", "1", "--out", "two.json"]);
+    run_ok(
+        p,
+        &[
+            "gmm", "fit", "--csv", "two.csv", "--k", "1", "--out", "two.json",
+        ],
+    );
     std::fs::copy(p.join("two.json"), broken.join("lift_up/gmm.json")).unwrap();
-    let err = run_err(p, &["run", "--instruction", "I want Fanta", "--image", "s.png", "--skills", broken.to_str().unwrap()]);
-    assert!(err.contains("gmm.json") && err.contains("dimension 2"), "{err}");
+    let err = run_err(
+        p,
+        &[
+            "run",
+            "--instruction",
+            "I want Fanta",
+            "--image",
+            "s.png",
+            "--skills",
+            broken.to_str().unwrap(),
+        ],
+    );
+    assert!(
+        err.contains("gmm.json") && err.contains("dimension 2"),
+        "{err}"
+    );
 }
 
 fn copy_dir(from: &Path, to: &Path) {

@@ -58,7 +58,7 @@ pub struct Args {
 fn skill_targets(skill: Skill) -> Vec<String> {
     OBJECT_NAMES
         .iter()
-        .filter(|n| rgmp::scene::entry(n).is_some_and(|e| e.skill == skill))
+        .filter(|n| rgmp::scene::catalog::entry(n).is_some_and(|e| e.skill == skill))
         .filter(|n| !matches!(**n, "cup" | "box"))
         .map(|s| s.to_string())
         .collect()
@@ -207,7 +207,14 @@ pub fn run(args: Args) -> Result<()> {
         eval_s,
         total_s: started.elapsed().as_secs_f64(),
     };
-    let md = report::write_demo_report(out, &settings, &rgmp.skills, &report, &traces, shown.as_ref())?;
+    let md = report::write_demo_report(
+        out,
+        &settings,
+        &rgmp.skills,
+        &report,
+        &traces,
+        shown.as_ref(),
+    )?;
     print!("{}", report.table());
     println!(
         "wrote {}, {} and {} in {:.0} s",

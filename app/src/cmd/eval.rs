@@ -89,7 +89,11 @@ pub fn trial_line(t: &rgmp::eval::TrialResult) -> String {
         t.trial,
         format!("{:?}", t.instruction),
         t.chosen_skill.map_or("-".to_string(), |s| s.to_string()),
-        if t.skill_ok && t.executed { "ok  " } else { "FAIL" },
+        if t.skill_ok && t.executed {
+            "ok  "
+        } else {
+            "FAIL"
+        },
         t.failure.as_deref().unwrap_or("")
     )
 }

@@ -1,11 +1,11 @@
 //! One module per subcommand.
 
 pub mod collect;
+pub mod demo;
 pub mod demos;
+pub mod eval;
 pub mod gmm;
 pub mod gss;
-pub mod scene;
-pub mod demo;
-pub mod eval;
 pub mod run;
+pub mod scene;
 pub mod train;

@@ -118,7 +118,11 @@ pub fn print_trace(t: &Trace) {
     println!(
         "a_in         [{}] rad (ARGN{})",
         joints(&t.a_in),
-        if t.used_mask { ", with the target mask" } else { "" }
+        if t.used_mask {
+            ", with the target mask"
+        } else {
+            ""
+        }
     );
     let r = &t.refinement;
     let d = r.distances.get(r.component).copied().unwrap_or(f64::NAN);
@@ -131,7 +135,12 @@ pub fn print_trace(t: &Trace) {
     );
     println!(
         "TCP          a_in ({:.3}, {:.3}, {:.3}) m → a* ({:.3}, {:.3}, {:.3}) m",
-        t.tcp_a_in[0], t.tcp_a_in[1], t.tcp_a_in[2], t.tcp_a_star[0], t.tcp_a_star[1], t.tcp_a_star[2]
+        t.tcp_a_in[0],
+        t.tcp_a_in[1],
+        t.tcp_a_in[2],
+        t.tcp_a_star[0],
+        t.tcp_a_star[1],
+        t.tcp_a_star[2]
     );
     let m = &t.timings;
     println!(

@@ -63,11 +63,7 @@ pub fn run(args: Args) -> Result<()> {
         let found = read_episodes(path, &EpisodeFilter::default().skill(args.skill))
             .with_context(|| format!("reading {}", path.display()))?;
         if found.is_empty() {
-            eprintln!(
-                "warning: {} has no {} episodes",
-                path.display(),
-                args.skill
-            );
+            eprintln!("warning: {} has no {} episodes", path.display(), args.skill);
         }
         episodes.extend(found);
     }
@@ -101,7 +97,13 @@ pub fn run(args: Args) -> Result<()> {
         gmm_seed: args.seed,
     };
     let sources: Vec<String> = args.demos.iter().map(|p| p.display().to_string()).collect();
-    let model = train_skill(args.skill, &data.samples, &data.objects, &sources, &training)?;
+    let model = train_skill(
+        args.skill,
+        &data.samples,
+        &data.objects,
+        &sources,
+        &training,
+    )?;
     let dir = args.out.join(args.skill.as_str());
     model
         .save(&dir)

@@ -73,7 +73,13 @@ impl TraceLogger {
         let all = Arc::clone(&gmm);
         logger.submit(move |rec| {
             for (skill, view) in all.iter() {
-                log_gmm_ee(rec, &gmm_path(*skill), &view.points, &components(view), None)?;
+                log_gmm_ee(
+                    rec,
+                    &gmm_path(*skill),
+                    &view.points,
+                    &components(view),
+                    None,
+                )?;
             }
             Ok(())
         });
@@ -99,8 +105,16 @@ impl TraceLogger {
         self.logger.submit(move |rec| {
             rec.set_time_sequence(paths::TRIAL, trial);
             let s = paths::SCALARS;
-            log_scalar(rec, &format!("{s}/skill_ok"), f64::from(u8::from(r.skill_ok)))?;
-            log_scalar(rec, &format!("{s}/executed"), f64::from(u8::from(r.executed)))?;
+            log_scalar(
+                rec,
+                &format!("{s}/skill_ok"),
+                f64::from(u8::from(r.skill_ok)),
+            )?;
+            log_scalar(
+                rec,
+                &format!("{s}/executed"),
+                f64::from(u8::from(r.executed)),
+            )?;
             if let Some(e) = r.position_error_m {
                 log_scalar(rec, &format!("{s}/position_error_mm"), e * 1e3)?;
             }
@@ -135,7 +149,14 @@ fn write_trace(
         &format!("{} → {}", g.target.label, t.skill),
     )?;
     let mask = g.mask.to_image();
-    log_mask(rec, paths::CAMERA_MASK, mask.width(), mask.height(), mask.as_raw(), &g.target.label)?;
+    log_mask(
+        rec,
+        paths::CAMERA_MASK,
+        mask.width(),
+        mask.height(),
+        mask.as_raw(),
+        &g.target.label,
+    )?;
     let instances: Vec<_> = g
         .instances
         .iter()
@@ -146,7 +167,13 @@ fn write_trace(
         log_decay_maps(rec, &t.decay_maps, [w, h])?;
     }
     log_robot(rec, paths::ROBOT_A_IN, robot, &t.poses.a_in, A_IN_COLOUR)?;
-    log_robot(rec, paths::ROBOT_A_STAR, robot, &t.poses.a_star, A_STAR_COLOUR)?;
+    log_robot(
+        rec,
+        paths::ROBOT_A_STAR,
+        robot,
+        &t.poses.a_star,
+        A_STAR_COLOUR,
+    )?;
     match &t.poses.expert {
         Some(p) => log_robot(rec, paths::ROBOT_EXPERT, robot, p, EXPERT_COLOUR)?,
         None => rec
@@ -221,10 +248,18 @@ pub fn decision_markdown(t: &Trace) -> String {
             md,
             "| {}{} | `{}` | {} | {} |",
             r.rule,
-            if g.fired_rule.as_deref() == Some(r.rule.as_str()) { " ✔" } else { "" },
+            if g.fired_rule.as_deref() == Some(r.rule.as_str()) {
+                " ✔"
+            } else {
+                ""
+            },
             r.when,
             inputs,
-            if r.result { format!("→ {}", r.skill) } else { "no".into() }
+            if r.result {
+                format!("→ {}", r.skill)
+            } else {
+                "no".into()
+            }
         );
     }
     let _ = writeln!(md, "\n**cues**\n");

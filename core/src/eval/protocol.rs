@@ -150,7 +150,8 @@ pub fn evaluate(
             let others = distractors_for(&distractors, object, scene_seed);
             let mut names = vec![object.as_str()];
             names.extend(others.iter().map(String::as_str));
-            let cfg = SceneConfig::new(scene_seed, &names).with_size(protocol.width, protocol.height);
+            let cfg =
+                SceneConfig::new(scene_seed, &names).with_size(protocol.width, protocol.height);
             let scene =
                 Scene::generate(&cfg, &rgmp.robot).map_err(|source| ProtocolError::Scene {
                     object: object.clone(),
@@ -206,11 +207,7 @@ pub fn evaluate(
             trials.push(result);
         }
     }
-    let objects = protocol
-        .objects
-        .iter()
-        .map(|o| score(o, &trials))
-        .collect();
+    let objects = protocol.objects.iter().map(|o| score(o, &trials)).collect();
     step_ms.sort_by(f64::total_cmp);
     let median_step_ms = step_ms.get(step_ms.len() / 2).copied().unwrap_or(f64::NAN);
     Ok(EvalReport {
@@ -237,7 +234,8 @@ fn score(object: &str, trials: &[TrialResult]) -> ObjectScore {
 impl EvalReport {
     /// The per-object table (Markdown).
     pub fn table(&self) -> String {
-        let mut s = String::from("| object | trials | Acc_s | Acc_t | Acc |\n|---|---|---|---|---|\n");
+        let mut s =
+            String::from("| object | trials | Acc_s | Acc_t | Acc |\n|---|---|---|---|---|\n");
         for o in &self.objects {
             let acc_t = o.acc_t.map_or("–".to_string(), |v| format!("{v:.2}"));
             let _ = writeln!(
