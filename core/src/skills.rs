@@ -46,6 +46,8 @@ use std::path::{Path, PathBuf};
 pub const META_FILE: &str = "skill.json";
 /// File of the GMM in a skill folder.
 pub const GMM_FILE: &str = "gmm.json";
+/// Covariance regularisation of the skill mixtures, rad² (see [`train_skill`]).
+pub const GMM_REG_COVAR: f64 = 9e-4;
 /// Version of `skill.json`.
 pub const FORMAT_VERSION: u32 = 1;
 
@@ -375,7 +377,13 @@ pub fn train_skill(
     let k = cfg.gmm_k.clamp(1, targets.len());
     // A joint the expert never moves for this skill (e.g. the wrist roll of an overhead
     // grasp) is constant: keep it, with the regularisation as its variance.
-    let mut params = FitParams::new(k).with_seed(cfg.gmm_seed);
+    // The covariance floor is (0.03 rad)^2 rather than scikit-learn's 1e-6: with ~7
+    // demonstrations per component, a joint that barely varies would otherwise get a variance
+    // so small that any a_in is thousands of standard deviations away and refinement drags
+    // every joint to the mean.
+    let mut params = FitParams::new(k)
+        .with_seed(cfg.gmm_seed)
+        .with_reg_covar(GMM_REG_COVAR);
     params.allow_zero_variance = true;
     let gmm = Gmm::fit(&data, &params).map_err(|e| training(format!("GMM (K = {k}): {e}")))?;
     let meta = SkillMeta {

@@ -30,16 +30,16 @@ pub struct Args {
     /// Seed of the demonstrations, training and evaluation.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
-    /// Demonstrations per skill (default 40, quick 12).
+    /// Demonstrations per skill (default 40, quick 20).
     #[arg(long)]
     pub demos: Option<usize>,
-    /// Maximum training epochs per skill (default 40, quick 12).
+    /// Maximum training epochs per skill (default 40, quick 20).
     #[arg(long)]
     pub epochs: Option<usize>,
     /// Network preset (default small, quick tiny).
     #[arg(long)]
     pub preset: Option<String>,
-    /// Evaluation trials per object (default 10, quick 2).
+    /// Evaluation trials per object (default 10, quick 3).
     #[arg(long)]
     pub trials: Option<usize>,
     /// GMM refinement: project, snap or none.
@@ -66,9 +66,9 @@ fn skill_targets(skill: Skill) -> Vec<String> {
 
 pub fn run(args: Args) -> Result<()> {
     let started = Instant::now();
-    let demos = args.demos.unwrap_or(if args.quick { 12 } else { 40 });
-    let epochs = args.epochs.unwrap_or(if args.quick { 12 } else { 40 });
-    let trials = args.trials.unwrap_or(if args.quick { 2 } else { 10 });
+    let demos = args.demos.unwrap_or(if args.quick { 20 } else { 40 });
+    let epochs = args.epochs.unwrap_or(if args.quick { 20 } else { 40 });
+    let trials = args.trials.unwrap_or(if args.quick { 3 } else { 10 });
     let preset = match &args.preset {
         Some(p) => super::train::parse_preset(p)?,
         None if args.quick => Preset::Tiny,

@@ -30,7 +30,7 @@ pub struct Normalization {
     pub pixel_std: [f32; 3],
     /// Per joint mean of the training targets, radians.
     pub joint_mean: [f64; DOF],
-    /// Per joint standard deviation (floored at 1e-3 rad so a constant joint stays finite).
+    /// Per joint standard deviation, floored at [`MIN_JOINT_STD`] (0.05 rad).
     pub joint_std: [f64; DOF],
 }
 
@@ -46,8 +46,11 @@ impl Default for Normalization {
     }
 }
 
-/// Smallest joint standard deviation used for standardising, radians.
-const MIN_JOINT_STD: f64 = 1e-3;
+/// Smallest joint standard deviation used for standardising, radians. A joint the expert
+/// almost never moves for a skill (the wrist roll of most side grasps: 0 except for a few
+/// objects) would otherwise get a tiny scale, and its rare non-zero values would dominate the
+/// MSE (standardised errors of 100+) while meaning a few degrees.
+pub const MIN_JOINT_STD: f64 = 0.05;
 
 impl Normalization {
     /// Fits the statistics on preprocessed images (`[C, S, S]` planes in [0, 1], RGB first)
