@@ -57,7 +57,40 @@ fn main() {
         Command::Demo(args) => cmd::demo::run(args),
     };
     if let Err(err) = result {
-        eprintln!("error: {err:#}");
+        eprintln!("error: {}", error_chain(&err));
         std::process::exit(1);
+    }
+}
+
+/// The error and its causes joined by ": ", leaving out a cause whose text the message already
+/// ends with (library errors often print their source themselves).
+fn error_chain(err: &anyhow::Error) -> String {
+    let mut msg = err.to_string();
+    for cause in err.chain().skip(1) {
+        let c = cause.to_string();
+        if !msg.ends_with(&c) {
+            msg.push_str(": ");
+            msg.push_str(&c);
+        }
+    }
+    msg
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn error_chain_skips_causes_already_printed() {
+        #[derive(Debug, thiserror::Error)]
+        #[error("inner")]
+        struct Inner;
+        #[derive(Debug, thiserror::Error)]
+        #[error("outer: {source}")]
+        struct Outer {
+            source: Inner,
+        }
+        let e = anyhow::Error::new(Outer { source: Inner }).context("doing it");
+        assert_eq!(super::error_chain(&e), "doing it: outer: inner");
+        let plain = anyhow::Error::new(Inner).context("step");
+        assert_eq!(super::error_chain(&plain), "step: inner");
     }
 }

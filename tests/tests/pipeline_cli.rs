@@ -259,11 +259,13 @@ fn bad_inputs_are_refused_clearly() {
             "I want Fanta",
             "--image",
             "square.png",
+            "--camera",
+            "s.json",
             "--skills",
             s,
         ],
     );
-    assert!(err.contains("300"), "{err}");
+    assert!(err.contains("300") && err.contains("640"), "{err}");
     // Nothing in view matches.
     let err = run_err(
         p,
