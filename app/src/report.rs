@@ -41,7 +41,7 @@ pub fn write_demo_report(
     s: &DemoSettings,
     skills: &SkillLibrary,
     eval: &EvalReport,
-    traces: &[Trace],
+    traces: &[std::sync::Arc<Trace>],
     shown: Option<&Trace>,
 ) -> Result<PathBuf> {
     let mut md = String::new();

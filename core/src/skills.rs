@@ -236,15 +236,7 @@ impl SkillModel {
             path: gmm_path.clone(),
             source,
         })?;
-        if gmm.dim() != DOF {
-            return Err(SkillError::Invalid {
-                path: gmm_path,
-                problem: format!(
-                    "the mixture has dimension {}, the arm has {DOF} joints",
-                    gmm.dim()
-                ),
-            });
-        }
+        // `new` checks that the parts fit; its errors name the file inside `dir`.
         SkillModel::new(meta, argn, gmm).map_err(|e| match e {
             SkillError::Invalid { path, problem } => SkillError::Invalid {
                 path: dir.join(path.file_name().unwrap_or_default()),

@@ -171,17 +171,19 @@ pub fn run(args: Args) -> Result<()> {
         &rgmp.skills,
         &rgmp.robot,
     )?;
-    let mut shown: Option<Trace> = None;
-    let mut traces: Vec<Trace> = Vec::new();
+    let mut shown: Option<Arc<Trace>> = None;
+    let mut traces: Vec<Arc<Trace>> = Vec::new();
     let mut n = 0i64;
     let report = evaluate(&rgmp, &protocol, |trial, trace| {
         eprintln!("[demo] {}", super::eval::trial_line(trial));
         if let Some(tr) = trace {
-            logger.log_trace(n, Arc::new(tr.clone()));
+            // One copy per trial, shared by the logger and the report.
+            let tr = Arc::new(tr.clone());
+            logger.log_trace(n, Arc::clone(&tr));
             if shown.is_none() && trial.skill_ok && trial.executed {
-                shown = Some(tr.clone());
+                shown = Some(Arc::clone(&tr));
             }
-            traces.push(tr.clone());
+            traces.push(tr);
         }
         logger.log_trial(n, trial);
         n += 1;
@@ -213,7 +215,7 @@ pub fn run(args: Args) -> Result<()> {
         &rgmp.skills,
         &report,
         &traces,
-        shown.as_ref(),
+        shown.as_deref(),
     )?;
     print!("{}", report.table());
     println!(
