@@ -4,7 +4,7 @@
 //! placement, appearance jitter on), rendered by the head camera, labelled with the scripted
 //! expert's side-grasp joint target.
 
-use rgmp::argn::{train, ArgnConfig, Augment, Preset, Sample, TrainConfig};
+use rgmp::argn::{train, ArgnConfig, Augment, Head, Preset, Sample, TrainConfig};
 use rgmp::robot::Robot;
 use rgmp::scene::{RenderOptions, Scene, SceneConfig};
 use rgmp::{expert, Skill};
@@ -13,19 +13,26 @@ use rgmp::{expert, Skill};
 const WIDTH: u32 = 320;
 const HEIGHT: u32 = 240;
 
-/// `count` demonstrations of grasping the fanta can from the side, scene seeds from `seed`.
-fn demonstrations(robot: &Robot, count: usize, seed: u64) -> Vec<(Scene, Sample)> {
+/// `count` demonstrations of grasping the fanta can from the side, scene seeds from `seed`;
+/// with `mask`, each carries the can's mask (the renderer's, standing in for GSS's).
+fn demonstrations(robot: &Robot, count: usize, seed: u64, mask: bool) -> Vec<(Scene, Sample)> {
     (0..count as u64)
         .map(|i| {
             let cfg = SceneConfig::new(seed * 10_000 + i, &["fanta"]).with_size(WIDTH, HEIGHT);
             let scene = Scene::generate(&cfg, robot).expect("scene");
-            let image = scene.render(robot, &RenderOptions::default()).rgb;
+            let frame = scene.render(robot, &RenderOptions::default());
+            let mask = mask.then(|| {
+                image::GrayImage::from_fn(WIDTH, HEIGHT, |x, y| {
+                    image::Luma([if frame.id_at(x, y) == 1 { 255 } else { 0 }])
+                })
+            });
+            let image = frame.rgb;
             let target = expert::plan(&scene, robot, 0, Skill::SideGrasp)
                 .expect("expert plan")
                 .joints;
             let sample = Sample {
                 image,
-                mask: None,
+                mask,
                 target,
             };
             (scene, sample)
@@ -33,14 +40,14 @@ fn demonstrations(robot: &Robot, count: usize, seed: u64) -> Vec<(Scene, Sample)
         .collect()
 }
 
-#[test]
-fn argn_tiny_learns_side_grasp_targets_from_40_demonstrations() {
+fn tiny_learns_side_grasp_targets(head: Head) {
     let robot = Robot::default_arm().unwrap();
-    let data: Vec<Sample> = demonstrations(&robot, 40, 2026)
+    let data: Vec<Sample> = demonstrations(&robot, 40, 2026, false)
         .into_iter()
         .map(|(_, s)| s)
         .collect();
-    let cfg = ArgnConfig::preset(Preset::Tiny);
+    let mut cfg = ArgnConfig::preset(Preset::Tiny);
+    cfg.head = head;
     let tc = TrainConfig {
         epochs: 40,
         batch_size: 8,
@@ -57,32 +64,46 @@ fn argn_tiny_learns_side_grasp_targets_from_40_demonstrations() {
     let val = report.best_val_mse.unwrap();
     let baseline = report.mean_baseline_val_mse.unwrap();
     eprintln!(
-        "validation MSE {val:.4} vs {baseline:.4} for the mean ({} epochs, best {})",
+        "{head} head: validation MSE {val:.4} vs {baseline:.4} for the mean ({} epochs, best {}, \
+         readout {:?})",
         report.history.len(),
-        report.best_epoch
+        report.best_epoch,
+        report.readout,
     );
     assert_eq!((report.train_samples, report.val_samples), (32, 8));
     assert!(
         val <= 0.5 * baseline,
-        "validation MSE {val} vs mean predictor {baseline}"
+        "{head} head: validation MSE {val} vs mean predictor {baseline}"
     );
     // The kept model is the one that was scored: its predictions are finite joint angles.
     assert!(argn.predict(&data[0].image).unwrap().joints.is_finite());
 }
 
-/// The default (`paper`) preset on 40 demonstrations, scored by the execution check (Acc_t)
-/// on 100 new scenes. Goal Acc_t >= 0.9 (the paper reports 0.98).
-/// Slow (minutes): `cargo test --release -p rgmp --test argn_learning -- --ignored --nocapture`.
 #[test]
-#[ignore]
-fn argn_paper_preset_execution_check_on_100_new_positions() {
+fn argn_tiny_learns_side_grasp_targets_from_40_demonstrations() {
+    tiny_learns_side_grasp_targets(Head::Spatial);
+}
+
+#[test]
+fn argn_tiny_keypoint_head_learns_side_grasp_targets_from_40_demonstrations() {
+    tiny_learns_side_grasp_targets(Head::Keypoints);
+}
+
+/// The `paper` preset with the keypoint head (what `rgmp train` uses) on 40 demonstrations,
+/// scored by the execution check (Acc_t) on 100 new scenes. Goal Acc_t >= 0.9 (the paper
+/// reports 0.98). `mask` adds the target-mask channel. What any regressor from the can's
+/// position can reach on these scenes: `cargo run --release -p rgmp --no-default-features
+/// --example argn_ceiling`.
+fn paper_preset_execution_check(mask: bool) {
     let robot = Robot::default_arm().unwrap();
-    let data: Vec<Sample> = demonstrations(&robot, 40, 11)
+    let data: Vec<Sample> = demonstrations(&robot, 40, 11, mask)
         .into_iter()
         .map(|(_, s)| s)
         .collect();
-    let fresh = demonstrations(&robot, 100, 12);
-    let cfg = ArgnConfig::preset(Preset::Paper);
+    let fresh = demonstrations(&robot, 100, 12, mask);
+    let mut cfg = ArgnConfig::preset(Preset::Paper);
+    cfg.head = Head::Keypoints;
+    cfg.target_channel = mask;
     let tc = TrainConfig {
         epochs: 60,
         batch_size: 8,
@@ -96,7 +117,10 @@ fn argn_paper_preset_execution_check_on_100_new_positions() {
     let mut passed = 0;
     let mut position_errors = Vec::new();
     for (scene, s) in &fresh {
-        let p = argn.predict(&s.image).unwrap().joints;
+        let p = argn
+            .predict_with(&s.image, s.mask.as_ref(), Default::default())
+            .unwrap()
+            .joints;
         let c = rgmp::eval::check(scene, &robot, 0, Skill::SideGrasp, &p);
         position_errors.push(c.position_error_m);
         if c.success {
@@ -106,14 +130,30 @@ fn argn_paper_preset_execution_check_on_100_new_positions() {
     position_errors.sort_by(f64::total_cmp);
     let acc_t = passed as f64 / fresh.len() as f64;
     eprintln!(
-        "paper preset: trained {:.0} s ({} epochs, best {}), val MSE {:.4} (mean {:.4}); \
-         100 new scenes: Acc_t {acc_t:.2}, median position error {:.1} mm",
+        "paper preset, keypoint head, mask {mask}: trained {:.0} s ({} epochs, best {}), val MSE \
+         {:.4} (mean {:.4}, readout {:?}); 100 new scenes: Acc_t {acc_t:.2}, median position \
+         error {:.1} mm",
         train_seconds,
         report.history.len(),
         report.best_epoch,
         report.best_val_mse.unwrap(),
         report.mean_baseline_val_mse.unwrap(),
+        report.readout,
         position_errors[50] * 1e3,
     );
     assert!(acc_t >= 0.9, "Acc_t {acc_t} on 100 new scenes");
+}
+
+/// Slow (minutes): `cargo test --release -p rgmp --test argn_learning -- --ignored --nocapture`.
+#[test]
+#[ignore]
+fn argn_paper_preset_execution_check_on_100_new_positions() {
+    paper_preset_execution_check(false);
+}
+
+/// As above, with the target mask as a fourth channel (as `rgmp demo` trains).
+#[test]
+#[ignore]
+fn argn_paper_preset_with_target_mask_execution_check_on_100_new_positions() {
+    paper_preset_execution_check(true);
 }

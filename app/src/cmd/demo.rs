@@ -4,7 +4,7 @@
 
 use crate::report;
 use anyhow::{Context, Result};
-use rgmp::argn::{ArgnConfig, Augment, Preset, TrainConfig};
+use rgmp::argn::{ArgnConfig, Augment, Head, Preset, TrainConfig};
 use rgmp::collect::{collect, CollectConfig, Distractors};
 use rgmp::eval::{evaluate, Protocol};
 use rgmp::gmm::RefineMode;
@@ -39,6 +39,9 @@ pub struct Args {
     /// Network preset (default small, quick tiny).
     #[arg(long)]
     pub preset: Option<String>,
+    /// ARGN's joint readout: keypoints, spatial (the paper's Eq. 7) or pooled.
+    #[arg(long, default_value = "keypoints")]
+    pub head: Head,
     /// Evaluation trials per object (default 10, quick 3).
     #[arg(long)]
     pub trials: Option<usize>,
@@ -123,6 +126,7 @@ pub fn run(args: Args) -> Result<()> {
         let t = Instant::now();
         let mut argn = ArgnConfig::preset(preset);
         argn.target_channel = true;
+        argn.head = args.head;
         let training = SkillTraining {
             argn,
             train: TrainConfig {

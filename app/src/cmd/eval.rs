@@ -1,18 +1,15 @@
 //! `rgmp eval`: the paper's protocol in the simulated world with a skill library — per object
 //! Acc_s, Acc_t and Acc as a table (or JSON), every trial optionally logged to Rerun.
 
-use super::run::build_rgmp;
+use super::common::{PipelineArgs, RerunArgs};
 use anyhow::{Context, Result};
 use rgmp::eval::{evaluate, EvalReport, Protocol};
-use rgmp::gmm::RefineMode;
-use std::path::PathBuf;
 use std::sync::Arc;
 
 #[derive(clap::Args, Debug)]
 pub struct Args {
-    /// Skill library folder.
-    #[arg(long)]
-    pub skills: PathBuf,
+    #[command(flatten)]
+    pub pipeline: PipelineArgs,
     /// Target objects (comma-separated).
     #[arg(long, value_delimiter = ',', default_value = "fanta,coke,spray,hand")]
     pub objects: Vec<String>,
@@ -24,18 +21,8 @@ pub struct Args {
     /// At most this many distractors per scene.
     #[arg(long, default_value_t = 2)]
     pub distractors: usize,
-    /// GSS rules file (TOML) replacing the shipped rules.
-    #[arg(long)]
-    pub rules: Option<PathBuf>,
-    /// GMM refinement: project, snap or none.
-    #[arg(long, default_value = "project")]
-    pub refine: RefineMode,
-    /// Save every trial to a Rerun recording.
-    #[arg(long)]
-    pub rrd: Option<PathBuf>,
-    /// Stream every trial to a running Rerun viewer.
-    #[arg(long, num_args = 0..=1, default_missing_value = "")]
-    pub connect: Option<String>,
+    #[command(flatten)]
+    pub rerun: RerunArgs,
     /// Print the report as JSON.
     #[arg(long)]
     pub json: bool,
@@ -45,18 +32,11 @@ pub struct Args {
 }
 
 pub fn run(args: Args) -> Result<()> {
-    let rgmp = build_rgmp(&args.skills, args.rules.as_deref(), args.refine)?;
+    let rgmp = args.pipeline.build()?;
     let names: Vec<&str> = args.objects.iter().map(|s| s.trim()).collect();
     let mut protocol = Protocol::new(&names, args.trials, args.seed);
     protocol.max_distractors = args.distractors;
-    let logger = match (&args.rrd, &args.connect) {
-        (None, None) => None,
-        (rrd, connect) => Some(rgmp_rerun::TraceLogger::new(
-            rgmp_rerun::sink(rrd.as_deref(), connect.as_deref()),
-            &rgmp.skills,
-            &rgmp.robot,
-        )?),
-    };
+    let logger = args.rerun.logger(&rgmp)?;
     let quiet = args.quiet || args.json;
     let mut n = 0usize;
     let report = evaluate(&rgmp, &protocol, |trial, trace| {

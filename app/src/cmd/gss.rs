@@ -1,12 +1,12 @@
 //! `rgmp gss`: run the geometric-prior skill selector on one image and print (or write as
 //! JSON) the target, its shape cues, every rule tested and the chosen skill.
 
+use super::common::CameraArgs;
 use anyhow::{bail, Context, Result};
 use rgmp::gss::{
     BoxConvention, Gss, GssDecision, NamesOnlySelector, RuleSelector, RuleSet, VlmClient,
     VlmConfig, VlmGrounder, VlmSkillSelector,
 };
-use rgmp::scene::Camera;
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
@@ -31,13 +31,8 @@ pub struct Args {
     /// Rules file (TOML) replacing the shipped rules.
     #[arg(long)]
     pub rules: Option<PathBuf>,
-    /// Camera calibration as JSON: a camera object or a scene JSON with a "camera" field
-    /// (`rgmp scene --json`). Default: the simulated head camera for the image size.
-    #[arg(long)]
-    pub camera: Option<PathBuf>,
-    /// Depth as a 16-bit PNG in millimetres (`rgmp scene --depth`); 0 = no depth.
-    #[arg(long)]
-    pub depth: Option<PathBuf>,
+    #[command(flatten)]
+    pub camera: CameraArgs,
     /// Ground with an OpenAI-compatible VLM at this URL instead of offline.
     #[arg(long)]
     pub vlm_url: Option<String>,
@@ -71,46 +66,6 @@ pub struct Args {
     pub json: bool,
 }
 
-pub fn load_camera(path: &Path) -> Result<Camera> {
-    let text =
-        std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
-    let v: serde_json::Value =
-        serde_json::from_str(&text).with_context(|| format!("{} is not JSON", path.display()))?;
-    let cam = v.get("camera").cloned().unwrap_or(v);
-    serde_json::from_value(cam).with_context(|| {
-        format!(
-            "{}: expected a camera {{\"intrinsics\": {{..}}, \"world_from_camera\": {{..}}}} or a \
-             scene JSON with a \"camera\" field",
-            path.display()
-        )
-    })
-}
-
-pub fn load_depth(path: &Path, w: u32, h: u32) -> Result<Vec<f32>> {
-    let img = image::open(path)
-        .with_context(|| format!("reading depth {}", path.display()))?
-        .into_luma16();
-    if img.dimensions() != (w, h) {
-        bail!(
-            "depth {} is {}x{} but the image is {w}x{h}",
-            path.display(),
-            img.width(),
-            img.height()
-        );
-    }
-    Ok(img
-        .into_raw()
-        .into_iter()
-        .map(|mm| {
-            if mm == 0 {
-                f32::INFINITY
-            } else {
-                mm as f32 / 1000.0
-            }
-        })
-        .collect())
-}
-
 fn vlm_client(args: &Args) -> Result<Option<VlmClient>> {
     let Some(url) = &args.vlm_url else {
         if args.vlm_model.is_some() {
@@ -141,14 +96,7 @@ pub fn run(args: Args) -> Result<()> {
     let image = image::open(&args.image)
         .with_context(|| format!("reading image {}", args.image.display()))?
         .into_rgb8();
-    let camera = match &args.camera {
-        Some(p) => load_camera(p)?,
-        None => Camera::head(image.width(), image.height()),
-    };
-    let depth = match &args.depth {
-        Some(p) => Some(load_depth(p, image.width(), image.height())?),
-        None => None,
-    };
+    let (camera, depth) = args.camera.load(image.width(), image.height())?;
     let client = vlm_client(&args)?;
     let mut gss = Gss::offline();
     if let Some(p) = &args.yolo {

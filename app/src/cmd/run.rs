@@ -1,15 +1,10 @@
 //! `rgmp run`: one pipeline step (GSS → ARGN → GMM) on a user's image with a skill library;
 //! prints the decision, a_in, a*, the component and timings, optionally as JSON and to Rerun.
 
-use super::gss::{load_camera, load_depth};
+use super::common::{CameraArgs, PipelineArgs, RerunArgs};
 use anyhow::{Context, Result};
-use rgmp::gmm::RefineMode;
-use rgmp::gss::{Gss, RuleSelector, RuleSet};
-use rgmp::pipeline::{Observation, Rgmp, Trace};
-use rgmp::robot::Robot;
-use rgmp::scene::Camera;
-use rgmp::skills::SkillLibrary;
-use std::path::{Path, PathBuf};
+use rgmp::pipeline::{Observation, Trace};
+use std::path::PathBuf;
 
 #[derive(clap::Args, Debug)]
 pub struct Args {
@@ -19,69 +14,28 @@ pub struct Args {
     /// RGB image (PNG or JPEG).
     #[arg(long)]
     pub image: PathBuf,
-    /// Skill library folder (`rgmp train --out` or `rgmp demo`'s `skills/`).
-    #[arg(long)]
-    pub skills: PathBuf,
-    /// Camera calibration JSON (a camera, or a scene JSON with a "camera" field). Default: the
-    /// simulated head camera.
-    #[arg(long)]
-    pub camera: Option<PathBuf>,
-    /// Depth as a 16-bit PNG in millimetres.
-    #[arg(long)]
-    pub depth: Option<PathBuf>,
-    /// GSS rules file (TOML) replacing the shipped rules.
-    #[arg(long)]
-    pub rules: Option<PathBuf>,
-    /// GMM refinement: project (onto the nearest component's 95 % ellipsoid), snap (the
-    /// paper's: to the nearest mean) or none.
-    #[arg(long, default_value = "project")]
-    pub refine: RefineMode,
-    /// Save the step to a Rerun recording.
-    #[arg(long)]
-    pub rrd: Option<PathBuf>,
-    /// Stream the step to a running Rerun viewer (default address when no value is given).
-    #[arg(long, num_args = 0..=1, default_missing_value = "")]
-    pub connect: Option<String>,
+    #[command(flatten)]
+    pub pipeline: PipelineArgs,
+    #[command(flatten)]
+    pub camera: CameraArgs,
+    #[command(flatten)]
+    pub rerun: RerunArgs,
     /// Print the trace as JSON.
     #[arg(long)]
     pub json: bool,
 }
 
-/// The pipeline with the offline GSS (and optional rules file) over a skill library.
-pub fn build_rgmp(skills: &Path, rules: Option<&Path>, refine: RefineMode) -> Result<Rgmp> {
-    let library = SkillLibrary::load(skills).context("loading the skill library")?;
-    let mut gss = Gss::offline();
-    if let Some(p) = rules {
-        gss = gss.with_selector(RuleSelector {
-            rules: RuleSet::load(p)?,
-        });
-    }
-    let robot = Robot::default_arm().context("loading the embedded robot")?;
-    let mut rgmp = Rgmp::new(gss, library, robot);
-    rgmp.config.refine = refine;
-    Ok(rgmp)
-}
-
 pub fn run(args: Args) -> Result<()> {
-    let rgmp = build_rgmp(&args.skills, args.rules.as_deref(), args.refine)?;
+    let rgmp = args.pipeline.build()?;
     let rgb = image::open(&args.image)
         .with_context(|| format!("reading image {}", args.image.display()))?
         .into_rgb8();
-    let camera = match &args.camera {
-        Some(p) => load_camera(p)?,
-        None => Camera::head(rgb.width(), rgb.height()),
-    };
-    let depth = match &args.depth {
-        Some(p) => Some(load_depth(p, rgb.width(), rgb.height())?),
-        None => None,
-    };
+    let (camera, depth) = args.camera.load(rgb.width(), rgb.height())?;
     let obs = Observation { rgb, depth, camera };
     let trace = rgmp
         .step(&args.instruction, &obs)
         .with_context(|| format!("running the pipeline on {}", args.image.display()))?;
-    if args.rrd.is_some() || args.connect.is_some() {
-        let sink = rgmp_rerun::sink(args.rrd.as_deref(), args.connect.as_deref());
-        let logger = rgmp_rerun::TraceLogger::new(sink, &rgmp.skills, &rgmp.robot)?;
+    if let Some(logger) = args.rerun.logger(&rgmp)? {
         logger.log_trace(0, std::sync::Arc::new(trace.clone()));
         logger.finish().context("writing the Rerun recording")?;
     }

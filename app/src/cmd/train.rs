@@ -1,7 +1,7 @@
 //! `rgmp train`: train one skill (ARGN + GMM) from recorded demonstrations into a skill folder.
 
 use anyhow::{bail, Context, Result};
-use rgmp::argn::{ArgnConfig, Preset, TrainConfig};
+use rgmp::argn::{ArgnConfig, Head, Preset, TrainConfig};
 use rgmp::gss::Gss;
 use rgmp::record::{read_episodes, EpisodeFilter};
 use rgmp::skills::{demo_samples, train_skill, SkillTraining};
@@ -25,6 +25,10 @@ pub struct Args {
     /// Maximum epochs (early stopping on validation MSE may stop sooner).
     #[arg(long, default_value_t = 60)]
     pub epochs: usize,
+    /// Joint readout: keypoints (spatial soft-argmax + MLP, refit in closed form; the
+    /// default), spatial (the paper's Eq. 7: a linear layer over the flattened map) or pooled.
+    #[arg(long, default_value = "keypoints")]
+    pub head: Head,
     /// Network input size (square, multiple of 16).
     #[arg(long)]
     pub size: Option<usize>,
@@ -57,6 +61,7 @@ pub fn run(args: Args) -> Result<()> {
         argn.input_size = s;
     }
     argn.target_channel = args.target_channel;
+    argn.head = args.head;
     argn.validate().context("--size / --preset")?;
     let mut episodes = Vec::new();
     for path in &args.demos {

@@ -1,30 +1,12 @@
-//! ARGN's WKV decay maps: one colour-mapped heat map per stage, and all stages upsampled,
-//! normalised and blended into one RGBA overlay for the camera image.
+//! ARGN's WKV decay maps in Rerun: one colour-mapped heat map per stage, and the overlay of all
+//! stages (computed by `rgmp::argn::view`) on the camera image.
 
 use rerun::components::Colormap;
 use rerun::{ChannelDatatype, DepthImage, Image, RecordingStream};
-use rgmp::argn::DecayMap;
+use rgmp::argn::{stages_overlay, DecayMap};
 
 use crate::error::log_at;
 use crate::{paths, RerunError};
-
-/// Matplotlib's "inferno" at t = 0, 0.1, ..., 1 (sRGB).
-const INFERNO: [[u8; 3]; 11] = [
-    [0, 0, 4],
-    [22, 11, 57],
-    [66, 10, 104],
-    [106, 23, 110],
-    [147, 38, 103],
-    [188, 55, 84],
-    [221, 81, 58],
-    [243, 120, 25],
-    [252, 165, 10],
-    [246, 215, 70],
-    [252, 255, 164],
-];
-
-/// Opacity of the overlay where the normalised decay is 1 (0 where it is 0).
-const OVERLAY_MAX_ALPHA: f32 = 200.0;
 
 /// Logs each map at `argn/decay/stage{n}` (a `DepthImage` coloured with inferno over the map's
 /// own value range) and the overlay of all maps at [`paths::CAMERA_DECAY_OVERLAY`], at the
@@ -56,9 +38,9 @@ pub fn log_decay_maps(
     )
 }
 
-/// The maps bilinearly upsampled to `[width, height]`, each normalised to its own 0..1 range,
-/// averaged, and coloured with inferno; alpha grows with the value so low-decay regions leave
-/// the image visible. Also usable for a PNG of the overlay (composite it over the image).
+/// All stages' maps blended into one RGBA overlay at `[width, height]` (see
+/// [`rgmp::argn::stages_overlay`], the one implementation every view uses), after
+/// checking each map; errors name the entity of the map at fault.
 pub fn decay_overlay(
     maps: &[DecayMap],
     image_size: [u32; 2],
@@ -71,50 +53,10 @@ pub fn decay_overlay(
     if maps.is_empty() {
         return Err(RerunError::data(entity, "no decay maps"));
     }
-    let ranges = maps
-        .iter()
-        .map(|m| check_map(&paths::argn_decay_stage(m.stage), m))
-        .collect::<Result<Vec<_>, _>>()?;
-    let mut acc = vec![0f32; w as usize * h as usize];
-    for (map, &(lo, hi)) in maps.iter().zip(&ranges) {
-        let scale = if hi > lo { 1.0 / (hi - lo) } else { 0.0 };
-        let sx = map.width as f32 / w as f32;
-        let sy = map.height as f32 / h as f32;
-        for (y, row) in acc.chunks_exact_mut(w as usize).enumerate() {
-            let fy = ((y as f32 + 0.5) * sy - 0.5).clamp(0.0, (map.height - 1) as f32);
-            let (y0, ty) = (fy.floor() as usize, fy.fract());
-            let y1 = (y0 + 1).min(map.height - 1);
-            let (r0, r1) = (
-                &map.mean[y0 * map.width..][..map.width],
-                &map.mean[y1 * map.width..][..map.width],
-            );
-            for (x, out) in row.iter_mut().enumerate() {
-                let fx = ((x as f32 + 0.5) * sx - 0.5).clamp(0.0, (map.width - 1) as f32);
-                let (x0, tx) = (fx.floor() as usize, fx.fract());
-                let x1 = (x0 + 1).min(map.width - 1);
-                let top = r0[x0] + (r0[x1] - r0[x0]) * tx;
-                let bottom = r1[x0] + (r1[x1] - r1[x0]) * tx;
-                *out += (top + (bottom - top) * ty - lo) * scale;
-            }
-        }
+    for m in maps {
+        check_map(&paths::argn_decay_stage(m.stage), m)?;
     }
-    let n = maps.len() as f32;
-    let mut rgba = Vec::with_capacity(acc.len() * 4);
-    for v in acc {
-        let t = (v / n).clamp(0.0, 1.0);
-        let [r, g, b] = inferno(t);
-        rgba.extend_from_slice(&[r, g, b, (t * OVERLAY_MAX_ALPHA) as u8]);
-    }
-    Ok(image::RgbaImage::from_raw(w, h, rgba).expect("w * h * 4 bytes"))
-}
-
-/// Inferno at `t` in 0..=1, linearly interpolated between the table's stops.
-pub fn inferno(t: f32) -> [u8; 3] {
-    let x = t.clamp(0.0, 1.0) * (INFERNO.len() - 1) as f32;
-    let i = (x.floor() as usize).min(INFERNO.len() - 2);
-    let f = x - i as f32;
-    let (a, b) = (INFERNO[i], INFERNO[i + 1]);
-    std::array::from_fn(|c| (a[c] as f32 + (b[c] as f32 - a[c] as f32) * f).round() as u8)
+    stages_overlay(maps, w, h).ok_or_else(|| RerunError::data(entity, "no overlay"))
 }
 
 /// Checks a map's stage, size and values; returns its value range.
@@ -167,44 +109,14 @@ mod tests {
     }
 
     #[test]
-    fn the_overlay_is_hot_and_opaque_where_the_maps_are_high() {
-        // Hot spots in the top-left cell of every stage, at three resolutions.
-        let maps = [
-            map(1, 8, 6, (0, 0)),
-            map(2, 4, 3, (0, 0)),
-            map(3, 2, 2, (0, 0)),
-        ];
-        let overlay = decay_overlay(&maps, [80, 60]).unwrap();
-        assert_eq!(overlay.dimensions(), (80, 60));
-        let corner = overlay.get_pixel(0, 0).0;
-        let far = overlay.get_pixel(79, 59).0;
-        assert!(corner[3] > 150, "{corner:?}");
-        assert_eq!(far[3], 0, "{far:?}");
-        assert_eq!(&far[..3], &inferno(0.0));
-        // Alpha falls off monotonically away from the hot spot along the top row.
-        let row: Vec<u8> = (0..80).map(|x| overlay.get_pixel(x, 0).0[3]).collect();
-        assert!(row.windows(2).all(|w| w[0] >= w[1]), "{row:?}");
-    }
-
-    #[test]
-    fn a_constant_map_gives_a_transparent_overlay() {
-        let flat = DecayMap {
-            stage: 1,
-            height: 2,
-            width: 2,
-            channels: 1,
-            mean: vec![0.5; 4],
-            per_channel: None,
-        };
-        let overlay = decay_overlay(&[flat], [4, 4]).unwrap();
-        assert!(overlay.pixels().all(|p| p.0[3] == 0));
-    }
-
-    #[test]
-    fn inferno_ends_match_the_table() {
-        assert_eq!(inferno(0.0), [0, 0, 4]);
-        assert_eq!(inferno(1.0), [252, 255, 164]);
-        assert_eq!(inferno(0.5), [188, 55, 84]);
-        assert_eq!(inferno(-3.0), inferno(0.0));
+    fn a_bad_map_is_named_and_good_maps_blend() {
+        let good = map(1, 4, 3, (0, 0));
+        let overlay = decay_overlay(std::slice::from_ref(&good), [8, 6]).unwrap();
+        assert_eq!(overlay, stages_overlay(&[good.clone()], 8, 6).unwrap());
+        let mut bad = map(2, 2, 2, (0, 0));
+        bad.mean[1] = f32::NAN;
+        let err = decay_overlay(&[good, bad], [8, 6]).unwrap_err().to_string();
+        assert!(err.contains("stage2"), "{err}");
+        assert!(decay_overlay(&[], [8, 6]).is_err());
     }
 }

@@ -15,6 +15,45 @@ pub enum Head {
     Spatial,
     /// The same conv, then global average pooling and a linear layer (an ablation).
     Pooled,
+    /// A 3×3 conv to `head_channels` heat maps at the fused map's resolution, a spatial
+    /// soft-argmax per map (its expected image coordinates: a keypoint), then a two-layer MLP
+    /// from the keypoints to the joints. Where things are stays explicit in a few numbers,
+    /// which is what a regressor from ~40 demonstrations can fit (as in Levine et al.'s
+    /// visuomotor policies).
+    Keypoints,
+}
+
+impl Head {
+    /// Every head, in a fixed order.
+    pub const ALL: [Head; 3] = [Head::Spatial, Head::Pooled, Head::Keypoints];
+
+    /// The serialised name.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Head::Spatial => "spatial",
+            Head::Pooled => "pooled",
+            Head::Keypoints => "keypoints",
+        }
+    }
+}
+
+impl fmt::Display for Head {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
+impl FromStr for Head {
+    type Err = ArgnError;
+    fn from_str(s: &str) -> Result<Self, ArgnError> {
+        Head::ALL
+            .into_iter()
+            .find(|h| h.as_str() == s)
+            .ok_or_else(|| ArgnError::Config {
+                field: "head".into(),
+                problem: format!("unknown head {s:?} (expected spatial, pooled or keypoints)"),
+            })
+    }
 }
 
 /// Named sizes of the network.
@@ -190,6 +229,16 @@ mod tests {
             assert_eq!(p.as_str().parse::<Preset>().unwrap(), p);
         }
         assert!("huge".parse::<Preset>().is_err());
+        for h in Head::ALL {
+            assert_eq!(h.as_str().parse::<Head>().unwrap(), h);
+            let json = serde_json::to_string(&h).unwrap();
+            assert_eq!(json, format!("\"{h}\""));
+        }
+        assert!("argmax"
+            .parse::<Head>()
+            .unwrap_err()
+            .to_string()
+            .contains("head"));
     }
 
     #[test]

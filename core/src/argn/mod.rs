@@ -40,7 +40,7 @@ mod predict;
 pub mod train;
 mod view;
 
-pub use view::colormap;
+pub use view::{colormap, stages_overlay};
 
 pub use config::{ArgnConfig, Head, Preset};
 pub use data::{Augment, Normalization, Sample};

@@ -308,6 +308,109 @@ impl Linear {
     }
 }
 
+/// Width of the keypoint head's hidden layer.
+const KEYPOINT_HIDDEN: usize = 64;
+/// Features of the target mask's position given to the keypoint head (see `KeypointHead::target`).
+const TARGET_FEATURES: usize = 10;
+
+/// `(side², 2)`: the x and y coordinate in [-1, 1] of every cell of a `side × side` map, in
+/// raster order.
+fn coordinate_grid(b: &Builder, side: usize) -> Result<Tensor, ArgnError> {
+    let coord = |i: usize| (2.0 * i as f64 + 1.0) / side as f64 - 1.0;
+    let cells: Vec<f64> = (0..side * side)
+        .flat_map(|n| [coord(n % side), coord(n / side)])
+        .collect();
+    Ok(Tensor::from_vec(cells, (side * side, 2), &b.device)?.to_dtype(b.dtype)?)
+}
+
+/// The keypoint head: a spatial soft-argmax over each heat map (and, with the target channel,
+/// the target mask's centroid and size: where GSS says the target is), then
+/// `joints = final(ReLU(hidden(f))) + skip(f)` over those features `f`.
+struct KeypointHead {
+    /// Per map, the softmax's inverse temperature (learned).
+    sharpness: Var,
+    /// Cell coordinates of the heat maps.
+    grid: Tensor,
+    /// Cell coordinates of the input, for the target mask (only with `target_channel`).
+    input_grid: Option<Tensor>,
+    hidden: Linear,
+    skip: Linear,
+}
+
+impl KeypointHead {
+    fn new(b: &mut Builder, cfg: &ArgnConfig, side: usize) -> Result<Self, ArgnError> {
+        let maps = cfg.head_channels;
+        let sharpness = b.param("head.keypoints.sharpness", &[maps], Init::Const(4.0))?;
+        let grid = coordinate_grid(b, side)?;
+        let input_grid = match cfg.target_channel {
+            true => Some(coordinate_grid(b, cfg.input_size)?),
+            false => None,
+        };
+        let features = 2 * maps
+            + if cfg.target_channel {
+                TARGET_FEATURES
+            } else {
+                0
+            };
+        let hidden = Linear::new(b, "head.keypoints.hidden", features, KEYPOINT_HIDDEN)?;
+        let skip = Linear::new(b, "head.keypoints.skip", features, crate::types::DOF)?;
+        Ok(KeypointHead {
+            sharpness,
+            grid,
+            input_grid,
+            hidden,
+            skip,
+        })
+    }
+
+    /// Expected `(x, y)` of each map's softmax, `(B, 2K)`.
+    fn keypoints(&self, maps: &Tensor) -> candle::Result<Tensor> {
+        let (b, k, h, w) = maps.dims4()?;
+        let logits = maps
+            .reshape((b, k, h * w))?
+            .broadcast_mul(&self.sharpness.reshape((1, k, 1))?)?;
+        let max = logits.max_keepdim(2)?.detach();
+        let e = logits.broadcast_sub(&max)?.exp()?;
+        let p = e.broadcast_div(&e.sum_keepdim(2)?)?;
+        p.broadcast_matmul(&self.grid)?.reshape((b, 2 * k))
+    }
+
+    /// Where the target mask is, `(B, TARGET_FEATURES)`: the monomials of its centroid `(x, y)`
+    /// up to degree 3 (x, y, x², xy, y², x³, x²y, xy², y³) and the square root of its area
+    /// fraction, from the normalised input's fourth plane (mask 0/1 stored as −1/1). Joint
+    /// targets are smooth but far from linear in where the target is; these let the linear
+    /// readout fit a cubic in it. An empty mask gives the centre and 0.
+    fn target(&self, input: &Tensor, grid: &Tensor) -> candle::Result<Tensor> {
+        let (b, _, h, w) = input.dims4()?;
+        let m = ((input.narrow(1, 3, 1)?.reshape((b, h * w))? + 1.0)? * 0.5)?;
+        let area = m.sum_keepdim(1)?;
+        let centroid = m.matmul(grid)?.broadcast_div(&(&area + 1e-6)?)?;
+        let x = centroid.narrow(1, 0, 1)?;
+        let y = centroid.narrow(1, 1, 1)?;
+        let (xx, xy, yy) = ((&x * &x)?, (&x * &y)?, (&y * &y)?);
+        let cubic = [(&xx * &x)?, (&xx * &y)?, (&xy * &y)?, (&yy * &y)?];
+        let size = (area / (h * w) as f64)?.sqrt()?;
+        let mut parts = vec![x, y, xx, xy, yy];
+        parts.extend(cubic);
+        parts.push(size);
+        Tensor::cat(&parts, 1)
+    }
+
+    /// The readout's inputs: `(ReLU(hidden(f)), f)`.
+    fn features(&self, maps: &Tensor, input: &Tensor) -> candle::Result<(Tensor, Tensor)> {
+        let mut f = self.keypoints(maps)?;
+        if let Some(grid) = &self.input_grid {
+            f = Tensor::cat(&[f, self.target(input, grid)?.detach()], 1)?;
+        }
+        Ok((self.hidden.forward(&f)?.relu()?, f))
+    }
+
+    fn forward(&self, maps: &Tensor, input: &Tensor, last: &Linear) -> candle::Result<Tensor> {
+        let (h, f) = self.features(maps, input)?;
+        last.forward(&h)? + self.skip.forward(&f)?
+    }
+}
+
 // ---------------------------------------------------------------------------------------------
 // ARGN block
 
@@ -445,6 +548,8 @@ pub(crate) struct Network {
     fuse2: Conv,
     alpha: Var,
     head_conv: Conv,
+    /// The keypoint head's hidden layer and soft-argmax temperatures (only for `Head::Keypoints`).
+    keypoints: Option<KeypointHead>,
     head: Linear,
     /// Trainable parameters, by name, in creation order.
     pub params: NamedVars,
@@ -489,10 +594,24 @@ impl Network {
         let fuse1 = Conv::new(&mut b, "fuse.proj1", c1, c3, 1, 1, true)?;
         let fuse2 = Conv::new(&mut b, "fuse.proj2", c2, c3, 1, 1, true)?;
         let alpha = b.param("fuse.alpha", &[3], Init::Const(1.0))?;
-        let head_conv = Conv::new(&mut b, "head.conv", c3, cfg.head_channels, 3, 2, true)?;
+        let head_stride = if cfg.head == Head::Keypoints { 1 } else { 2 };
+        let head_conv = Conv::new(
+            &mut b,
+            "head.conv",
+            c3,
+            cfg.head_channels,
+            3,
+            head_stride,
+            true,
+        )?;
+        let keypoints = match cfg.head {
+            Head::Keypoints => Some(KeypointHead::new(&mut b, cfg, s1)?),
+            _ => None,
+        };
         let head_in = match cfg.head {
             Head::Spatial => cfg.head_channels * (s1 / 2) * (s1 / 2),
             Head::Pooled => cfg.head_channels,
+            Head::Keypoints => KEYPOINT_HIDDEN,
         };
         let head = Linear::new(&mut b, "head.linear", head_in, crate::types::DOF)?;
         let (params, buffers) = b.finish()?;
@@ -507,6 +626,7 @@ impl Network {
             fuse2,
             alpha,
             head_conv,
+            keypoints,
             head,
             params,
             buffers,
@@ -538,6 +658,67 @@ impl Network {
                 x.dims()
             );
         }
+        let (head, decays) = self.head_maps(x, train)?;
+        let joints = match (&self.cfg.head, &self.keypoints) {
+            (Head::Keypoints, Some(kp)) => kp.forward(&head, x, &self.head)?,
+            (Head::Pooled, _) => self.head.forward(&head.mean((2, 3))?)?,
+            _ => self.head.forward(&head.flatten_from(1)?)?,
+        };
+        Ok(Output { joints, decays })
+    }
+
+    /// The keypoint head's readout inputs `(B, KEYPOINT_HIDDEN + F)`: the hidden layer's
+    /// activations, then the keypoint (and target) features; `None` for other heads. The joints
+    /// are a linear function of these ([`Network::set_readout`]).
+    pub fn readout_features(&self, x: &Tensor) -> candle::Result<Option<Tensor>> {
+        let Some(kp) = &self.keypoints else {
+            return Ok(None);
+        };
+        let (head, _) = self.head_maps(x, false)?;
+        let (h, f) = kp.features(&head, x)?;
+        Ok(Some(Tensor::cat(&[h, f], 1)?))
+    }
+
+    /// Columns of [`Network::readout_features`] that describe the target mask's position (the
+    /// last `TARGET_FEATURES`), when the keypoint head has the target channel.
+    pub fn readout_target_columns(&self) -> Option<std::ops::Range<usize>> {
+        let kp = self.keypoints.as_ref()?;
+        kp.input_grid.as_ref()?;
+        let n = KEYPOINT_HIDDEN + kp.skip.weight.dims()[1];
+        Some(n - TARGET_FEATURES..n)
+    }
+
+    /// Sets the keypoint head's linear readout: `weights` is `(6, n + 1)` row-major over the
+    /// `n` columns of [`Network::readout_features`] then a bias. No-op for other heads.
+    pub fn set_readout(&self, weights: &[f64]) -> candle::Result<()> {
+        let Some(kp) = &self.keypoints else {
+            return Ok(());
+        };
+        let hidden = KEYPOINT_HIDDEN;
+        let f = kp.skip.weight.dims()[1];
+        let n = hidden + f + 1;
+        if weights.len() != crate::types::DOF * n {
+            candle::bail!(
+                "readout needs {} weights, got {}",
+                crate::types::DOF * n,
+                weights.len()
+            );
+        }
+        let w = Tensor::from_slice(weights, (crate::types::DOF, n), &Device::Cpu)?
+            .to_dtype(self.dtype)?;
+        self.head
+            .weight
+            .set(&w.narrow(1, 0, hidden)?.contiguous()?)?;
+        kp.skip.weight.set(&w.narrow(1, hidden, f)?.contiguous()?)?;
+        self.head
+            .bias
+            .set(&w.narrow(1, hidden + f, 1)?.flatten_all()?)?;
+        kp.skip.bias.set(&kp.skip.bias.zeros_like()?)?;
+        Ok(())
+    }
+
+    /// Everything before the joint readout: the head conv's maps and the decay maps.
+    fn head_maps(&self, x: &Tensor, train: bool) -> candle::Result<(Tensor, Vec<Vec<Tensor>>)> {
         let x = self.stem.forward(x)?;
         let x = self.stem_norm.forward(&x, train)?.relu()?;
         let mut x = ops::max_pool2d(&x)?;
@@ -567,15 +748,7 @@ impl Network {
         let a = |i: usize| self.alpha.i(i);
         let fused = ((p1.broadcast_mul(&a(0)?)? + p2.broadcast_mul(&a(1)?)?)?
             + p3.broadcast_mul(&a(2)?)?)?;
-        let head = self.head_conv.forward(&fused)?;
-        let flat = match self.cfg.head {
-            Head::Spatial => head.flatten_from(1)?,
-            Head::Pooled => head.mean((2, 3))?,
-        };
-        Ok(Output {
-            joints: self.head.forward(&flat)?,
-            decays,
-        })
+        Ok((self.head_conv.forward(&fused)?, decays))
     }
 
     /// All tensors to save, by name (parameters and buffers).
@@ -698,13 +871,14 @@ pub(crate) mod tests {
         let x = input(base.config(), 2, 4);
         let y0 = base.forward(&x, false).unwrap().joints;
         type Edit = fn(&mut ArgnConfig);
-        let switches: [(&str, Edit); 6] = [
+        let switches: [(&str, Edit); 7] = [
             ("rope", |c| c.rope = false),
             ("smb", |c| c.smb = false),
             ("cmb", |c| c.cmb = false),
             ("adm", |c| c.adm = false),
             ("target_channel", |c| c.target_channel = true),
             ("head", |c| c.head = Head::Pooled),
+            ("head_keypoints", |c| c.head = Head::Keypoints),
         ];
         for (name, edit) in switches {
             let net = tiny(DType::F32, edit);
@@ -724,6 +898,79 @@ pub(crate) mod tests {
                 assert!(!count_changed && output_changed, "rope has no parameters");
             }
         }
+    }
+
+    #[test]
+    fn keypoint_readout_is_linear_in_its_features() {
+        let net = tiny(DType::F64, |c| c.head = Head::Keypoints);
+        let x = input(net.config(), 3, 5).to_dtype(DType::F64).unwrap();
+        let phi = net.readout_features(&x).unwrap().unwrap();
+        let n = phi.dims()[1] + 1;
+        let w: Vec<f64> = (0..6 * n)
+            .map(|i| ((i * 7919) % 13) as f64 / 13.0 - 0.5)
+            .collect();
+        net.set_readout(&w).unwrap();
+        let joints = net
+            .forward(&x, false)
+            .unwrap()
+            .joints
+            .to_vec2::<f64>()
+            .unwrap();
+        let phi = phi.to_vec2::<f64>().unwrap();
+        for (row, q) in phi.iter().zip(&joints) {
+            for (j, &qj) in q.iter().enumerate() {
+                let want: f64 = row
+                    .iter()
+                    .chain([&1.0])
+                    .zip(&w[j * n..])
+                    .map(|(a, b)| a * b)
+                    .sum();
+                assert!((qj - want).abs() < 1e-9, "joint {j}: {qj} vs {want}");
+            }
+        }
+        assert!(net.set_readout(&w[1..]).is_err());
+        // Other heads have no linear readout.
+        assert!(tiny(DType::F64, |_| {})
+            .readout_features(&x)
+            .unwrap()
+            .is_none());
+    }
+
+    #[test]
+    fn keypoint_head_sees_where_the_target_mask_is() {
+        let net = tiny(DType::F64, |c| {
+            c.head = Head::Keypoints;
+            c.target_channel = true;
+        });
+        let s = net.config().input_size;
+        // The same RGB, the mask (−1 off, 1 on) in the left or the right half.
+        let with_mask = |left: bool| {
+            let rgb = input(net.config(), 1, 8).to_dtype(DType::F64).unwrap();
+            let m: Vec<f64> = (0..s * s)
+                .map(|i| if ((i % s) < s / 2) == left { 1.0 } else { -1.0 })
+                .collect();
+            let m = Tensor::from_vec(m, (1, 1, s, s), &Device::Cpu).unwrap();
+            Tensor::cat(&[rgb.narrow(1, 0, 3).unwrap(), m], 1).unwrap()
+        };
+        let f = |x: &Tensor| {
+            net.readout_features(x)
+                .unwrap()
+                .unwrap()
+                .to_vec2::<f64>()
+                .unwrap()
+        };
+        let (l, r) = (f(&with_mask(true)), f(&with_mask(false)));
+        let n = l[0].len();
+        // The last ten features: x, y, x², xy, y², x³, x²y, xy², y³ of the centroid, then
+        // sqrt(area fraction).
+        let t = |v: &[f64]| v[n - TARGET_FEATURES..].to_vec();
+        let (tl, tr) = (t(&l[0]), t(&r[0]));
+        assert!(
+            (tl[0] + 0.5).abs() < 1e-6 && (tr[0] - 0.5).abs() < 1e-6,
+            "{tl:?} {tr:?}"
+        );
+        assert!(tl[1].abs() < 1e-6 && (tl[2] - 0.25).abs() < 1e-6 && (tl[5] + 0.125).abs() < 1e-6);
+        assert!((tl[9] - 0.5f64.sqrt()).abs() < 1e-6);
     }
 
     #[test]

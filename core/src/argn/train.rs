@@ -11,6 +11,7 @@ use crate::types::DOF;
 use candle::{DType, Device, Tensor};
 use candle_nn::{Optimizer, ParamsAdamW};
 use indicatif::{ProgressBar, ProgressStyle};
+use k::nalgebra::DMatrix;
 use rand::{seq::SliceRandom, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
@@ -92,6 +93,112 @@ pub struct TrainReport {
     pub train_samples: usize,
     pub val_samples: usize,
     pub stopped_early: bool,
+    /// The keypoint head's closed-form readout, when it was refit (see [`ReadoutFit`]).
+    #[serde(default)]
+    pub readout: Option<ReadoutFit>,
+}
+
+/// After gradient training, the keypoint head's joints are a linear function of its features;
+/// that map is refit by ridge regression on the (un-augmented) training split, the ridge
+/// strength chosen on the validation split, and kept only if the validation MSE improves.
+/// A few hundred SGD steps leave the readout far from its least-squares optimum.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ReadoutFit {
+    /// Ridge strength, relative to the mean squared feature.
+    pub lambda: f64,
+    /// Only the target mask's position features were used (the rest got weight 0).
+    #[serde(default)]
+    pub target_only: bool,
+    pub val_mse_before: f64,
+    pub val_mse_after: f64,
+}
+
+/// Relative ridge strengths tried by the readout refit.
+const RIDGE_LAMBDAS: [f64; 7] = [1e-6, 1e-5, 1e-4, 1e-3, 1e-2, 1e-1, 1.0];
+
+/// Readout features (with a trailing 1 for the bias) and targets of a prepared set, or `None`
+/// when the network's head has no linear readout.
+fn readout_design(
+    argn: &Argn,
+    set: &Prepared,
+    batch: usize,
+) -> Result<Option<(DMatrix<f64>, DMatrix<f64>)>, ArgnError> {
+    let idx: Vec<usize> = (0..set.planes.len()).collect();
+    let mut rows: Vec<Vec<f64>> = Vec::with_capacity(idx.len());
+    for chunk in idx.chunks(batch) {
+        let (x, _) = batch_tensors(argn, set, chunk, None)?;
+        let Some(f) = argn.net.readout_features(&x)? else {
+            return Ok(None);
+        };
+        rows.extend(f.to_dtype(DType::F64)?.to_vec2::<f64>()?);
+    }
+    let n = rows.first().map_or(0, |r| r.len()) + 1;
+    let phi = DMatrix::from_fn(rows.len(), n, |r, c| rows[r].get(c).copied().unwrap_or(1.0));
+    let y = DMatrix::from_fn(set.targets.len(), DOF, |r, c| set.targets[r][c]);
+    Ok(Some((phi, y)))
+}
+
+/// The ridge refit of [`ReadoutFit`]; leaves the network unchanged when it does not help.
+fn refit_readout(
+    argn: &Argn,
+    train_set: &Prepared,
+    val_set: &Prepared,
+    batch: usize,
+    val_mse_before: f64,
+) -> Result<Option<ReadoutFit>, ArgnError> {
+    let Some((phi, y)) = readout_design(argn, train_set, batch)? else {
+        return Ok(None);
+    };
+    let Some((phi_val, y_val)) = readout_design(argn, val_set, batch)? else {
+        return Ok(None);
+    };
+    // Candidate column sets: every feature, and (with the target channel) only where the target
+    // mask is, which is all a single-target scene needs and far fewer numbers to fit.
+    let n = phi.ncols();
+    let mut subsets: Vec<Vec<usize>> = vec![(0..n).collect()];
+    if let Some(target) = argn.net.readout_target_columns() {
+        subsets.push(target.chain([n - 1]).collect());
+    }
+    let mut best: Option<(f64, f64, bool, DMatrix<f64>)> = None;
+    for (s, cols) in subsets.iter().enumerate() {
+        let p = phi.select_columns(cols);
+        let pv = phi_val.select_columns(cols);
+        let gram = p.transpose() * &p;
+        let rhs = p.transpose() * &y;
+        let k = cols.len();
+        let scale = gram.trace() / k as f64;
+        for lambda in RIDGE_LAMBDAS {
+            let mut a = gram.clone();
+            for i in 0..k - 1 {
+                a[(i, i)] += lambda * scale; // the bias (last column) is not shrunk
+            }
+            let Some(chol) = a.cholesky() else { continue };
+            let w = chol.solve(&rhs); // (k, 6)
+            let err = &pv * &w - &y_val;
+            let mse = err.iter().map(|e| e * e).sum::<f64>() / err.len() as f64;
+            if mse.is_finite() && best.as_ref().is_none_or(|(_, m, _, _)| mse < *m) {
+                let mut full = DMatrix::zeros(n, DOF);
+                for (r, &c) in cols.iter().enumerate() {
+                    full.set_row(c, &w.row(r));
+                }
+                best = Some((lambda, mse, s > 0, full));
+            }
+        }
+    }
+    let Some((lambda, val_mse_after, target_only, w)) = best else {
+        return Ok(None);
+    };
+    if val_mse_after >= val_mse_before {
+        return Ok(None);
+    }
+    // `w` is (n, 6) column-major, so its storage is the (6, n) row-major readout.
+    argn.net.set_readout(w.as_slice())?;
+    Ok(Some(ReadoutFit {
+        lambda,
+        target_only,
+        val_mse_before,
+        val_mse_after,
+    }))
 }
 
 /// Preprocessed samples: `[C, S, S]` planes in [0, 1] and standardised targets.
@@ -334,8 +441,16 @@ pub fn train(
         }
     }
     bar.finish_and_clear();
-    let (best_score, best_epoch, weights) = best.expect("at least one epoch ran");
+    let (mut best_score, best_epoch, weights) = best.expect("at least one epoch ran");
     argn.net.restore(&weights)?;
+    let readout = if val_set.planes.is_empty() {
+        None
+    } else {
+        refit_readout(&argn, &train_set, &val_set, tc.batch_size, best_score)?
+    };
+    if let Some(r) = &readout {
+        best_score = r.val_mse_after;
+    }
     Ok((
         argn,
         TrainReport {
@@ -346,6 +461,7 @@ pub fn train(
             train_samples: n_train,
             val_samples: val_set.planes.len(),
             stopped_early,
+            readout,
         },
     ))
 }
@@ -474,6 +590,30 @@ mod tests {
         assert_eq!(lines[0], "epoch,train_loss,val_mse,learning_rate,seconds");
         assert_eq!(lines.len(), 3);
         assert!(lines[1].starts_with("1,"));
+    }
+
+    #[test]
+    fn keypoint_readout_refit_only_ever_lowers_the_validation_error() {
+        let mut cfg = small_cfg();
+        cfg.head = crate::argn::Head::Keypoints;
+        let tc = TrainConfig {
+            epochs: 3,
+            batch_size: 4,
+            progress: false,
+            ..Default::default()
+        };
+        let (argn, report) = train(&cfg, &tc, &samples(16)).unwrap();
+        let fit = report.readout.clone().expect("a linear readout to refit");
+        assert!(fit.val_mse_after < fit.val_mse_before, "{fit:?}");
+        assert_eq!(report.best_val_mse, Some(fit.val_mse_after));
+        assert!(argn
+            .predict(&samples(1)[0].image)
+            .unwrap()
+            .joints
+            .is_finite());
+        // The spatial head has no linear readout to refit.
+        let (_, spatial) = train(&small_cfg(), &tc, &samples(16)).unwrap();
+        assert!(spatial.readout.is_none());
     }
 
     #[test]

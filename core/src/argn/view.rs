@@ -3,26 +3,68 @@
 //! every view shows the same colours.
 
 use super::DecayMap;
-use image::{Rgb, RgbImage};
+use image::{Rgb, RgbImage, Rgba, RgbaImage};
 
-/// A perceptual-ish dark-blue → teal → yellow colour map (viridis-like) at `t` in [0, 1].
+/// Matplotlib's "inferno" at t = 0, 0.1, ..., 1 (sRGB): the colour map Rerun applies to the
+/// per-stage heat maps, so the overlay uses it too.
+const INFERNO: [[u8; 3]; 11] = [
+    [0, 0, 4],
+    [22, 11, 57],
+    [66, 10, 104],
+    [106, 23, 110],
+    [147, 38, 103],
+    [188, 55, 84],
+    [221, 81, 58],
+    [243, 120, 25],
+    [252, 165, 10],
+    [246, 215, 70],
+    [252, 255, 164],
+];
+
+/// Opacity of [`stages_overlay`] where the normalised decay is 1 (0 where it is 0).
+const OVERLAY_MAX_ALPHA: f32 = 200.0;
+
+/// Inferno at `t` in [0, 1] (clamped; NaN gives the bottom colour), linearly interpolated.
 pub fn colormap(t: f32) -> [u8; 3] {
-    const STOPS: [[f32; 3]; 5] = [
-        [68.0, 1.0, 84.0],
-        [59.0, 82.0, 139.0],
-        [33.0, 145.0, 140.0],
-        [94.0, 201.0, 98.0],
-        [253.0, 231.0, 37.0],
-    ];
     let t = if t.is_finite() {
         t.clamp(0.0, 1.0)
     } else {
         0.0
     };
-    let x = t * (STOPS.len() - 1) as f32;
-    let i = (x.floor() as usize).min(STOPS.len() - 2);
+    let x = t * (INFERNO.len() - 1) as f32;
+    let i = (x.floor() as usize).min(INFERNO.len() - 2);
     let f = x - i as f32;
-    std::array::from_fn(|c| (STOPS[i][c] * (1.0 - f) + STOPS[i + 1][c] * f).round() as u8)
+    let (a, b) = (INFERNO[i], INFERNO[i + 1]);
+    std::array::from_fn(|c| (a[c] as f32 + (b[c] as f32 - a[c] as f32) * f).round() as u8)
+}
+
+/// Every stage's map upsampled (bilinear) to `width × height`, each normalised to its own
+/// range, averaged, and coloured; alpha grows with the value so low-decay regions leave the
+/// camera image visible beneath. `None` when there is no map or the size is zero.
+pub fn stages_overlay(maps: &[DecayMap], width: u32, height: u32) -> Option<RgbaImage> {
+    if maps.is_empty() || width == 0 || height == 0 {
+        return None;
+    }
+    let scales: Vec<(f32, f32)> = maps
+        .iter()
+        .map(|m| {
+            let (lo, hi) = m.range();
+            (lo, if hi > lo { 1.0 / (hi - lo) } else { 0.0 })
+        })
+        .collect();
+    let n = maps.len() as f32;
+    Some(RgbaImage::from_fn(width, height, |x, y| {
+        let u = (x as f32 + 0.5) / width as f32;
+        let v = (y as f32 + 0.5) / height as f32;
+        let sum: f32 = maps
+            .iter()
+            .zip(&scales)
+            .map(|(m, &(lo, scale))| (m.sample(u, v) - lo) * scale)
+            .sum();
+        let t = (sum / n).clamp(0.0, 1.0);
+        let [r, g, b] = colormap(t);
+        Rgba([r, g, b, (t * OVERLAY_MAX_ALPHA) as u8])
+    }))
 }
 
 impl DecayMap {
@@ -115,5 +157,52 @@ mod tests {
         assert_eq!(full.get_pixel(7, 5).0, colormap(1.0));
         let none = map().overlay(&base, 0.0);
         assert!(none.pixels().all(|p| p.0 == [0, 0, 0]));
+    }
+
+    #[test]
+    fn colormap_is_inferno_and_clamps() {
+        assert_eq!(colormap(0.0), [0, 0, 4]);
+        assert_eq!(colormap(1.0), [252, 255, 164]);
+        assert_eq!(colormap(0.5), [188, 55, 84]);
+        assert_eq!(colormap(-3.0), colormap(0.0));
+        assert_eq!(colormap(f32::NAN), colormap(0.0));
+    }
+
+    fn hot(stage: usize, width: usize, height: usize) -> DecayMap {
+        let mut mean = vec![0.1; width * height];
+        mean[0] = 0.9;
+        DecayMap {
+            stage,
+            height,
+            width,
+            channels: 1,
+            mean,
+            per_channel: None,
+        }
+    }
+
+    #[test]
+    fn stages_overlay_is_hot_and_opaque_where_every_stage_is_high() {
+        let maps = [hot(1, 8, 6), hot(2, 4, 3), hot(3, 2, 2)];
+        let overlay = stages_overlay(&maps, 80, 60).unwrap();
+        assert_eq!(overlay.dimensions(), (80, 60));
+        let corner = overlay.get_pixel(0, 0).0;
+        let far = overlay.get_pixel(79, 59).0;
+        assert!(corner[3] > 150, "{corner:?}");
+        assert_eq!(far[3], 0, "{far:?}");
+        assert_eq!(&far[..3], &colormap(0.0));
+        // Alpha falls off monotonically away from the hot corner along the top row.
+        let row: Vec<u8> = (0..80).map(|x| overlay.get_pixel(x, 0).0[3]).collect();
+        assert!(row.windows(2).all(|w| w[0] >= w[1]), "{row:?}");
+        assert!(stages_overlay(&[], 8, 8).is_none());
+        assert!(stages_overlay(&maps, 0, 8).is_none());
+    }
+
+    #[test]
+    fn a_constant_map_gives_a_transparent_overlay() {
+        let mut flat = hot(1, 2, 2);
+        flat.mean = vec![0.5; 4];
+        let overlay = stages_overlay(&[flat], 4, 4).unwrap();
+        assert!(overlay.pixels().all(|p| p.0[3] == 0));
     }
 }

@@ -120,6 +120,11 @@ pub struct Table {
 }
 
 /// Where objects may be placed: an annulus sector in front of the robot.
+///
+/// The inner radius is where the default arm still side-grasps a can with the nominal (radial)
+/// approach: nearer than about 0.335 m the elbow folds past 2.5 rad, the wrist link meets the
+/// upper arm, and the only side grasps left turn the approach by 10–30° and roll the forearm,
+/// so the expert's joint targets would jump there instead of varying smoothly with position.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct Workspace {
     /// Distance of an object's centre from the base axis, metres.
@@ -132,7 +137,7 @@ pub struct Workspace {
 
 impl Workspace {
     pub const DEFAULT: Workspace = Workspace {
-        radius: [0.30, 0.55],
+        radius: [0.35, 0.55],
         bearing_deg: [-42.0, 42.0],
         gap: 0.035,
     };

@@ -1,0 +1,136 @@
+//! Command-line arguments shared by several subcommands (flattened into each), and the one
+//! place that turns them into a camera, a pipeline or a Rerun logger.
+
+use anyhow::{bail, Context, Result};
+use rgmp::gmm::RefineMode;
+use rgmp::gss::{Gss, RuleSelector, RuleSet};
+use rgmp::pipeline::Rgmp;
+use rgmp::robot::Robot;
+use rgmp::scene::Camera;
+use rgmp::skills::SkillLibrary;
+use std::path::{Path, PathBuf};
+
+/// Where an image was taken: calibration and optional depth.
+#[derive(clap::Args, Debug)]
+pub struct CameraArgs {
+    /// Camera calibration as JSON: a camera object or a scene JSON with a "camera" field
+    /// (`rgmp scene --json`). Default: the simulated head camera for the image size.
+    #[arg(long)]
+    pub camera: Option<PathBuf>,
+    /// Depth as a 16-bit PNG in millimetres (`rgmp scene --depth`); 0 = no depth.
+    #[arg(long)]
+    pub depth: Option<PathBuf>,
+}
+
+impl CameraArgs {
+    /// The camera and depth for an image of `width × height`.
+    pub fn load(&self, width: u32, height: u32) -> Result<(Camera, Option<Vec<f32>>)> {
+        let camera = match &self.camera {
+            Some(p) => load_camera(p)?,
+            None => Camera::head(width, height),
+        };
+        let depth = match &self.depth {
+            Some(p) => Some(load_depth(p, width, height)?),
+            None => None,
+        };
+        Ok((camera, depth))
+    }
+}
+
+/// A skill library and how the pipeline runs over it.
+#[derive(clap::Args, Debug)]
+pub struct PipelineArgs {
+    /// Skill library folder (`rgmp train --out` or `rgmp demo`'s `skills/`).
+    #[arg(long)]
+    pub skills: PathBuf,
+    /// GSS rules file (TOML) replacing the shipped rules.
+    #[arg(long)]
+    pub rules: Option<PathBuf>,
+    /// GMM refinement: project (onto the nearest component's 95 % ellipsoid), snap (the
+    /// paper's: to the nearest mean) or none.
+    #[arg(long, default_value = "project")]
+    pub refine: RefineMode,
+}
+
+impl PipelineArgs {
+    /// The pipeline with the offline GSS (and the rules file, if any) over the library.
+    pub fn build(&self) -> Result<Rgmp> {
+        let library = SkillLibrary::load(&self.skills).context("loading the skill library")?;
+        let mut gss = Gss::offline();
+        if let Some(p) = &self.rules {
+            gss = gss.with_selector(RuleSelector {
+                rules: RuleSet::load(p)?,
+            });
+        }
+        let robot = Robot::default_arm().context("loading the embedded robot")?;
+        let mut rgmp = Rgmp::new(gss, library, robot);
+        rgmp.config.refine = self.refine;
+        Ok(rgmp)
+    }
+}
+
+/// Where traces go in Rerun.
+#[derive(clap::Args, Debug)]
+pub struct RerunArgs {
+    /// Save to a Rerun recording (.rrd).
+    #[arg(long)]
+    pub rrd: Option<PathBuf>,
+    /// Stream to a running Rerun viewer (default address when no value is given).
+    #[arg(long, num_args = 0..=1, default_missing_value = "")]
+    pub connect: Option<String>,
+}
+
+impl RerunArgs {
+    /// A trace logger for `rgmp`'s skills and robot, or `None` when neither flag is given.
+    pub fn logger(&self, rgmp: &Rgmp) -> Result<Option<rgmp_rerun::TraceLogger>> {
+        if self.rrd.is_none() && self.connect.is_none() {
+            return Ok(None);
+        }
+        let sink = rgmp_rerun::sink(self.rrd.as_deref(), self.connect.as_deref());
+        Ok(Some(rgmp_rerun::TraceLogger::new(
+            sink,
+            &rgmp.skills,
+            &rgmp.robot,
+        )?))
+    }
+}
+
+fn load_camera(path: &Path) -> Result<Camera> {
+    let text =
+        std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    let v: serde_json::Value =
+        serde_json::from_str(&text).with_context(|| format!("{} is not JSON", path.display()))?;
+    let cam = v.get("camera").cloned().unwrap_or(v);
+    serde_json::from_value(cam).with_context(|| {
+        format!(
+            "{}: expected a camera {{\"intrinsics\": {{..}}, \"world_from_camera\": {{..}}}} or a \
+             scene JSON with a \"camera\" field",
+            path.display()
+        )
+    })
+}
+
+fn load_depth(path: &Path, w: u32, h: u32) -> Result<Vec<f32>> {
+    let img = image::open(path)
+        .with_context(|| format!("reading depth {}", path.display()))?
+        .into_luma16();
+    if img.dimensions() != (w, h) {
+        bail!(
+            "depth {} is {}x{} but the image is {w}x{h}",
+            path.display(),
+            img.width(),
+            img.height()
+        );
+    }
+    Ok(img
+        .into_raw()
+        .into_iter()
+        .map(|mm| {
+            if mm == 0 {
+                f32::INFINITY
+            } else {
+                mm as f32 / 1000.0
+            }
+        })
+        .collect())
+}
