@@ -84,7 +84,7 @@ struct Outcome {
     note: Option<String>,
 }
 
-fn trial(robot: &Robot, gss: &Gss, names: &Gss, seed: u64) -> Option<Outcome> {
+fn trial(robot: &Robot, gss: &Gss, names: &Gss, seed: u64, with_depth: bool) -> Option<Outcome> {
     let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0xA5A5_0000);
     let k = rng.gen_range(2..=4);
     let mut pool = OBJECT_NAMES.to_vec();
@@ -95,7 +95,8 @@ fn trial(robot: &Robot, gss: &Gss, names: &Gss, seed: u64) -> Option<Outcome> {
     let text = instruction(&mut rng, &scene, target);
     let frame = scene.render(robot, &RenderOptions::default());
     let truth = &scene.objects[target];
-    let p = match gss.perceive(&frame.rgb, &scene.camera, None) {
+    let depth = with_depth.then_some(frame.depth.as_slice());
+    let p = match gss.perceive(&frame.rgb, &scene.camera, depth) {
         Ok(p) => p,
         Err(e) => {
             return Some(Outcome {
@@ -107,8 +108,8 @@ fn trial(robot: &Robot, gss: &Gss, names: &Gss, seed: u64) -> Option<Outcome> {
         }
     };
     let (d, n) = (
-        gss.decide(&text, &frame.rgb, &p, None),
-        names.decide(&text, &frame.rgb, &p, None),
+        gss.decide(&text, &frame.rgb, &p, depth),
+        names.decide(&text, &frame.rgb, &p, depth),
     );
     Some(match d {
         Ok(d) => {
@@ -152,14 +153,15 @@ fn trial(robot: &Robot, gss: &Gss, names: &Gss, seed: u64) -> Option<Outcome> {
     })
 }
 
-/// Run `n` scenes; returns (found, rules skill, names-only skill) fractions.
-fn evaluate(n: u64) -> (f64, f64, f64) {
+/// Run `n` scenes (from RGB, or RGB + the rendered depth); returns (found, rules skill,
+/// names-only skill) fractions.
+fn evaluate(n: u64, with_depth: bool) -> (f64, f64, f64) {
     let robot = Robot::default_arm().unwrap();
     let gss = Gss::offline();
     let names = Gss::offline().with_selector(NamesOnlySelector);
     let outcomes: Vec<Outcome> = (0..n)
         .into_par_iter()
-        .filter_map(|seed| trial(&robot, &gss, &names, seed))
+        .filter_map(|seed| trial(&robot, &gss, &names, seed, with_depth))
         .collect();
     let m = outcomes.len() as f64;
     let frac = |f: &dyn Fn(&Outcome) -> bool| outcomes.iter().filter(|o| f(o)).count() as f64 / m;
@@ -174,8 +176,9 @@ fn evaluate(n: u64) -> (f64, f64, f64) {
         frac(&|o| o.names_ok),
     );
     println!(
-        "GSS on {} rendered scenes (2-4 objects): target found {:.1}%, skill right: geometric-prior rules {:.1}%, names only {:.1}%",
+        "GSS on {} rendered scenes (2-4 objects, {}): target found {:.1}%, skill right: geometric-prior rules {:.1}%, names only {:.1}%",
         outcomes.len(),
+        if with_depth { "RGB + depth" } else { "RGB" },
         found * 100.0,
         skill * 100.0,
         names * 100.0
@@ -187,16 +190,29 @@ fn evaluate(n: u64) -> (f64, f64, f64) {
     (found, skill, names)
 }
 
+fn scene_count() -> u64 {
+    std::env::var("RGMP_GSS_SCENES")
+        .map(|v| v.parse().expect("RGMP_GSS_SCENES is a number of scenes"))
+        .unwrap_or(60)
+}
+
 /// `RGMP_GSS_SCENES=500` for the issue's full check (about 80 s on 2 cores in the dev profile).
 #[test]
 fn offline_gss_finds_targets_and_skills_on_rendered_scenes() {
-    let n = std::env::var("RGMP_GSS_SCENES")
-        .map(|v| v.parse().expect("RGMP_GSS_SCENES is a number of scenes"))
-        .unwrap_or(60);
-    let (found, skill, names) = evaluate(n);
+    let (found, skill, names) = evaluate(scene_count(), false);
     assert!(found >= 0.98, "target found in {:.1}%", found * 100.0);
     assert!(skill >= 0.95, "skill right in {:.1}%", skill * 100.0);
     // The names-only baseline cannot know a crushed can needs lift_up.
+    assert!(names < skill, "names only {names} vs rules {skill}");
+}
+
+/// The same scenes with the rendered depth, as the pipeline runs GSS: the segmenter also cuts
+/// at depth jumps and the metric cues come from the back-projected points.
+#[test]
+fn offline_gss_with_depth_finds_targets_and_skills_on_rendered_scenes() {
+    let (found, skill, names) = evaluate(scene_count(), true);
+    assert!(found >= 0.98, "target found in {:.1}%", found * 100.0);
+    assert!(skill >= 0.95, "skill right in {:.1}%", skill * 100.0);
     assert!(names < skill, "names only {names} vs rules {skill}");
 }
 
@@ -248,9 +264,11 @@ fn blocked_scene(robot: &Robot, y: f64, blockers: &[Placed]) -> Scene {
 /// (which tries side approaches up to ±30° from radial) cannot side-grasp the can without a
 /// collision, but can lift it from above. The catalog skill (side_grasp) is what the can gets
 /// when its side is free.
+///
+/// GSS gets the frame's depth, as the pipeline does: the blocker stands in front of the can and
+/// overlaps it in the image, and the classical segmenter separates the two where the depth
+/// jumps (from RGB alone the pair is one instance).
 #[test]
-#[ignore = "known failure: the classical segmenter does not separate the box in front from the \
-            can (one instance), so no blocker is seen; cargo test -p rgmp --test gss_scenes -- --ignored"]
 fn blocked_side_access_selects_lift_up() {
     let robot = Robot::default_arm().unwrap();
     let gss = Gss::offline();
@@ -276,9 +294,24 @@ fn blocked_side_access_selects_lift_up() {
         );
         let frame = scene.render(&robot, &RenderOptions::default());
         let d = gss
-            .select("hand me the sprite", &frame.rgb, &scene.camera)
+            .select_with_depth(
+                "hand me the sprite",
+                &frame.rgb,
+                &scene.camera,
+                Some(&frame.depth),
+            )
             .unwrap();
+        assert_eq!(d.instances.len(), scene.objects.len(), "{blockers:?}");
         assert!(box_iou(&d.target.bbox_px, &scene.objects[0].bbox_px) >= 0.5);
+        // What the rule saw as the blocker is one of the objects placed in front of the can.
+        let b = d.cues.blocker.expect("a blocker");
+        assert!(
+            scene.objects[1..]
+                .iter()
+                .any(|o| box_iou(&d.instances[b].bbox_px, &o.bbox_px) >= 0.5),
+            "{blockers:?}: blocker {:?}",
+            d.instances[b].bbox_px
+        );
         assert_eq!(
             d.cues.posture,
             Posture::Upright,
@@ -314,15 +347,17 @@ fn blocked_side_access_selects_lift_up() {
     let scene = blocked_scene(&robot, 0.0, &[("box", 0.36, 0.2)]);
     assert!(expert::plan(&scene, &robot, 0, Skill::SideGrasp).is_ok());
     let frame = scene.render(&robot, &RenderOptions::default());
+    let depth = Some(frame.depth.as_slice());
     let d = gss
-        .select("hand me the sprite", &frame.rgb, &scene.camera)
+        .select_with_depth("hand me the sprite", &frame.rgb, &scene.camera, depth)
         .unwrap();
     assert_eq!(d.skill, Skill::SideGrasp, "{:?} {:?}", d.fired_rule, d.cues);
     // A flat tissue in front does not block: the gripper passes over it.
     let scene = blocked_scene(&robot, 0.0, &[("tissue", 0.31, 0.0)]);
     let frame = scene.render(&robot, &RenderOptions::default());
+    let depth = Some(frame.depth.as_slice());
     let d = gss
-        .select("hand me the sprite", &frame.rgb, &scene.camera)
+        .select_with_depth("hand me the sprite", &frame.rgb, &scene.camera, depth)
         .unwrap();
     assert_eq!(d.skill, Skill::SideGrasp, "{:?} {:?}", d.fired_rule, d.cues);
 }

@@ -617,6 +617,153 @@ pub fn connected_components(fg: &[u8], w: usize, h: usize) -> (Vec<u32>, Vec<Com
     (labels, comps)
 }
 
+/// Connected components of `fg` (w × h, non-zero = set) after cutting it where the depth
+/// jumps: two 4-neighbours whose depths (`depth`, metres, same layout) differ by more than
+/// `jump` lie on different surfaces, one in front of the other, and both are taken out; the
+/// rest falls apart into pieces (8-connected). Pieces smaller than `min_piece` pixels (specks
+/// at creases, thin rims) and the cut pixels then join the neighbouring piece whose depth is
+/// closest, so every set pixel gets a label. Returns what [`connected_components`] returns.
+///
+/// ```
+/// use rgmp::gss::mask::split_at_depth_jumps;
+/// // A 6×2 strip: a near surface (0.5 m) on the left, a far one (0.6 m) on the right.
+/// let fg = [1u8; 12];
+/// let d: Vec<f32> = (0..12).map(|i| if i % 6 < 3 { 0.5 } else { 0.6 }).collect();
+/// let (labels, comps) = split_at_depth_jumps(&fg, &d, 6, 2, 0.02, 1);
+/// assert_eq!(comps.len(), 2);
+/// assert_ne!(labels[0], labels[5]);
+/// assert_eq!(labels[0], labels[2]);
+/// ```
+pub fn split_at_depth_jumps(
+    fg: &[u8],
+    depth: &[f32],
+    w: usize,
+    h: usize,
+    jump: f32,
+    min_piece: usize,
+) -> (Vec<u32>, Vec<Component>) {
+    let n = w * h;
+    let far_apart = |i: usize, j: usize| {
+        let (a, b) = (depth[i], depth[j]);
+        !(a.is_finite() && b.is_finite()) || (a - b).abs() > jump
+    };
+    let mut keep: Vec<u8> = fg.iter().map(|&v| (v != 0) as u8).collect();
+    for y in 0..h {
+        for x in 0..w {
+            let i = y * w + x;
+            if fg[i] == 0 {
+                continue;
+            }
+            if x + 1 < w && fg[i + 1] != 0 && far_apart(i, i + 1) {
+                keep[i] = 0;
+                keep[i + 1] = 0;
+            }
+            if y + 1 < h && fg[i + w] != 0 && far_apart(i, i + w) {
+                keep[i] = 0;
+                keep[i + w] = 0;
+            }
+        }
+    }
+    let (mut labels, comps) = connected_components(&keep, w, h);
+    // Small pieces are not objects of their own: free their pixels.
+    let small: Vec<bool> = comps.iter().map(|c| c.area < min_piece).collect();
+    let mut free: Vec<usize> = Vec::new();
+    for i in 0..n {
+        if fg[i] == 0 {
+            continue;
+        }
+        let l = labels[i];
+        if l == 0 || small[l as usize - 1] {
+            labels[i] = 0;
+            free.push(i);
+        }
+    }
+    // Grow the pieces into the free pixels, each taking the 4-neighbour of closest depth.
+    loop {
+        let before = free.len();
+        free.retain(|&i| {
+            let (x, y) = (i % w, i / w);
+            let mut best: Option<(f32, u32)> = None;
+            let mut consider = |j: usize| {
+                let l = labels[j];
+                if l != 0 {
+                    let d = (depth[i] - depth[j]).abs();
+                    let d = if d.is_finite() { d } else { f32::MAX };
+                    if best.is_none_or(|(bd, _)| d < bd) {
+                        best = Some((d, l));
+                    }
+                }
+            };
+            if x > 0 {
+                consider(i - 1);
+            }
+            if x + 1 < w {
+                consider(i + 1);
+            }
+            if y > 0 {
+                consider(i - w);
+            }
+            if y + 1 < h {
+                consider(i + w);
+            }
+            match best {
+                Some((_, l)) => {
+                    labels[i] = l;
+                    false
+                }
+                None => true,
+            }
+        });
+        if free.is_empty() || free.len() == before {
+            break;
+        }
+    }
+    // What no piece reached (a blob made only of small pieces) is one piece per component.
+    if !free.is_empty() {
+        let mut rest = vec![0u8; n];
+        for &i in &free {
+            rest[i] = 1;
+        }
+        let (rl, _) = connected_components(&rest, w, h);
+        for &i in &free {
+            labels[i] = comps.len() as u32 + rl[i];
+        }
+    }
+    relabel(fg, labels, w, h)
+}
+
+/// Renumber the labels of the set pixels of `fg` 1, 2, … in raster order of each label's
+/// first pixel and measure each labelled region.
+pub fn relabel(fg: &[u8], mut labels: Vec<u32>, w: usize, h: usize) -> (Vec<u32>, Vec<Component>) {
+    let mut map: std::collections::HashMap<u32, u32> = std::collections::HashMap::new();
+    let mut out: Vec<Component> = Vec::new();
+    for i in 0..w * h {
+        if fg[i] == 0 {
+            continue;
+        }
+        let next = map.len() as u32 + 1;
+        let l = *map.entry(labels[i]).or_insert(next);
+        labels[i] = l;
+        if l as usize > out.len() {
+            out.push(Component {
+                label: l,
+                area: 0,
+                window: [u32::MAX, u32::MAX, 0, 0],
+            });
+        }
+        let (x, y) = ((i % w) as u32, (i / w) as u32);
+        let c = &mut out[l as usize - 1];
+        c.area += 1;
+        c.window = [
+            c.window[0].min(x),
+            c.window[1].min(y),
+            c.window[2].max(x + 1),
+            c.window[3].max(y + 1),
+        ];
+    }
+    (labels, out)
+}
+
 /// 3×3 erosion (a pixel stays set when its whole 3×3 neighbourhood is set; outside = unset).
 pub fn erode3(src: &[u8], w: usize, h: usize) -> Vec<u8> {
     morph3(src, w, h, true)

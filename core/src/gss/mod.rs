@@ -233,7 +233,8 @@ impl Gss {
         self
     }
 
-    /// Segment the image and measure every instance.
+    /// Segment the image and measure every instance; with `depth`, the segmenter may use it to
+    /// separate overlapping objects and the metric cues are measured on it.
     pub fn perceive(
         &self,
         image: &RgbImage,
@@ -252,13 +253,13 @@ impl Gss {
             }
         }
         let t = Instant::now();
-        let segmentation =
-            self.segmenter
-                .segment(image, None)
-                .map_err(|source| GssError::Segment {
-                    segmenter: self.segmenter.name().to_string(),
-                    source,
-                })?;
+        let segmentation = self
+            .segmenter
+            .segment_with_depth(image, depth, None)
+            .map_err(|source| GssError::Segment {
+                segmenter: self.segmenter.name().to_string(),
+                source,
+            })?;
         let segment_ms = ms(t);
         let t = Instant::now();
         let masks: Vec<&Mask> = segmentation.instances.iter().map(|i| &i.mask).collect();
@@ -436,7 +437,7 @@ impl Gss {
         }
         let inside = self
             .segmenter
-            .segment(image, Some(&target.bbox_px))
+            .segment_with_depth(image, depth, Some(&target.bbox_px))
             .map_err(|source| GssError::Segment {
                 segmenter: self.segmenter.name().to_string(),
                 source,

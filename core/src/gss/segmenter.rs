@@ -15,9 +15,15 @@
 //!    narrowing at the arm's end, widens again (an object behind it).
 //! 4. **Instances** = 8-connected components of what is left, holes filled, small ones dropped;
 //!    objects that touch in the image are split at the neck between them
-//!    ([`split_at_necks`]).
+//!    ([`split_at_necks`]). With a depth image, objects that overlap in the image (one in front
+//!    of the other) are first cut apart where the depth jumps ([`split_at_depth_jumps`]); from
+//!    RGB alone such a pair stays one instance.
 
-use super::mask::{connected_components, dilate3, erode3, fill_holes, split_at_necks, Mask};
+use super::grounder::classify_colour;
+use super::mask::{
+    connected_components, dilate3, erode3, fill_holes, relabel, split_at_depth_jumps,
+    split_at_necks, Component, Mask,
+};
 use crate::scene::BoxPx;
 use image::RgbImage;
 use serde::Serialize;
@@ -76,6 +82,18 @@ pub trait Segmenter: Send + Sync {
     /// Short name for traces (`classical`, `yolov8-seg`).
     fn name(&self) -> &str;
     fn segment(&self, image: &RgbImage, roi: Option<&BoxPx>) -> Result<Segmentation, SegmentError>;
+    /// [`Segmenter::segment`] with a depth image (camera z in metres, row-major, one value a
+    /// pixel of `image`) that a segmenter may use to separate objects that overlap in the
+    /// image; the default ignores it.
+    fn segment_with_depth(
+        &self,
+        image: &RgbImage,
+        depth: Option<&[f32]>,
+        roi: Option<&BoxPx>,
+    ) -> Result<Segmentation, SegmentError> {
+        let _ = depth;
+        self.segment(image, roi)
+    }
 }
 
 /// Keep the instances that overlap `roi`, clipped to it.
@@ -129,6 +147,12 @@ pub struct ClassicalParams {
     pub min_peak_px: f32,
     /// Each part of a split has at least this many pixels.
     pub min_part_area: usize,
+    /// With depth: neighbouring pixels whose depths differ by more than this (metres) lie on
+    /// different surfaces, one occluding the other; objects are cut apart there.
+    pub depth_jump_m: f32,
+    /// Pieces cut apart at a depth jump are one object seen partly behind itself (a wrist
+    /// behind the palm) when their colour histograms intersect at least this much.
+    pub rejoin_colour_overlap: f32,
 }
 
 impl Default for ClassicalParams {
@@ -143,6 +167,8 @@ impl Default for ClassicalParams {
             neck_ratio: 0.55,
             min_peak_px: 6.0,
             min_part_area: 350,
+            depth_jump_m: 0.02,
+            rejoin_colour_overlap: 0.6,
         }
     }
 }
@@ -219,6 +245,78 @@ impl PixelFeatures {
 }
 
 impl ClassicalSegmenter {
+    /// Join pieces that touch across a depth cut and have the same colours: a depth jump
+    /// inside one object (self-occlusion) rather than between two.
+    fn rejoin_same_colour(
+        &self,
+        f: &PixelFeatures,
+        mut labels: Vec<u32>,
+        comps: Vec<Component>,
+    ) -> (Vec<u32>, Vec<Component>) {
+        let (w, h) = (f.w, f.h);
+        let k = comps.len();
+        if k < 2 {
+            return (labels, comps);
+        }
+        let mut hist = vec![[0u32; 13]; k];
+        let mut contacts: std::collections::HashMap<(u32, u32), u32> = Default::default();
+        for y in 0..h {
+            for x in 0..w {
+                let i = y * w + x;
+                let l = labels[i];
+                if l == 0 {
+                    continue;
+                }
+                let (s, r, b) = (f.s[i], f.cr[i] * f.s[i], f.cb[i] * f.s[i]);
+                hist[l as usize - 1][classify_colour(r, s - r - b, b) as usize] += 1;
+                for j in [(x + 1 < w).then_some(i + 1), (y + 1 < h).then_some(i + w)]
+                    .into_iter()
+                    .flatten()
+                {
+                    let m = labels[j];
+                    if m != 0 && m != l {
+                        *contacts.entry((l.min(m), l.max(m))).or_default() += 1;
+                    }
+                }
+            }
+        }
+        let overlap = |a: usize, b: usize| -> f32 {
+            let (na, nb) = (comps[a].area.max(1) as f32, comps[b].area.max(1) as f32);
+            (0..13)
+                .map(|c| (hist[a][c] as f32 / na).min(hist[b][c] as f32 / nb))
+                .sum()
+        };
+        let mut parent: Vec<usize> = (0..k).collect();
+        fn root(p: &mut [usize], mut i: usize) -> usize {
+            while p[i] != i {
+                p[i] = p[p[i]];
+                i = p[i];
+            }
+            i
+        }
+        let mut joined = false;
+        let mut pairs: Vec<_> = contacts.into_iter().collect();
+        pairs.sort_unstable();
+        for ((a, b), n) in pairs {
+            let (a, b) = (a as usize - 1, b as usize - 1);
+            if n >= 4 && overlap(a, b) >= self.params.rejoin_colour_overlap {
+                let (ra, rb) = (root(&mut parent, a), root(&mut parent, b));
+                if ra != rb {
+                    parent[ra.max(rb)] = ra.min(rb);
+                    joined = true;
+                }
+            }
+        }
+        if !joined {
+            return (labels, comps);
+        }
+        let fg: Vec<u8> = labels.iter().map(|&l| (l != 0) as u8).collect();
+        for l in labels.iter_mut().filter(|l| **l != 0) {
+            *l = root(&mut parent, *l as usize - 1) as u32 + 1;
+        }
+        relabel(&fg, labels, w, h)
+    }
+
     /// Fit the table model: mode of the chromaticity histogram, then the mean, spread and
     /// brightness range of the pixels near it.
     fn fit_table(&self, f: &PixelFeatures) -> Result<TableModel, SegmentError> {
@@ -418,6 +516,17 @@ impl Segmenter for ClassicalSegmenter {
     }
 
     fn segment(&self, image: &RgbImage, roi: Option<&BoxPx>) -> Result<Segmentation, SegmentError> {
+        self.segment_with_depth(image, None, roi)
+    }
+
+    /// With depth, objects that overlap in the image are cut apart along depth jumps
+    /// ([`split_at_depth_jumps`]) before the instances are formed.
+    fn segment_with_depth(
+        &self,
+        image: &RgbImage,
+        depth: Option<&[f32]>,
+        roi: Option<&BoxPx>,
+    ) -> Result<Segmentation, SegmentError> {
         let (w, h) = (image.width() as usize, image.height() as usize);
         if w < 16 || h < 16 {
             return Err(SegmentError::TooSmall {
@@ -437,9 +546,17 @@ impl Segmenter for ClassicalSegmenter {
             .collect();
         // Remove slivers left along the arm's edge.
         objects = dilate3(&erode3(&objects, w, h), w, h);
-        let (labels, comps) = connected_components(&objects, w, h);
-        let size = [w as u32, h as u32];
         let min_area = ((w * h) as f64 * self.params.min_area_fraction).ceil() as usize;
+        let (labels, comps) = match depth.filter(|d| d.len() == w * h) {
+            Some(d) => {
+                let p = &self.params;
+                let (labels, comps) =
+                    split_at_depth_jumps(&objects, d, w, h, p.depth_jump_m, p.min_part_area);
+                self.rejoin_same_colour(&f, labels, comps)
+            }
+            None => connected_components(&objects, w, h),
+        };
+        let size = [w as u32, h as u32];
         let mut instances = Vec::new();
         for c in comps {
             if c.area < min_area || c.window[1] == 0 {

@@ -68,6 +68,9 @@ pub struct ShapeParams {
     pub flat_height_m: f64,
     /// Below this height / footprint ratio a non-flat object is `lying`.
     pub lying_ratio: f64,
+    /// With depth: an object at least this many times as tall as its footprint's short side
+    /// stands on edge (`upright`) however long it is.
+    pub upright_thickness_ratio: f64,
     /// RGB only: a surface whose [`Cues::shading_variation`] is below this, and whose far-side
     /// and edge heights are below the next two ratios of its width, is a sheet lying face up.
     pub flat_shading: f64,
@@ -96,6 +99,7 @@ impl Default for ShapeParams {
         ShapeParams {
             flat_height_m: 0.012,
             lying_ratio: 0.6,
+            upright_thickness_ratio: 1.3,
             flat_shading: 0.05,
             flat_far_ratio: 0.6,
             flat_edge_ratio: 0.3,
@@ -170,6 +174,9 @@ struct Metric {
     /// Height of the top pixel's ray over the far side of a footprint as deep as it is wide
     /// (table plane only): ~0 for a sheet, the height for an upright object.
     far_height: Option<f64>,
+    /// Short and long side of the footprint's minimum-area rectangle on the table, whatever
+    /// its yaw (depth only).
+    footprint_sides: Option<[f64; 2]>,
 }
 
 /// Cues for every instance (clearance needs them all). `occluders` marks pixels that hide
@@ -240,15 +247,7 @@ fn single_cues(
     let shading_variation = shading_variation(image, m);
     let posture = match (&metric, source) {
         (None, _) => Posture::Unknown,
-        (Some(mm), MetricSource::Depth) => {
-            if mm.height < params.flat_height_m {
-                Posture::Flat
-            } else if mm.height < params.lying_ratio * mm.width.max(mm.depth) {
-                Posture::Lying
-            } else {
-                Posture::Upright
-            }
-        }
+        (Some(mm), MetricSource::Depth) => posture_from_depth(mm, params),
         (Some(mm), _) => posture_from_silhouette(mm, shading_variation, params),
     };
     let metric = metric.map(|mut mm| {
@@ -353,6 +352,35 @@ fn shading_variation(image: &RgbImage, m: &Mask) -> f64 {
         .sum::<f64>()
         .max(0.0);
     (within / n).sqrt() / mean
+}
+
+/// Posture from measured 3D points: a sheet is under [`ShapeParams::flat_height_m`] tall; an
+/// object stands when it is tall against its footprint's long side
+/// ([`ShapeParams::lying_ratio`]) or against its short side
+/// ([`ShapeParams::upright_thickness_ratio`]: a hand or a book on its edge, thin across and
+/// long along the table); otherwise it lies (a crushed can, a can on its side, whose height is
+/// about its short side).
+fn posture_from_depth(m: &Metric, params: &ShapeParams) -> Posture {
+    let [short, long] = m
+        .footprint_sides
+        .unwrap_or([m.width.min(m.depth), m.width.max(m.depth)]);
+    if m.height < params.flat_height_m {
+        Posture::Flat
+    } else if m.height >= params.lying_ratio * long
+        || m.height >= params.upright_thickness_ratio * short
+    {
+        Posture::Upright
+    } else {
+        Posture::Lying
+    }
+}
+
+/// Short and long side of the minimum-area rectangle around points' table positions.
+fn footprint_sides(pts: &[Point3<f64>]) -> [f64; 2] {
+    let xy: Vec<[f64; 2]> = pts.iter().map(|p| [p.x, p.y]).collect();
+    let hull = convex_hull(&xy);
+    let r = min_area_rect(&hull);
+    [r.size[1], r.size[0]]
 }
 
 /// Posture from a single RGB view.
@@ -610,6 +638,7 @@ fn metric_from_table(m: &Mask, camera: &Camera) -> Option<Metric> {
         center: mid,
         edge_heights: Some(edges),
         far_height: Some(far_height),
+        footprint_sides: None,
     })
 }
 
@@ -661,6 +690,7 @@ fn metric_from_depth(m: &Mask, camera: &Camera, depth: &[f32]) -> Option<Metric>
         center,
         edge_heights: None,
         far_height: None,
+        footprint_sides: Some(footprint_sides(&pts)),
     })
 }
 
