@@ -439,3 +439,134 @@ fn the_decision_round_trips_through_json() {
     let bad = text.replacen("\"area_px\":", "\"area_px\":1", 1);
     assert!(serde_json::from_str::<rgmp::gss::GssDecision>(&bad).is_err());
 }
+
+/// The hand rests on its edge: thin across (~3 cm), long along the table (~25 cm) and 10 cm
+/// tall, fingers towards the robot; the expert side-grasps it. Measured against its long side
+/// alone it looks low and "lying" (what made GSS pick `lift_up` for it in the pipeline, which
+/// passes depth); against its short side it stands. Several placements and distractors, from
+/// RGB and from RGB + depth.
+#[test]
+fn the_hand_on_its_edge_gets_a_side_grasp() {
+    let robot = Robot::default_arm().unwrap();
+    let gss = Gss::offline();
+    let mut rng = ChaCha8Rng::seed_from_u64(5);
+    let mut checked = 0;
+    for seed in 0..8u64 {
+        let mut pool: Vec<&str> = OBJECT_NAMES
+            .iter()
+            .copied()
+            .filter(|n| *n != "hand")
+            .collect();
+        pool.shuffle(&mut rng);
+        let mut names = vec!["hand"];
+        names.extend(&pool[..(seed % 3) as usize + 1]);
+        let Ok(scene) = Scene::generate(&SceneConfig::new(100 + seed, &names), &robot) else {
+            continue;
+        };
+        let hand = &scene.objects[scene.find("hand").unwrap()];
+        assert_eq!(
+            hand.skill,
+            Skill::SideGrasp,
+            "the catalog's skill for the hand"
+        );
+        let frame = scene.render(&robot, &RenderOptions::default());
+        for depth in [None, Some(frame.depth.as_slice())] {
+            let text = if seed % 2 == 0 {
+                "hand me the hand"
+            } else {
+                "give me the human hand"
+            };
+            let d = gss
+                .select_with_depth(text, &frame.rgb, &scene.camera, depth)
+                .unwrap_or_else(|e| panic!("seed {seed} {names:?} depth {}: {e}", depth.is_some()));
+            assert!(
+                box_iou(&d.target.bbox_px, &hand.bbox_px) >= 0.5,
+                "seed {seed} {names:?}: target {:?} vs {:?}",
+                d.target.bbox_px,
+                hand.bbox_px
+            );
+            assert_eq!(
+                (d.cues.posture, d.skill),
+                (Posture::Upright, Skill::SideGrasp),
+                "seed {seed} {names:?} depth {}: rule {:?}, cues {:?}",
+                depth.is_some(),
+                d.fired_rule,
+                d.cues
+            );
+        }
+        checked += 1;
+    }
+    assert!(checked >= 6, "only {checked} hand scenes generated");
+}
+
+/// A named object that is not on the table is "not found", with the candidates, even when a
+/// present object shares its colours (a Fanta is blue and white like the spray bottle; a
+/// crushed Coke is red like a Coke; a cup is white like a tissue).
+#[test]
+fn absent_named_objects_are_not_found() {
+    let robot = Robot::default_arm().unwrap();
+    let gss = Gss::offline();
+    let not_found = |scene: &Scene, text: &str, depth: bool| -> Result<(), String> {
+        let frame = scene.render(&robot, &RenderOptions::default());
+        let depth = depth.then_some(frame.depth.as_slice());
+        match gss.select_with_depth(text, &frame.rgb, &scene.camera, depth) {
+            Err(rgmp::gss::GssError::NotFound { candidates, .. }) => {
+                // every segmented object is reported (touching objects may be one instance)
+                assert!(
+                    !candidates.is_empty() && candidates.len() <= scene.objects.len(),
+                    "{text:?}: {candidates:?}"
+                );
+                Ok(())
+            }
+            Err(e) => Err(format!("{text:?}: {e}")),
+            Ok(d) => Err(format!(
+                "{text:?}: found {} at {:?} (score {:.2})",
+                d.target.label, d.target.bbox_px, d.target.score
+            )),
+        }
+    };
+    // Look-alikes, every one must be refused.
+    let cases: [(&[&str], &str); 5] = [
+        (&["fanta", "tissue"], "hand me the spray bottle"),
+        (&["spray", "box"], "I want Fanta"),
+        (&["squashed_coke", "sprite"], "give me the coke"),
+        (&["coke", "cup"], "pick up the crushed can"),
+        (&["cup", "box"], "grab the tissue"),
+    ];
+    for (objs, text) in cases {
+        for seed in [1, 2, 3] {
+            let scene = Scene::generate(&SceneConfig::new(seed, objs), &robot).unwrap();
+            for depth in [false, true] {
+                not_found(&scene, text, depth)
+                    .unwrap_or_else(|e| panic!("seed {seed} {objs:?} depth {depth}: {e}"));
+            }
+        }
+    }
+    // Every absent catalog object, by each of its names, over random scenes.
+    let (mut asked, mut refused) = (0, 0);
+    let mut misses = Vec::new();
+    for seed in 0..12u64 {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x5EED);
+        let mut pool = OBJECT_NAMES.to_vec();
+        pool.shuffle(&mut rng);
+        let k = rng.gen_range(2..=4);
+        let Ok(scene) = Scene::generate(&SceneConfig::new(seed, &pool[..k]), &robot) else {
+            continue;
+        };
+        for absent in &pool[k..] {
+            let syn = synonyms(absent).choose(&mut rng).unwrap();
+            let text = format!("please give me the {syn}");
+            asked += 1;
+            match not_found(&scene, &text, false) {
+                Ok(()) => refused += 1,
+                Err(e) => misses.push(format!("seed {seed} {:?}: {e}", &pool[..k])),
+            }
+        }
+    }
+    println!("absent objects refused: {refused} of {asked}; misses: {misses:#?}");
+    assert!(asked >= 50);
+    assert!(
+        refused as f64 >= 0.95 * asked as f64,
+        "{refused} of {asked}: {misses:#?}"
+    );
+}

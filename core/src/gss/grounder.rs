@@ -264,7 +264,57 @@ pub struct LexEntry {
     pub colours: &'static [(Colour, f32)],
     /// Postures it is found in.
     pub postures: &'static [Posture],
+    /// The metric sizes it is measured at.
+    pub size: Size,
 }
+
+/// Ranges of the metric cues an object is measured at (from RGB or depth: the ranges cover
+/// both estimators' spread over rendered scenes, see the `gss_debug`-style calibration in the
+/// grounder tests), metres.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Size {
+    /// [`Cues::height_m`].
+    pub height_m: [f64; 2],
+    /// [`Cues::width_m`]: across the line of sight.
+    pub width_m: [f64; 2],
+    /// [`Cues::footprint_m`] when measured on depth (from RGB alone it is the width).
+    pub footprint_m: [f64; 2],
+}
+
+impl Size {
+    /// 1 inside the ranges, falling linearly to 0 at [`SIZE_TOLERANCE`] (relative) outside
+    /// either; 1 when the cues have no metric estimate.
+    pub fn factor(&self, cues: &Cues) -> f32 {
+        let one = |v: Option<f64>, [lo, hi]: [f64; 2]| -> f64 {
+            let Some(v) = v else { return 1.0 };
+            let excess = if v > hi {
+                v / hi - 1.0
+            } else if v < lo {
+                (lo - v) / lo.max(1e-3)
+            } else {
+                0.0
+            };
+            (1.0 - excess / SIZE_TOLERANCE).clamp(0.0, 1.0)
+        };
+        // A sheet's height is about 0 by definition: an object taken for one (a wrong posture,
+        // which the posture factor weighs) is not judged by it.
+        let height = if cues.posture == Posture::Flat {
+            1.0
+        } else {
+            one(cues.height_m, self.height_m)
+        };
+        let footprint = if cues.metric_source == super::shape::MetricSource::Depth {
+            one(cues.footprint_m, self.footprint_m)
+        } else {
+            1.0
+        };
+        (height * one(cues.width_m, self.width_m) * footprint) as f32
+    }
+}
+
+/// How far (relative) outside its [`Size`] range a measurement may lie before the object can
+/// no longer be that entry.
+pub const SIZE_TOLERANCE: f64 = 0.3;
 
 /// The offline grounder's lexicon.
 pub const LEXICON: [LexEntry; 9] = [
@@ -286,6 +336,11 @@ pub const LEXICON: [LexEntry; 9] = [
             (Colour::Grey, 0.03),
         ],
         postures: &[Posture::Upright],
+        size: Size {
+            height_m: [0.08, 0.2],
+            width_m: [0.045, 0.11],
+            footprint_m: [0.045, 0.12],
+        },
     },
     LexEntry {
         key: "sprite",
@@ -306,6 +361,11 @@ pub const LEXICON: [LexEntry; 9] = [
             (Colour::Grey, 0.03),
         ],
         postures: &[Posture::Upright],
+        size: Size {
+            height_m: [0.08, 0.2],
+            width_m: [0.045, 0.11],
+            footprint_m: [0.045, 0.12],
+        },
     },
     LexEntry {
         key: "squashed_coke",
@@ -334,6 +394,11 @@ pub const LEXICON: [LexEntry; 9] = [
             (Colour::Black, 0.05),
         ],
         postures: &[Posture::Lying, Posture::Flat],
+        size: Size {
+            height_m: [0.0, 0.16],
+            width_m: [0.06, 0.17],
+            footprint_m: [0.06, 0.17],
+        },
     },
     LexEntry {
         key: "coke",
@@ -352,6 +417,11 @@ pub const LEXICON: [LexEntry; 9] = [
             (Colour::Grey, 0.05),
         ],
         postures: &[Posture::Upright],
+        size: Size {
+            height_m: [0.08, 0.2],
+            width_m: [0.045, 0.11],
+            footprint_m: [0.045, 0.12],
+        },
     },
     LexEntry {
         key: "tissue",
@@ -369,6 +439,11 @@ pub const LEXICON: [LexEntry; 9] = [
         ],
         colours: &[(Colour::White, 0.95), (Colour::Grey, 0.05)],
         postures: &[Posture::Flat],
+        size: Size {
+            height_m: [0.0, 0.08],
+            width_m: [0.09, 0.3],
+            footprint_m: [0.09, 0.3],
+        },
     },
     LexEntry {
         key: "spray",
@@ -389,6 +464,11 @@ pub const LEXICON: [LexEntry; 9] = [
             (Colour::Grey, 0.1),
         ],
         postures: &[Posture::Upright],
+        size: Size {
+            height_m: [0.12, 0.32],
+            width_m: [0.04, 0.16],
+            footprint_m: [0.04, 0.16],
+        },
     },
     LexEntry {
         key: "hand",
@@ -396,6 +476,11 @@ pub const LEXICON: [LexEntry; 9] = [
         phrases: &["human hand", "hand", "palm", "fingers"],
         colours: &[(Colour::Skin, 0.95), (Colour::Brown, 0.05)],
         postures: &[Posture::Upright, Posture::Lying],
+        size: Size {
+            height_m: [0.07, 0.36],
+            width_m: [0.025, 0.2],
+            footprint_m: [0.15, 0.3],
+        },
     },
     LexEntry {
         key: "cup",
@@ -417,6 +502,11 @@ pub const LEXICON: [LexEntry; 9] = [
             (Colour::Brown, 0.04),
         ],
         postures: &[Posture::Upright],
+        size: Size {
+            height_m: [0.06, 0.18],
+            width_m: [0.05, 0.13],
+            footprint_m: [0.05, 0.13],
+        },
     },
     LexEntry {
         key: "box",
@@ -435,6 +525,11 @@ pub const LEXICON: [LexEntry; 9] = [
             (Colour::White, 0.05),
         ],
         postures: &[Posture::Upright, Posture::Lying],
+        size: Size {
+            height_m: [0.04, 0.2],
+            width_m: [0.04, 0.12],
+            footprint_m: [0.04, 0.12],
+        },
     },
 ];
 
@@ -676,18 +771,25 @@ pub trait Grounder: Send + Sync {
 /// The offline grounder (see the module doc).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct OfflineGrounder {
-    /// Candidates scoring below this are not the target.
+    /// Candidates scoring below this are not the target. Calibrated on 300 rendered scenes
+    /// (every catalog name asked for, present or not): at 0.35 about 0.3% of present targets
+    /// are lost and half of the absent names that would otherwise match something are refused.
     pub min_score: f32,
     /// Without a position word, a runner-up scoring at least this fraction of the best makes
     /// the instruction ambiguous.
     pub ambiguity_ratio: f32,
+    /// An instance whose fit to the asked-for entry is at most this fraction of its fit to
+    /// another entry is that other thing, not the target (a Fanta is not "the spray bottle"
+    /// although both are blue and white); between this and 1 its score is scaled down.
+    pub rival_ratio: f32,
 }
 
 impl Default for OfflineGrounder {
     fn default() -> Self {
         OfflineGrounder {
-            min_score: 0.2,
-            ambiguity_ratio: 0.8,
+            min_score: 0.35,
+            ambiguity_ratio: 0.85,
+            rival_ratio: 0.6,
         }
     }
 }
@@ -724,9 +826,11 @@ fn posture_factor(allowed: &[Posture], observed: Posture) -> f32 {
     }
 }
 
-/// How well instance `i` fits lexicon entry `e` (0..1).
+/// How well instance `i` fits lexicon entry `e` (0..1): colours, posture and size.
 pub fn entry_score(e: &LexEntry, appearance: &Appearance, cues: &Cues) -> f32 {
-    colour_match(appearance, e.colours) * posture_factor(e.postures, cues.posture)
+    colour_match(appearance, e.colours)
+        * posture_factor(e.postures, cues.posture)
+        * e.size.factor(cues)
 }
 
 /// The lexicon entry an instance looks most like, and its score.
@@ -743,13 +847,23 @@ impl OfflineGrounder {
     fn score(&self, q: &TargetQuery, a: &Appearance, c: &Cues) -> (f32, &'static str) {
         // How much better the instance fits the asked-for entries than the best other entry:
         // an object that looks more like something else is not the target.
+        // The score falls from `fit` (when no other entry fits the colours better) to 0 when
+        // another entry fits `1 / rival_ratio` times better. The rival must fit in colour and
+        // posture (a white tissue lies flat; the white top of a can that the arm hides
+        // stands); the size estimate does not enter the comparison.
         let relative = |fit: f32, keys: &[&str]| {
+            let own = LEXICON
+                .iter()
+                .filter(|e| keys.contains(&e.key))
+                .map(|e| colour_match(a, e.colours))
+                .fold(0.0f32, f32::max);
             let other = LEXICON
                 .iter()
                 .filter(|e| !keys.contains(&e.key))
-                .map(|e| entry_score(e, a, c))
+                .map(|e| colour_match(a, e.colours) * posture_factor(e.postures, c.posture))
                 .fold(0.0f32, f32::max);
-            fit * (fit / other.max(1e-3)).min(1.0)
+            let r = (own / other.max(1e-3)).min(1.0);
+            fit * ((r - self.rival_ratio) / (1.0 - self.rival_ratio)).clamp(0.0, 1.0)
         };
         let (mut score, label) = if let Some(key) = q.entry {
             let e = lex_entry(key).expect("parser returns lexicon keys");

@@ -622,7 +622,8 @@ pub fn connected_components(fg: &[u8], w: usize, h: usize) -> (Vec<u32>, Vec<Com
 /// `jump` lie on different surfaces, one in front of the other, and both are taken out; the
 /// rest falls apart into pieces (8-connected). Pieces smaller than `min_piece` pixels (specks
 /// at creases, thin rims) and the cut pixels then join the neighbouring piece whose depth is
-/// closest, so every set pixel gets a label. Returns what [`connected_components`] returns.
+/// closest and within `jump`; what joins nothing forms pieces of its own, so every set pixel
+/// gets a label. Returns what [`connected_components`] returns.
 ///
 /// ```
 /// use rgmp::gss::mask::split_at_depth_jumps;
@@ -688,8 +689,9 @@ pub fn split_at_depth_jumps(
                 let l = labels[j];
                 if l != 0 {
                     let d = (depth[i] - depth[j]).abs();
-                    let d = if d.is_finite() { d } else { f32::MAX };
-                    if best.is_none_or(|(bd, _)| d < bd) {
+                    // Only across a continuous surface: a speck floating in front of or
+                    // behind its neighbours (what is left of the arm) stays apart.
+                    if d.is_finite() && d <= jump && best.is_none_or(|(bd, _)| d < bd) {
                         best = Some((d, l));
                     }
                 }
