@@ -1,7 +1,8 @@
 //! Bench (not a test): the offline GSS (classical segmentation, cues, grounding, rules) on a
-//! 640×480 frame. Target: ≤ 10 ms.
+//! 640×480 frame, on one thread. Target: ≤ 10 ms. Also times the same frames with the rendered
+//! depth (what the pipeline passes: depth cuts in the segmenter, metric cues from 3D points).
 //!
-//! `cargo run --release -p rgmp --example gss_bench`
+//! `cargo run --release -p rgmp --no-default-features --example gss_bench`
 
 use rgmp::gss::Gss;
 use rgmp::robot::Robot;
@@ -21,6 +22,7 @@ fn main() {
         .build()
         .unwrap();
     let mut all = Vec::new();
+    let mut all_depth = Vec::new();
     for (seed, objs, text) in [
         (
             7,
@@ -61,10 +63,25 @@ fn main() {
             median(cues)
         );
         all.extend(total);
+        for _ in 0..60 {
+            let t = Instant::now();
+            let d = one
+                .install(|| {
+                    gss.select_with_depth(text, &frame.rgb, &scene.camera, Some(&frame.depth))
+                })
+                .unwrap();
+            all_depth.push(t.elapsed().as_secs_f64() * 1e3);
+            std::hint::black_box(d);
+        }
     }
     println!(
         "all frames: median {:.2} ms, worst {:.2} ms",
         median(all.clone()),
         all.iter().cloned().fold(0.0, f64::max)
+    );
+    println!(
+        "all frames with depth: median {:.2} ms, worst {:.2} ms",
+        median(all_depth.clone()),
+        all_depth.iter().cloned().fold(0.0, f64::max)
     );
 }

@@ -576,43 +576,84 @@ pub struct Component {
 }
 
 /// 8-connected components of the non-zero pixels of `fg` (w × h). Returns the label image
-/// (0 = background, components numbered from 1) and each component's statistics.
+/// (0 = background, components numbered from 1 in raster order of their first pixel) and each
+/// component's statistics.
+///
+/// Works on runs: each row's runs of set pixels are linked to the runs of the row above that
+/// they touch (union-find), so the cost grows with the number of runs, not of pixels.
 pub fn connected_components(fg: &[u8], w: usize, h: usize) -> (Vec<u32>, Vec<Component>) {
-    let mut labels = vec![0u32; w * h];
-    let mut comps = Vec::new();
-    let mut stack: Vec<usize> = Vec::new();
-    for start in 0..w * h {
-        if fg[start] == 0 || labels[start] != 0 {
-            continue;
+    // (y, x0, x1) with x1 exclusive, in raster order.
+    let mut runs: Vec<(u32, u32, u32)> = Vec::new();
+    let mut parent: Vec<u32> = Vec::new();
+    fn find(p: &mut [u32], mut i: u32) -> u32 {
+        while p[i as usize] != i {
+            let g = p[p[i as usize] as usize];
+            p[i as usize] = g;
+            i = g;
         }
-        let label = comps.len() as u32 + 1;
-        let mut c = Component {
-            label,
-            area: 0,
-            window: [u32::MAX, u32::MAX, 0, 0],
-        };
-        labels[start] = label;
-        stack.push(start);
-        while let Some(i) = stack.pop() {
-            let (x, y) = (i % w, i / w);
-            c.area += 1;
-            c.window[0] = c.window[0].min(x as u32);
-            c.window[1] = c.window[1].min(y as u32);
-            c.window[2] = c.window[2].max(x as u32 + 1);
-            c.window[3] = c.window[3].max(y as u32 + 1);
-            let (x0, x1) = (x.saturating_sub(1), (x + 1).min(w - 1));
-            let (y0, y1) = (y.saturating_sub(1), (y + 1).min(h - 1));
-            for ny in y0..=y1 {
-                for nx in x0..=x1 {
-                    let j = ny * w + nx;
-                    if fg[j] != 0 && labels[j] == 0 {
-                        labels[j] = label;
-                        stack.push(j);
-                    }
+        i
+    }
+    let mut prev = 0..0; // the runs of the row above
+    for (y, row) in fg.chunks_exact(w.max(1)).take(h).enumerate() {
+        let start = runs.len();
+        let mut x = 0;
+        while x < w {
+            if row[x] == 0 {
+                x += 1;
+                continue;
+            }
+            let x0 = x;
+            while x < w && row[x] != 0 {
+                x += 1;
+            }
+            let id = runs.len() as u32;
+            runs.push((y as u32, x0 as u32, x as u32));
+            parent.push(id);
+        }
+        // Link to the touching runs above (8-connectivity: [a0, a1) and [b0, b1) touch when
+        // a0 <= b1 and b0 <= a1).
+        let mut k = prev.start;
+        for j in start..runs.len() {
+            let (_, b0, b1) = runs[j];
+            while k < prev.end && runs[k].2 < b0 {
+                k += 1;
+            }
+            let mut m = k;
+            while m < prev.end && runs[m].1 <= b1 {
+                let (ra, rb) = (find(&mut parent, m as u32), find(&mut parent, j as u32));
+                if ra != rb {
+                    let (lo, hi) = (ra.min(rb), ra.max(rb));
+                    parent[hi as usize] = lo;
                 }
+                m += 1;
             }
         }
-        comps.push(c);
+        prev = start..runs.len();
+    }
+    let mut labels = vec![0u32; w * h];
+    let mut comps: Vec<Component> = Vec::new();
+    let mut label_of_root: Vec<u32> = vec![0; runs.len()];
+    for (j, &(y, x0, x1)) in runs.iter().enumerate() {
+        let r = find(&mut parent, j as u32) as usize;
+        if label_of_root[r] == 0 {
+            comps.push(Component {
+                label: comps.len() as u32 + 1,
+                area: 0,
+                window: [u32::MAX, u32::MAX, 0, 0],
+            });
+            label_of_root[r] = comps.len() as u32;
+        }
+        let l = label_of_root[r];
+        let row = y as usize * w;
+        labels[row + x0 as usize..row + x1 as usize].fill(l);
+        let c = &mut comps[l as usize - 1];
+        c.area += (x1 - x0) as usize;
+        c.window = [
+            c.window[0].min(x0),
+            c.window[1].min(y),
+            c.window[2].max(x1),
+            c.window[3].max(y + 1),
+        ];
     }
     (labels, comps)
 }
@@ -777,33 +818,57 @@ pub fn dilate3(src: &[u8], w: usize, h: usize) -> Vec<u8> {
 }
 
 fn morph3(src: &[u8], w: usize, h: usize, erode: bool) -> Vec<u8> {
-    // Separable: rows then columns.
+    // Separable and branch-free over 0/1 bytes (min = erosion, max = dilation), rows then
+    // columns; outside the buffer counts as unset.
+    let op = |a: u8, b: u8, c: u8| {
+        let (a, b, c) = ((a != 0) as u8, (b != 0) as u8, (c != 0) as u8);
+        if erode {
+            a & b & c
+        } else {
+            a | b | c
+        }
+    };
     let mut tmp = vec![0u8; w * h];
-    for y in 0..h {
-        let row = &src[y * w..(y + 1) * w];
-        let out = &mut tmp[y * w..(y + 1) * w];
-        for x in 0..w {
-            let a = if x > 0 { row[x - 1] } else { 0 };
-            let b = row[x];
-            let c = if x + 1 < w { row[x + 1] } else { 0 };
-            out[x] = if erode {
-                (a != 0 && b != 0 && c != 0) as u8
-            } else {
-                (a != 0 || b != 0 || c != 0) as u8
-            };
+    if w == 0 || h == 0 {
+        return tmp;
+    }
+    for (row, out) in src.chunks_exact(w).zip(tmp.chunks_exact_mut(w)) {
+        if w == 1 {
+            out[0] = op(0, row[0], 0);
+            continue;
+        }
+        out[0] = op(0, row[0], row[1]);
+        out[w - 1] = op(row[w - 2], row[w - 1], 0);
+        for (((o, &a), &b), &c) in out[1..w - 1]
+            .iter_mut()
+            .zip(&row[..w - 2])
+            .zip(&row[1..w - 1])
+            .zip(&row[2..])
+        {
+            *o = op(a, b, c);
         }
     }
     let mut out = vec![0u8; w * h];
+    let zero = vec![0u8; w];
     for y in 0..h {
-        for x in 0..w {
-            let a = if y > 0 { tmp[(y - 1) * w + x] } else { 0 };
-            let b = tmp[y * w + x];
-            let c = if y + 1 < h { tmp[(y + 1) * w + x] } else { 0 };
-            out[y * w + x] = if erode {
-                (a != 0 && b != 0 && c != 0) as u8
-            } else {
-                (a != 0 || b != 0 || c != 0) as u8
-            };
+        let up = if y > 0 {
+            &tmp[(y - 1) * w..y * w]
+        } else {
+            &zero[..]
+        };
+        let mid = &tmp[y * w..(y + 1) * w];
+        let down = if y + 1 < h {
+            &tmp[(y + 1) * w..(y + 2) * w]
+        } else {
+            &zero[..]
+        };
+        for (((o, &a), &b), &c) in out[y * w..(y + 1) * w]
+            .iter_mut()
+            .zip(up)
+            .zip(mid)
+            .zip(down)
+        {
+            *o = op(a, b, c);
         }
     }
     out

@@ -208,39 +208,53 @@ pub(crate) fn srgb_to_linear_table() -> &'static [f32; 256] {
     })
 }
 
-/// Per-pixel colour features of an image.
-pub(crate) struct PixelFeatures {
+/// Per-pixel colour features of an image, computed on demand from its bytes (tabulated
+/// sRGB → linear; no per-frame buffers).
+pub(crate) struct PixelFeatures<'a> {
     pub w: usize,
     pub h: usize,
-    /// `r / s`, `b / s` (linear), `s = r + g + b`.
-    pub cr: Vec<f32>,
-    pub cb: Vec<f32>,
-    pub s: Vec<f32>,
+    raw: &'a [u8],
+    lut: &'static [f32; 256],
 }
 
-impl PixelFeatures {
-    pub fn new(image: &RgbImage) -> Self {
-        let lut = srgb_to_linear_table();
-        let (w, h) = (image.width() as usize, image.height() as usize);
-        let n = w * h;
-        let (mut cr, mut cb, mut s) = (vec![0f32; n], vec![0f32; n], vec![0f32; n]);
-        for (i, px) in image.as_raw().chunks_exact(3).enumerate() {
-            let (r, g, b) = (
-                lut[px[0] as usize],
-                lut[px[1] as usize],
-                lut[px[2] as usize],
-            );
-            let sum = r + g + b;
-            s[i] = sum;
-            if sum > 1e-4 {
-                cr[i] = r / sum;
-                cb[i] = b / sum;
-            } else {
-                cr[i] = 1.0 / 3.0;
-                cb[i] = 1.0 / 3.0;
-            }
+impl<'a> PixelFeatures<'a> {
+    pub fn new(image: &'a RgbImage) -> Self {
+        PixelFeatures {
+            w: image.width() as usize,
+            h: image.height() as usize,
+            raw: image.as_raw(),
+            lut: srgb_to_linear_table(),
         }
-        PixelFeatures { w, h, cr, cb, s }
+    }
+
+    /// Linear `[r, g, b]` of pixel `i`.
+    #[inline]
+    pub fn linear(&self, i: usize) -> [f32; 3] {
+        let p = &self.raw[3 * i..3 * i + 3];
+        [
+            self.lut[p[0] as usize],
+            self.lut[p[1] as usize],
+            self.lut[p[2] as usize],
+        ]
+    }
+
+    /// `[r / s, b / s, s]` (linear, `s = r + g + b`; grey chromaticity for black).
+    #[inline]
+    pub fn feat(&self, i: usize) -> [f32; 3] {
+        let [r, g, b] = self.linear(i);
+        let sum = r + g + b;
+        if sum > 1e-4 {
+            let inv = 1.0 / sum;
+            [r * inv, b * inv, sum]
+        } else {
+            [1.0 / 3.0, 1.0 / 3.0, sum]
+        }
+    }
+
+    #[inline]
+    pub fn s(&self, i: usize) -> f32 {
+        let [r, g, b] = self.linear(i);
+        r + g + b
     }
 }
 
@@ -267,8 +281,8 @@ impl ClassicalSegmenter {
                 if l == 0 {
                     continue;
                 }
-                let (s, r, b) = (f.s[i], f.cr[i] * f.s[i], f.cb[i] * f.s[i]);
-                hist[l as usize - 1][classify_colour(r, s - r - b, b) as usize] += 1;
+                let [r, g, b] = f.linear(i);
+                hist[l as usize - 1][classify_colour(r, g, b) as usize] += 1;
                 for j in [(x + 1 < w).then_some(i + 1), (y + 1 < h).then_some(i + w)]
                     .into_iter()
                     .flatten()
@@ -325,12 +339,15 @@ impl ClassicalSegmenter {
         let n = f.w * f.h;
         let stride = 3;
         let mut counted = 0u32;
-        for i in (0..n).step_by(stride) {
-            if f.s[i] < 0.05 {
-                continue;
-            }
-            let a = ((f.cr[i] * BINS as f32) as usize).min(BINS - 1);
-            let b = ((f.cb[i] * BINS as f32) as usize).min(BINS - 1);
+        // Every third pixel: (chromaticity r, b, brightness) of the pixels bright enough.
+        let samples: Vec<[f32; 3]> = (0..n)
+            .step_by(stride)
+            .map(|i| f.feat(i))
+            .filter(|v| v[2] >= 0.05)
+            .collect();
+        for v in &samples {
+            let a = ((v[0] * BINS as f32) as usize).min(BINS - 1);
+            let b = ((v[1] * BINS as f32) as usize).min(BINS - 1);
             hist[a * BINS + b] += 1;
             counted += 1;
         }
@@ -356,17 +373,14 @@ impl ClassicalSegmenter {
         // Refine: mean and spread of the pixels within 2.5 bins of the mode.
         let r0 = 2.5 / BINS as f32;
         let (mut sa, mut sb, mut cnt) = (0f64, 0f64, 0u32);
-        let mut near = Vec::with_capacity(n / stride);
-        for i in (0..n).step_by(stride) {
-            if f.s[i] < 0.05 {
-                continue;
-            }
-            let (da, db) = (f.cr[i] - mode[0], f.cb[i] - mode[1]);
+        let mut near = Vec::with_capacity(samples.len());
+        for v in &samples {
+            let (da, db) = (v[0] - mode[0], v[1] - mode[1]);
             if da * da + db * db <= r0 * r0 {
-                sa += f.cr[i] as f64;
-                sb += f.cb[i] as f64;
+                sa += v[0] as f64;
+                sb += v[1] as f64;
                 cnt += 1;
-                near.push(i);
+                near.push(*v);
             }
         }
         let fraction = cnt as f64 / counted.max(1) as f64;
@@ -378,10 +392,10 @@ impl ClassicalSegmenter {
         let mean = [(sa / cnt as f64) as f32, (sb / cnt as f64) as f32];
         let mut var = 0f64;
         let mut bright: Vec<f32> = Vec::with_capacity(near.len());
-        for &i in &near {
-            let (da, db) = (f.cr[i] - mean[0], f.cb[i] - mean[1]);
+        for v in &near {
+            let (da, db) = (v[0] - mean[0], v[1] - mean[1]);
             var += (da * da + db * db) as f64;
-            bright.push(f.s[i]);
+            bright.push(v[2]);
         }
         let sigma = ((var / cnt as f64 / 2.0).sqrt() as f32).max(0.002);
         let k = (bright.len() as f64 * 0.995) as usize;
@@ -402,10 +416,10 @@ impl ClassicalSegmenter {
         let max_b = t.max_brightness * p.brightness_margin;
         let mut fg = vec![0u8; f.w * f.h];
         for (i, out) in fg.iter_mut().enumerate() {
-            let s = f.s[i];
+            let [cr, cb, s] = f.feat(i);
             // Quantisation makes the chromaticity of dark pixels noisy: widen the tolerance.
             let tol_i = tol + 0.002 / s.max(0.02);
-            let (da, db) = (f.cr[i] - t.chroma[0], f.cb[i] - t.chroma[1]);
+            let (da, db) = (cr - t.chroma[0], cb - t.chroma[1]);
             let table = da * da + db * db <= tol_i * tol_i && s <= max_b && s > 0.03;
             *out = (!table) as u8;
         }
@@ -418,8 +432,9 @@ impl ClassicalSegmenter {
         let (w, h) = (f.w, f.h);
         let p = &self.params;
         let neutral = |i: usize| {
-            (f.cr[i] - 1.0 / 3.0).abs() < p.neutral_tolerance
-                && (f.cb[i] - 1.0 / 3.0).abs() < p.neutral_tolerance * 1.4
+            let [cr, cb, _] = f.feat(i);
+            (cr - 1.0 / 3.0).abs() < p.neutral_tolerance
+                && (cb - 1.0 / 3.0).abs() < p.neutral_tolerance * 1.4
         };
         let mut arm = vec![0u8; w * h];
         let y = h - 1;
@@ -462,7 +477,7 @@ impl ClassicalSegmenter {
         // row that is not much darker than it. The arm is shaded smoothly, and its parts get
         // darker going up (white upper arm, grey joints); an object behind it shows as a jump
         // up in brightness (a white tissue or cup rim, a can's silver top) and is not entered.
-        let step_ok = |from: usize, to: usize| f.s[to] <= f.s[from] * 1.3 + 0.03;
+        let step_ok = |from: usize, to: usize| f.s(to) <= f.s(from) * 1.3 + 0.03;
         let joinable = |i: usize| fg[i] != 0 && neutral(i);
         let mut prev: Vec<u8> = vec![0; w];
         for x in seed_lo..seed_hi {

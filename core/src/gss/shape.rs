@@ -377,7 +377,13 @@ fn posture_from_depth(m: &Metric, params: &ShapeParams) -> Posture {
 
 /// Short and long side of the minimum-area rectangle around points' table positions.
 fn footprint_sides(pts: &[Point3<f64>]) -> [f64; 2] {
-    let xy: Vec<[f64; 2]> = pts.iter().map(|p| [p.x, p.y]).collect();
+    // On a 2 mm grid: the hull of thousands of scattered points has hundreds of vertices
+    // (and the rectangle search is quadratic in them); of grid points far fewer.
+    const GRID: f64 = 0.002;
+    let xy: Vec<[f64; 2]> = pts
+        .iter()
+        .map(|p| [(p.x / GRID).round() * GRID, (p.y / GRID).round() * GRID])
+        .collect();
     let hull = convex_hull(&xy);
     let r = min_area_rect(&hull);
     [r.size[1], r.size[0]]
