@@ -15,9 +15,15 @@
 //!    narrowing at the arm's end, widens again (an object behind it).
 //! 4. **Instances** = 8-connected components of what is left, holes filled, small ones dropped;
 //!    objects that touch in the image are split at the neck between them
-//!    ([`split_at_necks`]).
+//!    ([`split_at_necks`]). With a depth image, objects that overlap in the image (one in front
+//!    of the other) are first cut apart where the depth jumps ([`split_at_depth_jumps`]); from
+//!    RGB alone such a pair stays one instance.
 
-use super::mask::{connected_components, dilate3, erode3, fill_holes, split_at_necks, Mask};
+use super::grounder::classify_colour;
+use super::mask::{
+    connected_components, dilate3, erode3, fill_holes, relabel, split_at_depth_jumps,
+    split_at_necks, Component, Mask,
+};
 use crate::scene::BoxPx;
 use image::RgbImage;
 use serde::Serialize;
@@ -76,6 +82,18 @@ pub trait Segmenter: Send + Sync {
     /// Short name for traces (`classical`, `yolov8-seg`).
     fn name(&self) -> &str;
     fn segment(&self, image: &RgbImage, roi: Option<&BoxPx>) -> Result<Segmentation, SegmentError>;
+    /// [`Segmenter::segment`] with a depth image (camera z in metres, row-major, one value a
+    /// pixel of `image`) that a segmenter may use to separate objects that overlap in the
+    /// image; the default ignores it.
+    fn segment_with_depth(
+        &self,
+        image: &RgbImage,
+        depth: Option<&[f32]>,
+        roi: Option<&BoxPx>,
+    ) -> Result<Segmentation, SegmentError> {
+        let _ = depth;
+        self.segment(image, roi)
+    }
 }
 
 /// Keep the instances that overlap `roi`, clipped to it.
@@ -129,6 +147,12 @@ pub struct ClassicalParams {
     pub min_peak_px: f32,
     /// Each part of a split has at least this many pixels.
     pub min_part_area: usize,
+    /// With depth: neighbouring pixels whose depths differ by more than this (metres) lie on
+    /// different surfaces, one occluding the other; objects are cut apart there.
+    pub depth_jump_m: f32,
+    /// Pieces cut apart at a depth jump are one object seen partly behind itself (a wrist
+    /// behind the palm) when their colour histograms intersect at least this much.
+    pub rejoin_colour_overlap: f32,
 }
 
 impl Default for ClassicalParams {
@@ -143,6 +167,8 @@ impl Default for ClassicalParams {
             neck_ratio: 0.55,
             min_peak_px: 6.0,
             min_part_area: 350,
+            depth_jump_m: 0.02,
+            rejoin_colour_overlap: 0.6,
         }
     }
 }
@@ -182,43 +208,129 @@ pub(crate) fn srgb_to_linear_table() -> &'static [f32; 256] {
     })
 }
 
-/// Per-pixel colour features of an image.
-pub(crate) struct PixelFeatures {
+/// Per-pixel colour features of an image, computed on demand from its bytes (tabulated
+/// sRGB → linear; no per-frame buffers).
+pub(crate) struct PixelFeatures<'a> {
     pub w: usize,
     pub h: usize,
-    /// `r / s`, `b / s` (linear), `s = r + g + b`.
-    pub cr: Vec<f32>,
-    pub cb: Vec<f32>,
-    pub s: Vec<f32>,
+    raw: &'a [u8],
+    lut: &'static [f32; 256],
 }
 
-impl PixelFeatures {
-    pub fn new(image: &RgbImage) -> Self {
-        let lut = srgb_to_linear_table();
-        let (w, h) = (image.width() as usize, image.height() as usize);
-        let n = w * h;
-        let (mut cr, mut cb, mut s) = (vec![0f32; n], vec![0f32; n], vec![0f32; n]);
-        for (i, px) in image.as_raw().chunks_exact(3).enumerate() {
-            let (r, g, b) = (
-                lut[px[0] as usize],
-                lut[px[1] as usize],
-                lut[px[2] as usize],
-            );
-            let sum = r + g + b;
-            s[i] = sum;
-            if sum > 1e-4 {
-                cr[i] = r / sum;
-                cb[i] = b / sum;
-            } else {
-                cr[i] = 1.0 / 3.0;
-                cb[i] = 1.0 / 3.0;
-            }
+impl<'a> PixelFeatures<'a> {
+    pub fn new(image: &'a RgbImage) -> Self {
+        PixelFeatures {
+            w: image.width() as usize,
+            h: image.height() as usize,
+            raw: image.as_raw(),
+            lut: srgb_to_linear_table(),
         }
-        PixelFeatures { w, h, cr, cb, s }
+    }
+
+    /// Linear `[r, g, b]` of pixel `i`.
+    #[inline]
+    pub fn linear(&self, i: usize) -> [f32; 3] {
+        let p = &self.raw[3 * i..3 * i + 3];
+        [
+            self.lut[p[0] as usize],
+            self.lut[p[1] as usize],
+            self.lut[p[2] as usize],
+        ]
+    }
+
+    /// `[r / s, b / s, s]` (linear, `s = r + g + b`; grey chromaticity for black).
+    #[inline]
+    pub fn feat(&self, i: usize) -> [f32; 3] {
+        let [r, g, b] = self.linear(i);
+        let sum = r + g + b;
+        if sum > 1e-4 {
+            let inv = 1.0 / sum;
+            [r * inv, b * inv, sum]
+        } else {
+            [1.0 / 3.0, 1.0 / 3.0, sum]
+        }
+    }
+
+    #[inline]
+    pub fn s(&self, i: usize) -> f32 {
+        let [r, g, b] = self.linear(i);
+        r + g + b
     }
 }
 
 impl ClassicalSegmenter {
+    /// Join pieces that touch across a depth cut and have the same colours: a depth jump
+    /// inside one object (self-occlusion) rather than between two.
+    fn rejoin_same_colour(
+        &self,
+        f: &PixelFeatures,
+        mut labels: Vec<u32>,
+        comps: Vec<Component>,
+    ) -> (Vec<u32>, Vec<Component>) {
+        let (w, h) = (f.w, f.h);
+        let k = comps.len();
+        if k < 2 {
+            return (labels, comps);
+        }
+        let mut hist = vec![[0u32; 13]; k];
+        let mut contacts: std::collections::HashMap<(u32, u32), u32> = Default::default();
+        for y in 0..h {
+            for x in 0..w {
+                let i = y * w + x;
+                let l = labels[i];
+                if l == 0 {
+                    continue;
+                }
+                let [r, g, b] = f.linear(i);
+                hist[l as usize - 1][classify_colour(r, g, b) as usize] += 1;
+                for j in [(x + 1 < w).then_some(i + 1), (y + 1 < h).then_some(i + w)]
+                    .into_iter()
+                    .flatten()
+                {
+                    let m = labels[j];
+                    if m != 0 && m != l {
+                        *contacts.entry((l.min(m), l.max(m))).or_default() += 1;
+                    }
+                }
+            }
+        }
+        let overlap = |a: usize, b: usize| -> f32 {
+            let (na, nb) = (comps[a].area.max(1) as f32, comps[b].area.max(1) as f32);
+            (0..13)
+                .map(|c| (hist[a][c] as f32 / na).min(hist[b][c] as f32 / nb))
+                .sum()
+        };
+        let mut parent: Vec<usize> = (0..k).collect();
+        fn root(p: &mut [usize], mut i: usize) -> usize {
+            while p[i] != i {
+                p[i] = p[p[i]];
+                i = p[i];
+            }
+            i
+        }
+        let mut joined = false;
+        let mut pairs: Vec<_> = contacts.into_iter().collect();
+        pairs.sort_unstable();
+        for ((a, b), n) in pairs {
+            let (a, b) = (a as usize - 1, b as usize - 1);
+            if n >= 4 && overlap(a, b) >= self.params.rejoin_colour_overlap {
+                let (ra, rb) = (root(&mut parent, a), root(&mut parent, b));
+                if ra != rb {
+                    parent[ra.max(rb)] = ra.min(rb);
+                    joined = true;
+                }
+            }
+        }
+        if !joined {
+            return (labels, comps);
+        }
+        let fg: Vec<u8> = labels.iter().map(|&l| (l != 0) as u8).collect();
+        for l in labels.iter_mut().filter(|l| **l != 0) {
+            *l = root(&mut parent, *l as usize - 1) as u32 + 1;
+        }
+        relabel(&fg, labels, w, h)
+    }
+
     /// Fit the table model: mode of the chromaticity histogram, then the mean, spread and
     /// brightness range of the pixels near it.
     fn fit_table(&self, f: &PixelFeatures) -> Result<TableModel, SegmentError> {
@@ -227,12 +339,15 @@ impl ClassicalSegmenter {
         let n = f.w * f.h;
         let stride = 3;
         let mut counted = 0u32;
-        for i in (0..n).step_by(stride) {
-            if f.s[i] < 0.05 {
-                continue;
-            }
-            let a = ((f.cr[i] * BINS as f32) as usize).min(BINS - 1);
-            let b = ((f.cb[i] * BINS as f32) as usize).min(BINS - 1);
+        // Every third pixel: (chromaticity r, b, brightness) of the pixels bright enough.
+        let samples: Vec<[f32; 3]> = (0..n)
+            .step_by(stride)
+            .map(|i| f.feat(i))
+            .filter(|v| v[2] >= 0.05)
+            .collect();
+        for v in &samples {
+            let a = ((v[0] * BINS as f32) as usize).min(BINS - 1);
+            let b = ((v[1] * BINS as f32) as usize).min(BINS - 1);
             hist[a * BINS + b] += 1;
             counted += 1;
         }
@@ -258,17 +373,14 @@ impl ClassicalSegmenter {
         // Refine: mean and spread of the pixels within 2.5 bins of the mode.
         let r0 = 2.5 / BINS as f32;
         let (mut sa, mut sb, mut cnt) = (0f64, 0f64, 0u32);
-        let mut near = Vec::with_capacity(n / stride);
-        for i in (0..n).step_by(stride) {
-            if f.s[i] < 0.05 {
-                continue;
-            }
-            let (da, db) = (f.cr[i] - mode[0], f.cb[i] - mode[1]);
+        let mut near = Vec::with_capacity(samples.len());
+        for v in &samples {
+            let (da, db) = (v[0] - mode[0], v[1] - mode[1]);
             if da * da + db * db <= r0 * r0 {
-                sa += f.cr[i] as f64;
-                sb += f.cb[i] as f64;
+                sa += v[0] as f64;
+                sb += v[1] as f64;
                 cnt += 1;
-                near.push(i);
+                near.push(*v);
             }
         }
         let fraction = cnt as f64 / counted.max(1) as f64;
@@ -280,10 +392,10 @@ impl ClassicalSegmenter {
         let mean = [(sa / cnt as f64) as f32, (sb / cnt as f64) as f32];
         let mut var = 0f64;
         let mut bright: Vec<f32> = Vec::with_capacity(near.len());
-        for &i in &near {
-            let (da, db) = (f.cr[i] - mean[0], f.cb[i] - mean[1]);
+        for v in &near {
+            let (da, db) = (v[0] - mean[0], v[1] - mean[1]);
             var += (da * da + db * db) as f64;
-            bright.push(f.s[i]);
+            bright.push(v[2]);
         }
         let sigma = ((var / cnt as f64 / 2.0).sqrt() as f32).max(0.002);
         let k = (bright.len() as f64 * 0.995) as usize;
@@ -304,10 +416,10 @@ impl ClassicalSegmenter {
         let max_b = t.max_brightness * p.brightness_margin;
         let mut fg = vec![0u8; f.w * f.h];
         for (i, out) in fg.iter_mut().enumerate() {
-            let s = f.s[i];
+            let [cr, cb, s] = f.feat(i);
             // Quantisation makes the chromaticity of dark pixels noisy: widen the tolerance.
             let tol_i = tol + 0.002 / s.max(0.02);
-            let (da, db) = (f.cr[i] - t.chroma[0], f.cb[i] - t.chroma[1]);
+            let (da, db) = (cr - t.chroma[0], cb - t.chroma[1]);
             let table = da * da + db * db <= tol_i * tol_i && s <= max_b && s > 0.03;
             *out = (!table) as u8;
         }
@@ -320,8 +432,9 @@ impl ClassicalSegmenter {
         let (w, h) = (f.w, f.h);
         let p = &self.params;
         let neutral = |i: usize| {
-            (f.cr[i] - 1.0 / 3.0).abs() < p.neutral_tolerance
-                && (f.cb[i] - 1.0 / 3.0).abs() < p.neutral_tolerance * 1.4
+            let [cr, cb, _] = f.feat(i);
+            (cr - 1.0 / 3.0).abs() < p.neutral_tolerance
+                && (cb - 1.0 / 3.0).abs() < p.neutral_tolerance * 1.4
         };
         let mut arm = vec![0u8; w * h];
         let y = h - 1;
@@ -364,7 +477,7 @@ impl ClassicalSegmenter {
         // row that is not much darker than it. The arm is shaded smoothly, and its parts get
         // darker going up (white upper arm, grey joints); an object behind it shows as a jump
         // up in brightness (a white tissue or cup rim, a can's silver top) and is not entered.
-        let step_ok = |from: usize, to: usize| f.s[to] <= f.s[from] * 1.3 + 0.03;
+        let step_ok = |from: usize, to: usize| f.s(to) <= f.s(from) * 1.3 + 0.03;
         let joinable = |i: usize| fg[i] != 0 && neutral(i);
         let mut prev: Vec<u8> = vec![0; w];
         for x in seed_lo..seed_hi {
@@ -418,6 +531,17 @@ impl Segmenter for ClassicalSegmenter {
     }
 
     fn segment(&self, image: &RgbImage, roi: Option<&BoxPx>) -> Result<Segmentation, SegmentError> {
+        self.segment_with_depth(image, None, roi)
+    }
+
+    /// With depth, objects that overlap in the image are cut apart along depth jumps
+    /// ([`split_at_depth_jumps`]) before the instances are formed.
+    fn segment_with_depth(
+        &self,
+        image: &RgbImage,
+        depth: Option<&[f32]>,
+        roi: Option<&BoxPx>,
+    ) -> Result<Segmentation, SegmentError> {
         let (w, h) = (image.width() as usize, image.height() as usize);
         if w < 16 || h < 16 {
             return Err(SegmentError::TooSmall {
@@ -437,9 +561,17 @@ impl Segmenter for ClassicalSegmenter {
             .collect();
         // Remove slivers left along the arm's edge.
         objects = dilate3(&erode3(&objects, w, h), w, h);
-        let (labels, comps) = connected_components(&objects, w, h);
-        let size = [w as u32, h as u32];
         let min_area = ((w * h) as f64 * self.params.min_area_fraction).ceil() as usize;
+        let (labels, comps) = match depth.filter(|d| d.len() == w * h) {
+            Some(d) => {
+                let p = &self.params;
+                let (labels, comps) =
+                    split_at_depth_jumps(&objects, d, w, h, p.depth_jump_m, p.min_part_area);
+                self.rejoin_same_colour(&f, labels, comps)
+            }
+            None => connected_components(&objects, w, h),
+        };
+        let size = [w as u32, h as u32];
         let mut instances = Vec::new();
         for c in comps {
             if c.area < min_area || c.window[1] == 0 {
