@@ -112,7 +112,10 @@ mod tests {
     fn a_bad_map_is_named_and_good_maps_blend() {
         let good = map(1, 4, 3, (0, 0));
         let overlay = decay_overlay(std::slice::from_ref(&good), [8, 6]).unwrap();
-        assert_eq!(overlay, stages_overlay(&[good.clone()], 8, 6).unwrap());
+        assert_eq!(
+            overlay,
+            stages_overlay(std::slice::from_ref(&good), 8, 6).unwrap()
+        );
         let mut bad = map(2, 2, 2, (0, 0));
         bad.mean[1] = f32::NAN;
         let err = decay_overlay(&[good, bad], [8, 6]).unwrap_err().to_string();

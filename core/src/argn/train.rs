@@ -116,13 +116,12 @@ pub struct ReadoutFit {
 /// Relative ridge strengths tried by the readout refit.
 const RIDGE_LAMBDAS: [f64; 7] = [1e-6, 1e-5, 1e-4, 1e-3, 1e-2, 1e-1, 1.0];
 
+/// A readout design matrix (rows: samples) and its standardised targets `(rows, 6)`.
+type Design = (DMatrix<f64>, DMatrix<f64>);
+
 /// Readout features (with a trailing 1 for the bias) and targets of a prepared set, or `None`
 /// when the network's head has no linear readout.
-fn readout_design(
-    argn: &Argn,
-    set: &Prepared,
-    batch: usize,
-) -> Result<Option<(DMatrix<f64>, DMatrix<f64>)>, ArgnError> {
+fn readout_design(argn: &Argn, set: &Prepared, batch: usize) -> Result<Option<Design>, ArgnError> {
     let idx: Vec<usize> = (0..set.planes.len()).collect();
     let mut rows: Vec<Vec<f64>> = Vec::with_capacity(idx.len());
     for chunk in idx.chunks(batch) {
