@@ -45,18 +45,18 @@ pub fn decay_overlay(
     maps: &[DecayMap],
     image_size: [u32; 2],
 ) -> Result<image::RgbaImage, RerunError> {
-    let entity = paths::CAMERA_DECAY_OVERLAY;
-    let [w, h] = image_size;
-    if w == 0 || h == 0 {
-        return Err(RerunError::data(entity, "image size is zero"));
-    }
-    if maps.is_empty() {
-        return Err(RerunError::data(entity, "no decay maps"));
-    }
     for m in maps {
         check_map(&paths::argn_decay_stage(m.stage), m)?;
     }
-    stages_overlay(maps, w, h).ok_or_else(|| RerunError::data(entity, "no overlay"))
+    let [w, h] = image_size;
+    stages_overlay(maps, w, h).ok_or_else(|| {
+        let problem = if maps.is_empty() {
+            "no decay maps"
+        } else {
+            "image size is zero"
+        };
+        RerunError::data(paths::CAMERA_DECAY_OVERLAY, problem)
+    })
 }
 
 /// Checks a map's stage, size and values; returns its value range.

@@ -17,9 +17,10 @@ pub enum Head {
     Pooled,
     /// A 3×3 conv to `head_channels` heat maps at the fused map's resolution, a spatial
     /// soft-argmax per map (its expected image coordinates: a keypoint), then a two-layer MLP
-    /// from the keypoints to the joints. Where things are stays explicit in a few numbers,
-    /// which is what a regressor from ~40 demonstrations can fit (as in Levine et al.'s
-    /// visuomotor policies).
+    /// plus a linear skip from the keypoints (and, with `target_channel`, the target mask's
+    /// position) to the joints; training refits that linear readout in closed form. Where
+    /// things are stays explicit in a few numbers, which is what a regressor from ~40
+    /// demonstrations can fit (as in Levine et al.'s visuomotor policies).
     Keypoints,
 }
 

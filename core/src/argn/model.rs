@@ -342,16 +342,12 @@ impl KeypointHead {
         let maps = cfg.head_channels;
         let sharpness = b.param("head.keypoints.sharpness", &[maps], Init::Const(4.0))?;
         let grid = coordinate_grid(b, side)?;
-        let input_grid = match cfg.target_channel {
-            true => Some(coordinate_grid(b, cfg.input_size)?),
-            false => None,
+        let input_grid = if cfg.target_channel {
+            Some(coordinate_grid(b, cfg.input_size)?)
+        } else {
+            None
         };
-        let features = 2 * maps
-            + if cfg.target_channel {
-                TARGET_FEATURES
-            } else {
-                0
-            };
+        let features = 2 * maps + input_grid.as_ref().map_or(0, |_| TARGET_FEATURES);
         let hidden = Linear::new(b, "head.keypoints.hidden", features, KEYPOINT_HIDDEN)?;
         let skip = Linear::new(b, "head.keypoints.skip", features, crate::types::DOF)?;
         Ok(KeypointHead {

@@ -132,7 +132,18 @@ fn readout_design(argn: &Argn, set: &Prepared, batch: usize) -> Result<Option<De
         rows.extend(f.to_dtype(DType::F64)?.to_vec2::<f64>()?);
     }
     let n = rows.first().map_or(0, |r| r.len()) + 1;
-    let phi = DMatrix::from_fn(rows.len(), n, |r, c| rows[r].get(c).copied().unwrap_or(1.0));
+    let bias = n - 1;
+    let phi = DMatrix::from_fn(
+        rows.len(),
+        n,
+        |r, c| {
+            if c == bias {
+                1.0
+            } else {
+                rows[r][c]
+            }
+        },
+    );
     let y = DMatrix::from_fn(set.targets.len(), DOF, |r, c| set.targets[r][c]);
     Ok(Some((phi, y)))
 }

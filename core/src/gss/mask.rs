@@ -724,9 +724,8 @@ pub fn split_at_depth_jumps(
     loop {
         let before = free.len();
         free.retain(|&i| {
-            let (x, y) = (i % w, i / w);
             let mut best: Option<(f32, u32)> = None;
-            let mut consider = |j: usize| {
+            let consider = |j: usize| {
                 let l = labels[j];
                 if l != 0 {
                     let d = (depth[i] - depth[j]).abs();
@@ -737,18 +736,7 @@ pub fn split_at_depth_jumps(
                     }
                 }
             };
-            if x > 0 {
-                consider(i - 1);
-            }
-            if x + 1 < w {
-                consider(i + 1);
-            }
-            if y > 0 {
-                consider(i - w);
-            }
-            if y + 1 < h {
-                consider(i + w);
-            }
+            for_each_neighbour(i, w, h, consider);
             match best {
                 Some((_, l)) => {
                     labels[i] = l;
@@ -898,25 +886,12 @@ pub fn fill_holes(mask: &mut [u8], w: usize, h: usize) {
         }
     }
     while let Some(i) = stack.pop() {
-        let (x, y) = (i % w, i / w);
-        let mut visit = |j: usize| {
+        for_each_neighbour(i, w, h, |j| {
             if mask[j] == 0 && outside[j] == 0 {
                 outside[j] = 1;
                 stack.push(j);
             }
-        };
-        if x > 0 {
-            visit(i - 1);
-        }
-        if x + 1 < w {
-            visit(i + 1);
-        }
-        if y > 0 {
-            visit(i - w);
-        }
-        if y + 1 < h {
-            visit(i + w);
-        }
+        });
     }
     for i in 0..w * h {
         if outside[i] == 0 {
@@ -1066,6 +1041,24 @@ pub fn split_at_necks(
         n += sn;
     }
     (labels, n)
+}
+
+/// Calls `f` with each 4-neighbour of pixel `i` in a `w × h` raster.
+#[inline]
+fn for_each_neighbour(i: usize, w: usize, h: usize, mut f: impl FnMut(usize)) {
+    let (x, y) = (i % w, i / w);
+    if x > 0 {
+        f(i - 1);
+    }
+    if x + 1 < w {
+        f(i + 1);
+    }
+    if y > 0 {
+        f(i - w);
+    }
+    if y + 1 < h {
+        f(i + w);
+    }
 }
 
 #[cfg(test)]
