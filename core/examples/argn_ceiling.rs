@@ -3,19 +3,21 @@
 //! The check of `core/tests/argn_learning.rs` trains on 40 side-grasp demonstrations of the
 //! fanta can and scores the execution check (Acc_t) on 100 new scenes. This example replaces the
 //! network by a least-squares polynomial (degree 1–3) from the can's *true* position to the
-//! expert's joints, fitted on the same 40 demonstrations, in two inputs:
+//! expert's joints, fitted on the same 40 demonstrations, in three inputs:
 //!
-//! - `world`: the can's position on the table (what a perfect 3-D localiser gives), and
+//! - `world`: the can's position on the table (what a perfect 3-D localiser gives),
 //! - `image`: the pixel the can's base projects to (what a perfect 2-D detector gives, through
-//!   the jittered camera),
+//!   the jittered camera), and
+//! - `image + landmarks`: that pixel plus (linearly) those of fixed points of the scene (the
+//!   arm's shoulder, two points of the table's far edge), which undo most of a camera shake,
 //!
-//! each with the scene jitter on (the test's setting) and with the camera shake off. An image
-//! regressor cannot beat the `image` rows without using other landmarks in view, so they bound
-//! what ARGN can reach on the check.
+//! each with the scene jitter on and with the camera shake off. An image regressor cannot beat
+//! the `image` rows without using other landmarks in view, so they bound what ARGN can reach
+//! from the target alone; the `image + landmarks` rows show what using the landmarks is worth.
 //!
 //! `cargo run --release -p rgmp --no-default-features --example argn_ceiling`
 
-use k::nalgebra::{DMatrix, DVector};
+use k::nalgebra::{DMatrix, DVector, Point3};
 use rgmp::robot::Robot;
 use rgmp::scene::{Jitter, Scene, SceneConfig};
 use rgmp::{eval, expert, JointTarget, Skill};
@@ -31,19 +33,54 @@ fn features(u: f64, v: f64, degree: usize) -> Vec<f64> {
     f
 }
 
+/// Where a world point lands in the image, roughly in [-1, 1].
+fn pixel(scene: &Scene, p: &Point3<f64>) -> [f64; 2] {
+    let [u, v] = scene.camera.project(p).expect("the point is in view");
+    let (w, h) = (
+        scene.camera.intrinsics.width as f64,
+        scene.camera.intrinsics.height as f64,
+    );
+    [2.0 * u / w - 1.0, 2.0 * v / h - 1.0]
+}
+
+/// Fixed points of the world an image regressor could use to undo the camera shake: the arm's
+/// shoulder and two points on the table's far edge.
+fn landmarks() -> [Point3<f64>; 3] {
+    [
+        Point3::new(0.0, 0.0, 0.30),
+        Point3::new(1.05, 0.35, 0.0),
+        Point3::new(1.05, -0.35, 0.0),
+    ]
+}
+
 /// The 2-D input of a scene, roughly in [-1, 1].
 fn input(scene: &Scene, image: bool) -> [f64; 2] {
     let p = scene.objects[0].position();
     if image {
-        let [u, v] = scene.camera.project(&p).expect("the can is in view");
-        let (w, h) = (
-            scene.camera.intrinsics.width as f64,
-            scene.camera.intrinsics.height as f64,
-        );
-        [2.0 * u / w - 1.0, 2.0 * v / h - 1.0]
+        pixel(scene, &p)
     } else {
         [(p.x - 0.425) * 8.0, p.y * 4.0]
     }
+}
+
+#[derive(Clone, Copy)]
+enum Input {
+    World,
+    Image,
+    /// The can's pixel plus the landmarks' pixels (linearly: the shake is small).
+    Landmarks,
+}
+
+/// The regressor's features of one scene.
+fn row(scene: &Scene, kind: Input, degree: usize) -> Vec<f64> {
+    let [u, v] = input(scene, !matches!(kind, Input::World));
+    let mut f = features(u, v, degree);
+    if matches!(kind, Input::Landmarks) {
+        for l in landmarks() {
+            f.extend(pixel(scene, &l));
+        }
+    }
+    f
 }
 
 fn scenes(robot: &Robot, count: u64, seed: u64, jitter: Jitter) -> Vec<(Scene, JointTarget)> {
@@ -72,15 +109,13 @@ fn main() {
         // The test's seeds: demonstrations from 11, new scenes from 12.
         let train = scenes(&robot, 40, 11, jitter);
         let test = scenes(&robot, 100, 12, jitter);
-        for (input_name, image) in [("world", false), ("image", true)] {
+        for (input_name, kind) in [
+            ("world", Input::World),
+            ("image", Input::Image),
+            ("image + landmarks", Input::Landmarks),
+        ] {
             for degree in 1..=3 {
-                let rows: Vec<Vec<f64>> = train
-                    .iter()
-                    .map(|(s, _)| {
-                        let [u, v] = input(s, image);
-                        features(u, v, degree)
-                    })
-                    .collect();
+                let rows: Vec<Vec<f64>> = train.iter().map(|(s, _)| row(s, kind, degree)).collect();
                 let n = rows[0].len();
                 let x = DMatrix::from_fn(rows.len(), n, |r, c| rows[r][c]);
                 let normal = x.transpose() * &x + DMatrix::identity(n, n) * 1e-8;
@@ -95,8 +130,7 @@ fn main() {
                 let mut errors: Vec<f64> = test
                     .iter()
                     .map(|(scene, _)| {
-                        let [u, v] = input(scene, image);
-                        let f = DVector::from_vec(features(u, v, degree));
+                        let f = DVector::from_vec(row(scene, kind, degree));
                         let q = JointTarget(std::array::from_fn(|j| weights[j].dot(&f)));
                         let c = eval::check(scene, &robot, 0, Skill::SideGrasp, &q);
                         passed += usize::from(c.success);

@@ -6,7 +6,7 @@
 
 use rgmp::argn::{train, ArgnConfig, Augment, Head, Preset, Sample, TrainConfig};
 use rgmp::robot::Robot;
-use rgmp::scene::{RenderOptions, Scene, SceneConfig};
+use rgmp::scene::{Jitter, RenderOptions, Scene, SceneConfig};
 use rgmp::{expert, Skill};
 
 /// Render size of the demonstrations (ARGN resizes to its input size anyway).
@@ -16,9 +16,21 @@ const HEIGHT: u32 = 240;
 /// `count` demonstrations of grasping the fanta can from the side, scene seeds from `seed`;
 /// with `mask`, each carries the can's mask (the renderer's, standing in for GSS's).
 fn demonstrations(robot: &Robot, count: usize, seed: u64, mask: bool) -> Vec<(Scene, Sample)> {
+    demonstrations_with(robot, count, seed, mask, Jitter::ALL)
+}
+
+/// As [`demonstrations`], with the given appearance jitter.
+fn demonstrations_with(
+    robot: &Robot,
+    count: usize,
+    seed: u64,
+    mask: bool,
+    jitter: Jitter,
+) -> Vec<(Scene, Sample)> {
     (0..count as u64)
         .map(|i| {
-            let cfg = SceneConfig::new(seed * 10_000 + i, &["fanta"]).with_size(WIDTH, HEIGHT);
+            let mut cfg = SceneConfig::new(seed * 10_000 + i, &["fanta"]).with_size(WIDTH, HEIGHT);
+            cfg.jitter = jitter;
             let scene = Scene::generate(&cfg, robot).expect("scene");
             let frame = scene.render(robot, &RenderOptions::default());
             let mask = mask.then(|| {
@@ -94,21 +106,28 @@ fn argn_tiny_keypoint_head_learns_side_grasp_targets_from_40_demonstrations() {
 /// reports 0.98). `mask` adds the target-mask channel. What any regressor from the can's
 /// position can reach on these scenes: `cargo run --release -p rgmp --no-default-features
 /// --example argn_ceiling`.
-fn paper_preset_execution_check(mask: bool) {
+fn paper_preset_execution_check(mask: bool, jitter: Jitter) {
     let robot = Robot::default_arm().unwrap();
-    let data: Vec<Sample> = demonstrations(&robot, 40, 11, mask)
+    let data: Vec<Sample> = demonstrations_with(&robot, 40, 11, mask, jitter)
         .into_iter()
         .map(|(_, s)| s)
         .collect();
-    let fresh = demonstrations(&robot, 100, 12, mask);
+    let fresh = demonstrations_with(&robot, 100, 12, mask, jitter);
     let mut cfg = ArgnConfig::preset(Preset::Paper);
     cfg.head = Head::Keypoints;
     cfg.target_channel = mask;
+    // A shaken camera: teach the network that a shifted view is the same world (±1.5 px at
+    // 128² is about the ±0.6° of the shake).
+    let view_shift_px = if jitter.camera_shake { 1.5 } else { 0.0 };
     let tc = TrainConfig {
         epochs: 60,
         batch_size: 8,
         seed: 3,
         progress: false,
+        augment: Augment {
+            view_shift_px,
+            ..Augment::default()
+        },
         ..Default::default()
     };
     let started = std::time::Instant::now();
@@ -130,9 +149,10 @@ fn paper_preset_execution_check(mask: bool) {
     position_errors.sort_by(f64::total_cmp);
     let acc_t = passed as f64 / fresh.len() as f64;
     eprintln!(
-        "paper preset, keypoint head, mask {mask}: trained {:.0} s ({} epochs, best {}), val MSE \
+        "paper preset, keypoint head, mask {mask}, camera shake {}: trained {:.0} s ({} epochs, best {}), val MSE \
          {:.4} (mean {:.4}, readout {:?}); 100 new scenes: Acc_t {acc_t:.2}, median position \
          error {:.1} mm",
+        jitter.camera_shake,
         train_seconds,
         report.history.len(),
         report.best_epoch,
@@ -148,12 +168,32 @@ fn paper_preset_execution_check(mask: bool) {
 #[test]
 #[ignore]
 fn argn_paper_preset_execution_check_on_100_new_positions() {
-    paper_preset_execution_check(false);
+    paper_preset_execution_check(false, Jitter::ALL);
 }
 
 /// As above, with the target mask as a fourth channel (as `rgmp demo` trains).
 #[test]
 #[ignore]
 fn argn_paper_preset_with_target_mask_execution_check_on_100_new_positions() {
-    paper_preset_execution_check(true);
+    paper_preset_execution_check(true, Jitter::ALL);
+}
+
+/// The camera of the paper's setting: fixed (light and colour jitter stay on).
+const FIXED_CAMERA: Jitter = Jitter {
+    camera_shake: false,
+    ..Jitter::ALL
+};
+
+/// As above with a fixed camera, as in the paper's setting.
+#[test]
+#[ignore]
+fn argn_paper_preset_fixed_camera_execution_check_on_100_new_positions() {
+    paper_preset_execution_check(false, FIXED_CAMERA);
+}
+
+/// The target mask as a fourth channel, with a fixed camera.
+#[test]
+#[ignore]
+fn argn_paper_preset_with_target_mask_fixed_camera_execution_check_on_100_new_positions() {
+    paper_preset_execution_check(true, FIXED_CAMERA);
 }

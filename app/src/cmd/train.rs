@@ -1,7 +1,7 @@
 //! `rgmp train`: train one skill (ARGN + GMM) from recorded demonstrations into a skill folder.
 
 use anyhow::{bail, Context, Result};
-use rgmp::argn::{ArgnConfig, Head, Preset, TrainConfig};
+use rgmp::argn::{ArgnConfig, Augment, Head, Preset, TrainConfig};
 use rgmp::gss::Gss;
 use rgmp::record::{read_episodes, EpisodeFilter};
 use rgmp::skills::{demo_samples, train_skill, SkillTraining};
@@ -38,6 +38,11 @@ pub struct Args {
     pub target_channel: bool,
     #[arg(long, default_value_t = 8)]
     pub batch_size: usize,
+    /// Augment by shifting the whole view up to this many network-input pixels (a small camera
+    /// rotation: the same world, so the same label). For a camera that is not rigidly mounted;
+    /// 0 (the default) for a fixed one.
+    #[arg(long, default_value_t = 0.0)]
+    pub view_shift_px: f32,
     /// Mixture components of the GMM.
     #[arg(long, default_value_t = 6)]
     pub gmm_k: usize,
@@ -63,6 +68,12 @@ pub fn run(args: Args) -> Result<()> {
     argn.target_channel = args.target_channel;
     argn.head = args.head;
     argn.validate().context("--size / --preset")?;
+    if !(args.view_shift_px.is_finite() && args.view_shift_px >= 0.0) {
+        bail!(
+            "--view-shift-px must be a finite number ≥ 0, got {}",
+            args.view_shift_px
+        );
+    }
     let mut episodes = Vec::new();
     for path in &args.demos {
         let found = read_episodes(path, &EpisodeFilter::default().skill(args.skill))
@@ -96,6 +107,10 @@ pub fn run(args: Args) -> Result<()> {
             batch_size: args.batch_size,
             seed: args.seed,
             progress: !args.quiet,
+            augment: Augment {
+                view_shift_px: args.view_shift_px,
+                ..Augment::default()
+            },
             ..Default::default()
         },
         gmm_k: args.gmm_k,

@@ -1,8 +1,13 @@
 //! Training samples, input preprocessing (resize, normalisation), target standardisation and
-//! photometric augmentation.
+//! augmentation.
 //!
-//! Only photometric augmentations exist (brightness, contrast, hue, noise): a geometric one
-//! would move the target in the image without moving its joint label.
+//! The augmentations are photometric (brightness, contrast, hue, noise) plus one geometric,
+//! off by default: a shift of the whole view by a fraction of a pixel to a few pixels, which is
+//! what a small rotation of the camera about its centre does to the image. The joint label is
+//! the same under it (the world did not move), so it teaches the network to place the target
+//! relative to fixed parts of the scene rather than to the image frame: use it when the camera
+//! is not rigidly mounted. Other geometric changes (flips, crops, large shifts) would move the
+//! target without a matching change of the world and stay out.
 
 use super::ArgnError;
 use crate::types::{JointTarget, DOF};
@@ -191,9 +196,14 @@ pub(crate) fn to_planes(
     Ok(out)
 }
 
-/// Strengths of the photometric augmentations applied to training images (all zero = none).
+/// Strengths of the augmentations applied to training images (all zero = none).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Augment {
+    /// Shift of the whole view (every plane, the mask included) by a uniform offset in
+    /// `[−s, s]` input pixels per axis, bilinear, edges repeated: a small camera rotation. 0
+    /// (the default) for a rigidly mounted camera.
+    #[serde(default)]
+    pub view_shift_px: f32,
     /// Uniform brightness shift in `[−b, b]` (image values are in [0, 1]).
     pub brightness: f32,
     /// Contrast factor in `[1 − c, 1 + c]` around the image mean.
@@ -207,6 +217,7 @@ pub struct Augment {
 impl Default for Augment {
     fn default() -> Self {
         Augment {
+            view_shift_px: 0.0,
             brightness: 0.1,
             contrast: 0.15,
             hue: 0.02,
@@ -218,14 +229,21 @@ impl Default for Augment {
 impl Augment {
     /// No augmentation.
     pub const NONE: Augment = Augment {
+        view_shift_px: 0.0,
         brightness: 0.0,
         contrast: 0.0,
         hue: 0.0,
         noise: 0.0,
     };
 
-    /// Applies random photometric changes to the RGB planes (the first three) of `x`.
+    /// Applies the random changes to `x` (`[C, S, S]` planes, `plane` = S², RGB first): the
+    /// view shift to every plane, the photometric changes to the RGB planes.
     pub(crate) fn apply(&self, x: &mut [f32], plane: usize, rng: &mut impl Rng) {
+        if self.view_shift_px > 0.0 {
+            let s = self.view_shift_px;
+            let (dx, dy) = (rng.gen_range(-s..s), rng.gen_range(-s..s));
+            shift_planes(x, plane, dx, dy);
+        }
         let rgb = &mut x[..3 * plane];
         let pick = |rng: &mut dyn rand::RngCore, a: f32| {
             if a > 0.0 {
@@ -268,6 +286,34 @@ impl Augment {
             }
         }
         rgb.iter_mut().for_each(|v| *v = v.clamp(0.0, 1.0));
+    }
+}
+
+/// Moves the content of every square plane of `x` by `(dx, dy)` pixels (positive: right and
+/// down), sampling bilinearly and repeating the edge pixels.
+fn shift_planes(x: &mut [f32], plane: usize, dx: f32, dy: f32) {
+    let side = (plane as f64).sqrt().round() as usize;
+    debug_assert_eq!(side * side, plane);
+    // Output pixel (c, r) reads input (c − dx, r − dy).
+    let axis = |d: f32| {
+        let offset = -d;
+        let base = offset.floor();
+        (base as isize, offset - base)
+    };
+    let ((bx, fx), (by, fy)) = (axis(dx), axis(dy));
+    let clamp = |i: isize| i.clamp(0, side as isize - 1) as usize;
+    let mut src = vec![0f32; plane];
+    for p in x.chunks_mut(plane) {
+        src.copy_from_slice(p);
+        for r in 0..side {
+            let (r0, r1) = (clamp(r as isize + by), clamp(r as isize + by + 1));
+            for c in 0..side {
+                let (c0, c1) = (clamp(c as isize + bx), clamp(c as isize + bx + 1));
+                let top = src[r0 * side + c0] * (1.0 - fx) + src[r0 * side + c1] * fx;
+                let bottom = src[r1 * side + c0] * (1.0 - fx) + src[r1 * side + c1] * fx;
+                p[r * side + c] = top * (1.0 - fy) + bottom * fy;
+            }
+        }
     }
 }
 
@@ -320,6 +366,38 @@ mod tests {
         Augment::default().apply(&mut x, 64, &mut rng);
         assert_ne!(x, base);
         assert!(x.iter().all(|v| (0.0..=1.0).contains(v)));
+    }
+
+    #[test]
+    fn view_shift_moves_every_plane_alike() {
+        let side = 8;
+        let plane = side * side;
+        // A bright pixel at (2, 3) in the RGB planes and the mask plane.
+        let mut x = vec![0f32; 4 * plane];
+        for c in 0..4 {
+            x[c * plane + 3 * side + 2] = 1.0;
+        }
+        shift_planes(&mut x, plane, 2.0, 1.0);
+        for c in 0..4 {
+            let p = &x[c * plane..(c + 1) * plane];
+            assert_eq!(p[4 * side + 4], 1.0, "plane {c}");
+            assert_eq!(p.iter().sum::<f32>(), 1.0, "plane {c}");
+        }
+        // A half-pixel shift splits the mass between neighbours and keeps its centroid exact.
+        let mut y = vec![0f32; plane];
+        y[4 * side + 4] = 1.0;
+        shift_planes(&mut y, plane, 0.5, 0.0);
+        assert_eq!((y[4 * side + 4], y[4 * side + 5]), (0.5, 0.5));
+        let augment = Augment {
+            view_shift_px: 1.5,
+            ..Augment::NONE
+        };
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        let mut z = vec![0f32; 3 * plane];
+        z[4 * side + 4] = 1.0;
+        augment.apply(&mut z, plane, &mut rng);
+        assert_ne!(z[4 * side + 4], 1.0);
+        assert!((z[..plane].iter().sum::<f32>() - 1.0).abs() < 1e-6);
     }
 
     #[test]

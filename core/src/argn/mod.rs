@@ -45,7 +45,7 @@ pub use view::{colormap, stages_overlay};
 pub use config::{ArgnConfig, Head, Preset};
 pub use data::{Augment, Normalization, Sample};
 pub use predict::{Argn, DecayMap, PredictOptions, Prediction, Timings};
-pub use train::{train, EpochStats, TrainConfig, TrainReport};
+pub use train::{train, EpochStats, ReadoutFit, ReadoutInputs, TrainConfig, TrainReport};
 
 use std::path::PathBuf;
 

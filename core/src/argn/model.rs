@@ -311,7 +311,7 @@ impl Linear {
 /// Width of the keypoint head's hidden layer.
 const KEYPOINT_HIDDEN: usize = 64;
 /// Features of the target mask's position given to the keypoint head (see `KeypointHead::target`).
-const TARGET_FEATURES: usize = 10;
+const TARGET_FEATURES: usize = MONOMIALS + 1;
 
 /// `(side², 2)`: the x and y coordinate in [-1, 1] of every cell of a `side × side` map, in
 /// raster order.
@@ -322,6 +322,20 @@ fn coordinate_grid(b: &Builder, side: usize) -> Result<Tensor, ArgnError> {
         .collect();
     Ok(Tensor::from_vec(cells, (side * side, 2), &b.device)?.to_dtype(b.dtype)?)
 }
+
+/// The monomials of `(x, y)` up to degree 3 but the constant, `(B, 9n)` for `(B, n)` inputs,
+/// grouped by monomial: x, y, x², xy, y², x³, x²y, xy², y³. Joint targets are smooth but far
+/// from linear in where things are in the image; these let a linear readout fit a cubic.
+fn cubic_monomials(x: &Tensor, y: &Tensor) -> candle::Result<Tensor> {
+    let (xx, xy, yy) = ((x * x)?, (x * y)?, (y * y)?);
+    let cubic = [(&xx * x)?, (&xx * y)?, (&xy * y)?, (&yy * y)?];
+    let mut parts = vec![x.clone(), y.clone(), xx, xy, yy];
+    parts.extend(cubic);
+    Tensor::cat(&parts, 1)
+}
+
+/// Monomials per point of [`cubic_monomials`].
+const MONOMIALS: usize = 9;
 
 /// The keypoint head: a spatial soft-argmax over each heat map (and, with the target channel,
 /// the target mask's centroid and size: where GSS says the target is), then
@@ -347,7 +361,7 @@ impl KeypointHead {
         } else {
             None
         };
-        let features = 2 * maps + input_grid.as_ref().map_or(0, |_| TARGET_FEATURES);
+        let features = MONOMIALS * maps + input_grid.as_ref().map_or(0, |_| TARGET_FEATURES);
         let hidden = Linear::new(b, "head.keypoints.hidden", features, KEYPOINT_HIDDEN)?;
         let skip = Linear::new(b, "head.keypoints.skip", features, crate::types::DOF)?;
         Ok(KeypointHead {
@@ -371,30 +385,35 @@ impl KeypointHead {
         p.broadcast_matmul(&self.grid)?.reshape((b, 2 * k))
     }
 
-    /// Where the target mask is, `(B, TARGET_FEATURES)`: the monomials of its centroid `(x, y)`
-    /// up to degree 3 (x, y, x², xy, y², x³, x²y, xy², y³) and the square root of its area
-    /// fraction, from the normalised input's fourth plane (mask 0/1 stored as −1/1). Joint
-    /// targets are smooth but far from linear in where the target is; these let the linear
-    /// readout fit a cubic in it. An empty mask gives the centre and 0.
+    /// Where the target mask is, `(B, TARGET_FEATURES)`: the [`cubic_monomials`] of its
+    /// centroid and the square root of its area fraction, from the normalised input's fourth
+    /// plane (mask 0/1 stored as −1/1). An empty mask gives the centre and 0.
     fn target(&self, input: &Tensor, grid: &Tensor) -> candle::Result<Tensor> {
         let (b, _, h, w) = input.dims4()?;
         let m = ((input.narrow(1, 3, 1)?.reshape((b, h * w))? + 1.0)? * 0.5)?;
         let area = m.sum_keepdim(1)?;
         let centroid = m.matmul(grid)?.broadcast_div(&(&area + 1e-6)?)?;
-        let x = centroid.narrow(1, 0, 1)?;
-        let y = centroid.narrow(1, 1, 1)?;
-        let (xx, xy, yy) = ((&x * &x)?, (&x * &y)?, (&y * &y)?);
-        let cubic = [(&xx * &x)?, (&xx * &y)?, (&xy * &y)?, (&yy * &y)?];
         let size = (area / (h * w) as f64)?.sqrt()?;
-        let mut parts = vec![x, y, xx, xy, yy];
-        parts.extend(cubic);
-        parts.push(size);
-        Tensor::cat(&parts, 1)
+        Tensor::cat(
+            &[
+                cubic_monomials(&centroid.narrow(1, 0, 1)?, &centroid.narrow(1, 1, 1)?)?,
+                size,
+            ],
+            1,
+        )
     }
 
-    /// The readout's inputs: `(ReLU(hidden(f)), f)`.
+    /// The readout's inputs: `(ReLU(hidden(f)), f)`, `f` the [`cubic_monomials`] of the
+    /// keypoints (then the target's features).
     fn features(&self, maps: &Tensor, input: &Tensor) -> candle::Result<(Tensor, Tensor)> {
-        let mut f = self.keypoints(maps)?;
+        let kp = self.keypoints(maps)?;
+        let (b, k2) = kp.dims2()?;
+        let kp = kp.reshape((b, k2 / 2, 2))?;
+        let (x, y) = (
+            kp.narrow(2, 0, 1)?.squeeze(2)?,
+            kp.narrow(2, 1, 1)?.squeeze(2)?,
+        );
+        let mut f = cubic_monomials(&x, &y)?;
         if let Some(grid) = &self.input_grid {
             f = Tensor::cat(&[f, self.target(input, grid)?.detach()], 1)?;
         }
@@ -673,6 +692,12 @@ impl Network {
         let (head, _) = self.head_maps(x, false)?;
         let (h, f) = kp.features(&head, x)?;
         Ok(Some(Tensor::cat(&[h, f], 1)?))
+    }
+
+    /// Columns of [`Network::readout_features`] that are the hidden layer's activations (the
+    /// keypoints follow them).
+    pub fn readout_hidden_columns(&self) -> std::ops::Range<usize> {
+        0..KEYPOINT_HIDDEN
     }
 
     /// Columns of [`Network::readout_features`] that describe the target mask's position (the

@@ -87,6 +87,8 @@ pub struct TrainReport {
     pub history: Vec<EpochStats>,
     /// Epoch whose weights were kept (best validation MSE, or the last without validation).
     pub best_epoch: usize,
+    /// The kept model's estimated error on new samples (standardised units): the best epoch's
+    /// validation MSE, or the readout refit's leave-one-out MSE when it was refit.
     pub best_val_mse: Option<f64>,
     /// Validation MSE of always predicting the training mean (standardised units).
     pub mean_baseline_val_mse: Option<f64>,
@@ -99,18 +101,39 @@ pub struct TrainReport {
 }
 
 /// After gradient training, the keypoint head's joints are a linear function of its features;
-/// that map is refit by ridge regression on the (un-augmented) training split, the ridge
-/// strength chosen on the validation split, and kept only if the validation MSE improves.
-/// A few hundred SGD steps leave the readout far from its least-squares optimum.
+/// that map is refit by ridge regression on all the demonstrations (training and validation
+/// split: with ~40 demonstrations, 8 more samples matter for a cubic in the target's position).
+/// The feature set and ridge strength are chosen by leave-one-out cross-validation (closed form
+/// for ridge), and the refit is kept only if its leave-one-out MSE beats the gradient-trained
+/// readout's validation MSE. A few hundred SGD steps leave the readout far from its
+/// least-squares optimum.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ReadoutFit {
     /// Ridge strength, relative to the mean squared feature.
     pub lambda: f64,
-    /// Only the target mask's position features were used (the rest got weight 0).
+    /// Which features the refit readout uses (the others get weight 0).
     #[serde(default)]
-    pub target_only: bool,
+    pub inputs: ReadoutInputs,
+    /// Validation MSE of the gradient-trained readout.
     pub val_mse_before: f64,
-    pub val_mse_after: f64,
+    /// Leave-one-out MSE of the refit over every demonstration: the refit's estimate of the
+    /// error on new ones (the validation split is part of its fit).
+    pub loo_mse: f64,
+    /// Samples the refit used.
+    pub samples: usize,
+}
+
+/// The feature columns a refit readout may use.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ReadoutInputs {
+    /// The hidden layer, the keypoints and (with the target channel) the target's position.
+    #[default]
+    All,
+    /// Only the target mask's position.
+    Target,
+    /// The keypoints' monomials (and the target mask's position), not the hidden layer.
+    Keypoints,
 }
 
 /// Relative ridge strengths tried by the readout refit.
@@ -148,6 +171,39 @@ fn readout_design(argn: &Argn, set: &Prepared, batch: usize) -> Result<Option<De
     Ok(Some((phi, y)))
 }
 
+/// Ridge solution `(k, 6)` of `p w ≈ y` with strength `lambda` (relative to the mean squared
+/// feature; the last column, the bias, is not shrunk) and its leave-one-out MSE, or `None` when
+/// the system is singular or a sample is fitted exactly.
+fn ridge_loo(p: &DMatrix<f64>, y: &DMatrix<f64>, lambda: f64) -> Option<(DMatrix<f64>, f64)> {
+    let k = p.ncols();
+    let pt = p.transpose();
+    let mut a = &pt * p;
+    let scale = a.trace() / k as f64;
+    for i in 0..k - 1 {
+        a[(i, i)] += lambda * scale;
+    }
+    let chol = a.cholesky()?;
+    let w = chol.solve(&(&pt * y));
+    // Leverage h_i = p_iᵀ A⁻¹ p_i; the leave-one-out residual is r_i / (1 − h_i).
+    let a_inv_pt = chol.solve(&pt);
+    let residual = y - p * &w;
+    let mut sum = 0.0;
+    for i in 0..p.nrows() {
+        let h = p.row(i).dot(&a_inv_pt.column(i).transpose());
+        let keep = 1.0 - h;
+        if keep < 1e-9 {
+            return None;
+        }
+        sum += residual
+            .row(i)
+            .iter()
+            .map(|r| (r / keep).powi(2))
+            .sum::<f64>();
+    }
+    let mse = sum / (p.nrows() * y.ncols()) as f64;
+    mse.is_finite().then_some((w, mse))
+}
+
 /// The ridge refit of [`ReadoutFit`]; leaves the network unchanged when it does not help.
 fn refit_readout(
     argn: &Argn,
@@ -156,59 +212,91 @@ fn refit_readout(
     batch: usize,
     val_mse_before: f64,
 ) -> Result<Option<ReadoutFit>, ArgnError> {
-    let Some((phi, y)) = readout_design(argn, train_set, batch)? else {
+    let Some((phi_train, y_train)) = readout_design(argn, train_set, batch)? else {
         return Ok(None);
     };
     let Some((phi_val, y_val)) = readout_design(argn, val_set, batch)? else {
         return Ok(None);
     };
-    // Candidate column sets: every feature, and (with the target channel) only where the target
-    // mask is, which is all a single-target scene needs and far fewer numbers to fit.
+    let phi = stack(&phi_train, &phi_val);
+    let y = stack(&y_train, &y_val);
+    // Candidate column sets: every feature; the keypoints' monomials and the target's position
+    // without the hidden layer (a cubic in where things are, far fewer numbers to fit; with a
+    // shaken camera, keypoints on fixed parts of the scene can undo the shake); and (with the
+    // target channel) only where the target mask is, all a single-target scene seen by a fixed
+    // camera needs.
     let n = phi.ncols();
-    let mut subsets: Vec<Vec<usize>> = vec![(0..n).collect()];
+    let keypoints = argn.net.readout_hidden_columns().end;
+    let mut subsets: Vec<(ReadoutInputs, Vec<usize>)> = vec![
+        (ReadoutInputs::All, (0..n).collect()),
+        (ReadoutInputs::Keypoints, (keypoints..n).collect()),
+    ];
     if let Some(target) = argn.net.readout_target_columns() {
-        subsets.push(target.chain([n - 1]).collect());
+        subsets.push((ReadoutInputs::Target, target.chain([n - 1]).collect()));
     }
-    let mut best: Option<(f64, f64, bool, DMatrix<f64>)> = None;
-    for (s, cols) in subsets.iter().enumerate() {
+    /// The best refit so far.
+    struct Candidate<'a> {
+        lambda: f64,
+        loo_mse: f64,
+        inputs: ReadoutInputs,
+        cols: &'a [usize],
+        w: DMatrix<f64>,
+    }
+    let mut best: Option<Candidate> = None;
+    for (inputs, cols) in &subsets {
         let p = phi.select_columns(cols);
-        let pv = phi_val.select_columns(cols);
-        let gram = p.transpose() * &p;
-        let rhs = p.transpose() * &y;
-        let k = cols.len();
-        let scale = gram.trace() / k as f64;
         for lambda in RIDGE_LAMBDAS {
-            let mut a = gram.clone();
-            for i in 0..k - 1 {
-                a[(i, i)] += lambda * scale; // the bias (last column) is not shrunk
-            }
-            let Some(chol) = a.cholesky() else { continue };
-            let w = chol.solve(&rhs); // (k, 6)
-            let err = &pv * &w - &y_val;
-            let mse = err.iter().map(|e| e * e).sum::<f64>() / err.len() as f64;
-            if mse.is_finite() && best.as_ref().is_none_or(|(_, m, _, _)| mse < *m) {
-                let mut full = DMatrix::zeros(n, DOF);
-                for (r, &c) in cols.iter().enumerate() {
-                    full.set_row(c, &w.row(r));
-                }
-                best = Some((lambda, mse, s > 0, full));
+            let Some((w, loo_mse)) = ridge_loo(&p, &y, lambda) else {
+                continue;
+            };
+            if best.as_ref().is_none_or(|b| loo_mse < b.loo_mse) {
+                best = Some(Candidate {
+                    lambda,
+                    loo_mse,
+                    inputs: *inputs,
+                    cols,
+                    w,
+                });
             }
         }
     }
-    let Some((lambda, val_mse_after, target_only, w)) = best else {
+    let Some(Candidate {
+        lambda,
+        loo_mse,
+        inputs,
+        cols,
+        w,
+    }) = best
+    else {
         return Ok(None);
     };
-    if val_mse_after >= val_mse_before {
+    if loo_mse >= val_mse_before {
         return Ok(None);
     }
-    // `w` is (n, 6) column-major, so its storage is the (6, n) row-major readout.
-    argn.net.set_readout(w.as_slice())?;
+    let mut full = DMatrix::zeros(n, DOF);
+    for (r, &c) in cols.iter().enumerate() {
+        full.set_row(c, &w.row(r));
+    }
+    // `full` is (n, 6) column-major, so its storage is the (6, n) row-major readout.
+    argn.net.set_readout(full.as_slice())?;
     Ok(Some(ReadoutFit {
         lambda,
-        target_only,
+        inputs,
         val_mse_before,
-        val_mse_after,
+        loo_mse,
+        samples: phi.nrows(),
     }))
+}
+
+/// The rows of `a` then those of `b` (same column count).
+fn stack(a: &DMatrix<f64>, b: &DMatrix<f64>) -> DMatrix<f64> {
+    DMatrix::from_fn(a.nrows() + b.nrows(), a.ncols(), |r, c| {
+        if r < a.nrows() {
+            a[(r, c)]
+        } else {
+            b[(r - a.nrows(), c)]
+        }
+    })
 }
 
 /// Preprocessed samples: `[C, S, S]` planes in [0, 1] and standardised targets.
@@ -247,6 +335,18 @@ fn check(cfg: &ArgnConfig, tc: &TrainConfig, data: &[Sample]) -> Result<(), Argn
     }
     if tc.epochs == 0 {
         return bad("epochs", "must be at least 1");
+    }
+    let a = &tc.augment;
+    for (field, v) in [
+        ("view_shift_px", a.view_shift_px),
+        ("brightness", a.brightness),
+        ("contrast", a.contrast),
+        ("hue", a.hue),
+        ("noise", a.noise),
+    ] {
+        if !(v.is_finite() && v >= 0.0) {
+            return bad(&format!("augment.{field}"), "must be finite and at least 0");
+        }
     }
     if data.len() < 3 {
         return Err(ArgnError::Data(format!(
@@ -459,7 +559,7 @@ pub fn train(
         refit_readout(&argn, &train_set, &val_set, tc.batch_size, best_score)?
     };
     if let Some(r) = &readout {
-        best_score = r.val_mse_after;
+        best_score = r.loo_mse;
     }
     Ok((
         argn,
@@ -603,7 +703,7 @@ mod tests {
     }
 
     #[test]
-    fn keypoint_readout_refit_only_ever_lowers_the_validation_error() {
+    fn keypoint_readout_refit_is_kept_only_when_it_beats_the_validation_error() {
         let mut cfg = small_cfg();
         cfg.head = crate::argn::Head::Keypoints;
         let tc = TrainConfig {
@@ -614,8 +714,9 @@ mod tests {
         };
         let (argn, report) = train(&cfg, &tc, &samples(16)).unwrap();
         let fit = report.readout.clone().expect("a linear readout to refit");
-        assert!(fit.val_mse_after < fit.val_mse_before, "{fit:?}");
-        assert_eq!(report.best_val_mse, Some(fit.val_mse_after));
+        assert!(fit.loo_mse < fit.val_mse_before, "{fit:?}");
+        assert_eq!(report.best_val_mse, Some(fit.loo_mse));
+        assert_eq!(fit.samples, 16);
         assert!(argn
             .predict(&samples(1)[0].image)
             .unwrap()
@@ -645,6 +746,13 @@ mod tests {
         };
         let err = train(&cfg, &tc1, &samples(5)).err().unwrap().to_string();
         assert!(err.contains("batch_size"), "{err}");
+        let mut shifted = tc.clone();
+        shifted.augment.view_shift_px = f32::INFINITY;
+        let err = train(&cfg, &shifted, &samples(5))
+            .err()
+            .unwrap()
+            .to_string();
+        assert!(err.contains("augment.view_shift_px"), "{err}");
         let mut masked = cfg.clone();
         masked.target_channel = true;
         let err = train(&masked, &tc, &samples(5)).err().unwrap().to_string();
