@@ -7,8 +7,8 @@
 //! - [`ops`]: custom CPU ops with hand-written backward passes (WKV scan, conv2d, max-pool,
 //!   normalisations, RoPE).
 //! - the network itself (stem, stages of ARGN blocks, fusion, head) behind [`Argn`];
-//! - [`train()`](train::train): AdamW ([`optim`]), warm-up + cosine, photometric augmentation,
-//!   early stopping;
+//! - [`train()`](train::train): AdamW ([`optim`]), warm-up + cosine, photometric augmentation
+//!   (and an optional view shift), early stopping, the keypoint readout's leave-one-out ridge refit;
 //! - [`checkpoint`]: `model.safetensors` + `config.json` + `normalization.json`.
 //!
 //! ```

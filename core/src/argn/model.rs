@@ -311,7 +311,7 @@ impl Linear {
 /// Width of the keypoint head's hidden layer.
 const KEYPOINT_HIDDEN: usize = 64;
 /// Features of the target mask's position given to the keypoint head (see `KeypointHead::target`).
-const TARGET_FEATURES: usize = MONOMIALS + 1;
+const TARGET_FEATURES: usize = MONOMIALS + 4;
 
 /// `(side², 2)`: the x and y coordinate in [-1, 1] of every cell of a `side × side` map, in
 /// raster order.
@@ -385,22 +385,25 @@ impl KeypointHead {
         p.broadcast_matmul(&self.grid)?.reshape((b, 2 * k))
     }
 
-    /// Where the target mask is, `(B, TARGET_FEATURES)`: the [`cubic_monomials`] of its
-    /// centroid and the square root of its area fraction, from the normalised input's fourth
-    /// plane (mask 0/1 stored as −1/1). An empty mask gives the centre and 0.
+    /// Where the target mask is and its extent, `(B, TARGET_FEATURES)`: the
+    /// [`cubic_monomials`] of its centroid, the square root of its area fraction, its standard
+    /// deviation along x and along y and the x–y covariance, from the normalised input's fourth
+    /// plane (mask 0/1 stored as −1/1). The extent tells a tall bottle from a can or a hand,
+    /// whose grasps differ at the same place, and the covariance how an elongated object lies.
+    /// An empty mask gives the centre and zeros.
     fn target(&self, input: &Tensor, grid: &Tensor) -> candle::Result<Tensor> {
         let (b, _, h, w) = input.dims4()?;
         let m = ((input.narrow(1, 3, 1)?.reshape((b, h * w))? + 1.0)? * 0.5)?;
         let area = m.sum_keepdim(1)?;
-        let centroid = m.matmul(grid)?.broadcast_div(&(&area + 1e-6)?)?;
+        let mass = (&area + 1e-6)?;
+        let centroid = m.matmul(grid)?.broadcast_div(&mass)?;
+        let second = m.matmul(&grid.sqr()?)?.broadcast_div(&mass)?;
+        let spread = (second - centroid.sqr()?)?.relu()?.sqrt()?;
+        let (gx, gy) = (grid.narrow(1, 0, 1)?, grid.narrow(1, 1, 1)?);
+        let (cx, cy) = (centroid.narrow(1, 0, 1)?, centroid.narrow(1, 1, 1)?);
+        let covariance = (m.matmul(&(gx * gy)?)?.broadcast_div(&mass)? - (&cx * &cy)?)?;
         let size = (area / (h * w) as f64)?.sqrt()?;
-        Tensor::cat(
-            &[
-                cubic_monomials(&centroid.narrow(1, 0, 1)?, &centroid.narrow(1, 1, 1)?)?,
-                size,
-            ],
-            1,
-        )
+        Tensor::cat(&[cubic_monomials(&cx, &cy)?, size, spread, covariance], 1)
     }
 
     /// The readout's inputs: `(ReLU(hidden(f)), f)`, `f` the [`cubic_monomials`] of the
@@ -982,8 +985,8 @@ pub(crate) mod tests {
         };
         let (l, r) = (f(&with_mask(true)), f(&with_mask(false)));
         let n = l[0].len();
-        // The last ten features: x, y, x², xy, y², x³, x²y, xy², y³ of the centroid, then
-        // sqrt(area fraction).
+        // The last thirteen features: x, y, x², xy, y², x³, x²y, xy², y³ of the centroid, then
+        // sqrt(area fraction), the standard deviations along x and y, the covariance.
         let t = |v: &[f64]| v[n - TARGET_FEATURES..].to_vec();
         let (tl, tr) = (t(&l[0]), t(&r[0]));
         assert!(
@@ -992,6 +995,12 @@ pub(crate) mod tests {
         );
         assert!(tl[1].abs() < 1e-6 && (tl[2] - 0.25).abs() < 1e-6 && (tl[5] + 0.125).abs() < 1e-6);
         assert!((tl[9] - 0.5f64.sqrt()).abs() < 1e-6);
+        // A half-width, full-height block: σ of a uniform over widths 1 and 2.
+        let (sx, sy) = (tl[10], tl[11]);
+        assert!((sx - 1.0 / 12f64.sqrt()).abs() < 2e-3, "{sx}");
+        assert!((sy - 1.0 / 3f64.sqrt()).abs() < 2e-3, "{sy}");
+        assert!((tr[10] - sx).abs() < 1e-9 && (tr[11] - sy).abs() < 1e-9);
+        assert!(tl[12].abs() < 1e-9 && tr[12].abs() < 1e-9);
     }
 
     #[test]

@@ -1,6 +1,7 @@
 //! Training ARGN on (image, joint target) samples: AdamW with linear warm-up and cosine decay,
-//! photometric augmentation, a validation split with early stopping on validation MSE,
-//! a progress bar and a CSV of epochs. Seeded: the same data, config and seed give the same
+//! augmentation ([`Augment`]), a validation split with early stopping on validation MSE, the
+//! keypoint head's closed-form readout refit ([`ReadoutFit`]), a progress bar and a CSV of
+//! epochs. Seeded: the same data, config and seed give the same
 //! weights (on the same thread count: parallel reductions are chunked per thread).
 
 use super::data::{to_planes, Augment, Normalization, Sample};
