@@ -704,6 +704,46 @@ mod tests {
     }
 
     #[test]
+    fn ridge_leave_one_out_matches_refitting_without_each_sample() {
+        // A noisy linear problem: 12 samples, 3 features plus the bias column, 2 targets.
+        let mut rng = ChaCha8Rng::seed_from_u64(5);
+        let (m, k) = (12, 4);
+        let p = DMatrix::from_fn(m, k, |_, c| {
+            if c == k - 1 {
+                1.0
+            } else {
+                rand::Rng::gen_range(&mut rng, -1.0..1.0)
+            }
+        });
+        let y = DMatrix::from_fn(m, 2, |r, c| {
+            p[(r, 0)] * (1.0 + c as f64) - 0.5 * p[(r, 1)]
+                + rand::Rng::gen_range(&mut rng, -0.1..0.1)
+        });
+        let lambda = 0.01;
+        let (_, loo) = ridge_loo(&p, &y, lambda).unwrap();
+        // The same strength (relative to the full design's mean squared feature) on each
+        // leave-one-out fit, done by hand.
+        let full_scale = (p.transpose() * &p).trace() / k as f64;
+        let mut sum = 0.0;
+        for i in 0..m {
+            let keep: Vec<usize> = (0..m).filter(|&r| r != i).collect();
+            let (pi, yi) = (p.select_rows(&keep), y.select_rows(&keep));
+            let mut a = pi.transpose() * &pi;
+            for d in 0..k - 1 {
+                a[(d, d)] += lambda * full_scale;
+            }
+            let w = a.cholesky().unwrap().solve(&(pi.transpose() * yi));
+            let e = p.row(i) * w - y.row(i);
+            sum += e.iter().map(|v| v * v).sum::<f64>();
+        }
+        let brute = sum / (m * 2) as f64;
+        assert!(
+            (loo - brute).abs() < 1e-12 * brute.max(1.0),
+            "{loo} vs {brute}"
+        );
+    }
+
+    #[test]
     fn keypoint_readout_refit_is_kept_only_when_it_beats_the_validation_error() {
         let mut cfg = small_cfg();
         cfg.head = crate::argn::Head::Keypoints;
