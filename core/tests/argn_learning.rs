@@ -13,14 +13,10 @@ use rgmp::{expert, Skill};
 const WIDTH: u32 = 320;
 const HEIGHT: u32 = 240;
 
-/// `count` demonstrations of grasping the fanta can from the side, scene seeds from `seed`;
-/// with `mask`, each carries the can's mask (the renderer's, standing in for GSS's).
-fn demonstrations(robot: &Robot, count: usize, seed: u64, mask: bool) -> Vec<(Scene, Sample)> {
-    demonstrations_with(robot, count, seed, mask, Jitter::ALL)
-}
-
-/// As [`demonstrations`], with the given appearance jitter.
-fn demonstrations_with(
+/// `count` demonstrations of grasping the fanta can from the side, scene seeds from `seed`,
+/// with the given appearance jitter; with `mask`, each carries the can's mask (the renderer's,
+/// standing in for GSS's).
+fn demonstrations(
     robot: &Robot,
     count: usize,
     seed: u64,
@@ -54,7 +50,7 @@ fn demonstrations_with(
 
 fn tiny_learns_side_grasp_targets(head: Head) {
     let robot = Robot::default_arm().unwrap();
-    let data: Vec<Sample> = demonstrations(&robot, 40, 2026, false)
+    let data: Vec<Sample> = demonstrations(&robot, 40, 2026, false, Jitter::ALL)
         .into_iter()
         .map(|(_, s)| s)
         .collect();
@@ -110,11 +106,11 @@ fn argn_tiny_keypoint_head_learns_side_grasp_targets_from_40_demonstrations() {
 /// argn_learning -- --ignored --nocapture --test-threads 1`.
 fn paper_preset_execution_check(mask: bool, jitter: Jitter, floor: f64) {
     let robot = Robot::default_arm().unwrap();
-    let data: Vec<Sample> = demonstrations_with(&robot, 40, 11, mask, jitter)
+    let data: Vec<Sample> = demonstrations(&robot, 40, 11, mask, jitter)
         .into_iter()
         .map(|(_, s)| s)
         .collect();
-    let fresh = demonstrations_with(&robot, 100, 12, mask, jitter);
+    let fresh = demonstrations(&robot, 100, 12, mask, jitter);
     let mut cfg = ArgnConfig::preset(Preset::Paper);
     cfg.head = Head::Keypoints;
     cfg.target_channel = mask;

@@ -68,12 +68,6 @@ pub fn run(args: Args) -> Result<()> {
     argn.target_channel = args.target_channel;
     argn.head = args.head;
     argn.validate().context("--size / --preset")?;
-    if !(args.view_shift_px.is_finite() && args.view_shift_px >= 0.0) {
-        bail!(
-            "--view-shift-px must be a finite number ≥ 0, got {}",
-            args.view_shift_px
-        );
-    }
     let mut episodes = Vec::new();
     for path in &args.demos {
         let found = read_episodes(path, &EpisodeFilter::default().skill(args.skill))

@@ -18,10 +18,10 @@ pub enum Head {
     /// A 3×3 conv to `head_channels` heat maps at the fused map's resolution, a spatial
     /// soft-argmax per map (its expected image coordinates: a keypoint), then a two-layer MLP
     /// plus a linear skip from the keypoints' monomials up to degree 3 (and, with
-    /// `target_channel`, those of the target mask's centroid) to the joints; training refits
-    /// that linear readout in closed form. Where
-    /// things are stays explicit in a few numbers, which is what a regressor from ~40
-    /// demonstrations can fit (as in Levine et al.'s visuomotor policies).
+    /// `target_channel`, those of the target mask's centroid and its extent) to the joints;
+    /// training refits that linear readout in closed form. Where things are stays explicit in a
+    /// few numbers, which is what a regressor from ~40 demonstrations can fit (as in Levine et
+    /// al.'s visuomotor policies).
     Keypoints,
 }
 

@@ -8,7 +8,8 @@
 //!   normalisations, RoPE).
 //! - the network itself (stem, stages of ARGN blocks, fusion, head) behind [`Argn`];
 //! - [`train()`](train::train): AdamW ([`optim`]), warm-up + cosine, photometric augmentation
-//!   (and an optional view shift), early stopping, the keypoint readout's leave-one-out ridge refit;
+//!   (and an optional view shift), early stopping, the keypoint readout's leave-one-out ridge
+//!   refit;
 //! - [`checkpoint`]: `model.safetensors` + `config.json` + `normalization.json`.
 //!
 //! ```

@@ -338,7 +338,7 @@ fn cubic_monomials(x: &Tensor, y: &Tensor) -> candle::Result<Tensor> {
 const MONOMIALS: usize = 9;
 
 /// The keypoint head: a spatial soft-argmax over each heat map (and, with the target channel,
-/// the target mask's centroid and size: where GSS says the target is), then
+/// the target mask's position and extent: where GSS says the target is), then
 /// `joints = final(ReLU(hidden(f))) + skip(f)` over those features `f`.
 struct KeypointHead {
     /// Per map, the softmax's inverse temperature (learned).
@@ -373,7 +373,7 @@ impl KeypointHead {
         })
     }
 
-    /// Expected `(x, y)` of each map's softmax, `(B, 2K)`.
+    /// Expected `(x, y)` of each map's softmax, `(B, K, 2)`.
     fn keypoints(&self, maps: &Tensor) -> candle::Result<Tensor> {
         let (b, k, h, w) = maps.dims4()?;
         let logits = maps
@@ -382,7 +382,7 @@ impl KeypointHead {
         let max = logits.max_keepdim(2)?.detach();
         let e = logits.broadcast_sub(&max)?.exp()?;
         let p = e.broadcast_div(&e.sum_keepdim(2)?)?;
-        p.broadcast_matmul(&self.grid)?.reshape((b, 2 * k))
+        p.broadcast_matmul(&self.grid)
     }
 
     /// Where the target mask is and its extent, `(B, TARGET_FEATURES)`: the
@@ -410,8 +410,6 @@ impl KeypointHead {
     /// keypoints (then the target's features).
     fn features(&self, maps: &Tensor, input: &Tensor) -> candle::Result<(Tensor, Tensor)> {
         let kp = self.keypoints(maps)?;
-        let (b, k2) = kp.dims2()?;
-        let kp = kp.reshape((b, k2 / 2, 2))?;
         let (x, y) = (
             kp.narrow(2, 0, 1)?.squeeze(2)?,
             kp.narrow(2, 1, 1)?.squeeze(2)?,
@@ -677,10 +675,12 @@ impl Network {
             );
         }
         let (head, decays) = self.head_maps(x, train)?;
-        let joints = match (&self.cfg.head, &self.keypoints) {
-            (Head::Keypoints, Some(kp)) => kp.forward(&head, x, &self.head)?,
-            (Head::Pooled, _) => self.head.forward(&head.mean((2, 3))?)?,
-            _ => self.head.forward(&head.flatten_from(1)?)?,
+        let joints = if let Some(kp) = &self.keypoints {
+            kp.forward(&head, x, &self.head)?
+        } else if self.cfg.head == Head::Pooled {
+            self.head.forward(&head.mean((2, 3))?)?
+        } else {
+            self.head.forward(&head.flatten_from(1)?)?
         };
         Ok(Output { joints, decays })
     }

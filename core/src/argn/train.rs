@@ -1,8 +1,8 @@
 //! Training ARGN on (image, joint target) samples: AdamW with linear warm-up and cosine decay,
 //! augmentation ([`Augment`]), a validation split with early stopping on validation MSE, the
 //! keypoint head's closed-form readout refit ([`ReadoutFit`]), a progress bar and a CSV of
-//! epochs. Seeded: the same data, config and seed give the same
-//! weights (on the same thread count: parallel reductions are chunked per thread).
+//! epochs. Seeded: the same data, config and seed give the same weights (on the same thread
+//! count: parallel reductions are chunked per thread).
 
 use super::data::{to_planes, Augment, Normalization, Sample};
 use super::optim::AdamW;
@@ -143,17 +143,25 @@ const RIDGE_LAMBDAS: [f64; 7] = [1e-6, 1e-5, 1e-4, 1e-3, 1e-2, 1e-1, 1.0];
 /// A readout design matrix (rows: samples) and its standardised targets `(rows, 6)`.
 type Design = (DMatrix<f64>, DMatrix<f64>);
 
-/// Readout features (with a trailing 1 for the bias) and targets of a prepared set, or `None`
-/// when the network's head has no linear readout.
-fn readout_design(argn: &Argn, set: &Prepared, batch: usize) -> Result<Option<Design>, ArgnError> {
-    let idx: Vec<usize> = (0..set.planes.len()).collect();
-    let mut rows: Vec<Vec<f64>> = Vec::with_capacity(idx.len());
-    for chunk in idx.chunks(batch) {
-        let (x, _) = batch_tensors(argn, set, chunk, None)?;
-        let Some(f) = argn.net.readout_features(&x)? else {
-            return Ok(None);
-        };
-        rows.extend(f.to_dtype(DType::F64)?.to_vec2::<f64>()?);
+/// Readout features (with a trailing 1 for the bias) and targets of the prepared sets, their
+/// samples in order, or `None` when the network's head has no linear readout.
+fn readout_design(
+    argn: &Argn,
+    sets: &[&Prepared],
+    batch: usize,
+) -> Result<Option<Design>, ArgnError> {
+    let mut rows: Vec<Vec<f64>> = Vec::new();
+    let mut targets: Vec<[f64; DOF]> = Vec::new();
+    for set in sets {
+        let idx: Vec<usize> = (0..set.planes.len()).collect();
+        for chunk in idx.chunks(batch) {
+            let (x, _) = batch_tensors(argn, set, chunk, None)?;
+            let Some(f) = argn.net.readout_features(&x)? else {
+                return Ok(None);
+            };
+            rows.extend(f.to_dtype(DType::F64)?.to_vec2::<f64>()?);
+        }
+        targets.extend_from_slice(&set.targets);
     }
     let n = rows.first().map_or(0, |r| r.len()) + 1;
     let bias = n - 1;
@@ -168,7 +176,7 @@ fn readout_design(argn: &Argn, set: &Prepared, batch: usize) -> Result<Option<De
             }
         },
     );
-    let y = DMatrix::from_fn(set.targets.len(), DOF, |r, c| set.targets[r][c]);
+    let y = DMatrix::from_fn(targets.len(), DOF, |r, c| targets[r][c]);
     Ok(Some((phi, y)))
 }
 
@@ -213,14 +221,9 @@ fn refit_readout(
     batch: usize,
     val_mse_before: f64,
 ) -> Result<Option<ReadoutFit>, ArgnError> {
-    let Some((phi_train, y_train)) = readout_design(argn, train_set, batch)? else {
+    let Some((phi, y)) = readout_design(argn, &[train_set, val_set], batch)? else {
         return Ok(None);
     };
-    let Some((phi_val, y_val)) = readout_design(argn, val_set, batch)? else {
-        return Ok(None);
-    };
-    let phi = stack(&phi_train, &phi_val);
-    let y = stack(&y_train, &y_val);
     // Candidate column sets: every feature; the keypoints' monomials and the target's position
     // without the hidden layer (a cubic in where things are, far fewer numbers to fit; with a
     // shaken camera, keypoints on fixed parts of the scene can undo the shake); and (with the
@@ -261,43 +264,22 @@ fn refit_readout(
             }
         }
     }
-    let Some(Candidate {
-        lambda,
-        loo_mse,
-        inputs,
-        cols,
-        w,
-    }) = best
-    else {
+    let Some(best) = best.filter(|b| b.loo_mse < val_mse_before) else {
         return Ok(None);
     };
-    if loo_mse >= val_mse_before {
-        return Ok(None);
-    }
     let mut full = DMatrix::zeros(n, DOF);
-    for (r, &c) in cols.iter().enumerate() {
-        full.set_row(c, &w.row(r));
+    for (r, &c) in best.cols.iter().enumerate() {
+        full.set_row(c, &best.w.row(r));
     }
     // `full` is (n, 6) column-major, so its storage is the (6, n) row-major readout.
     argn.net.set_readout(full.as_slice())?;
     Ok(Some(ReadoutFit {
-        lambda,
-        inputs,
+        lambda: best.lambda,
+        inputs: best.inputs,
         val_mse_before,
-        loo_mse,
+        loo_mse: best.loo_mse,
         samples: phi.nrows(),
     }))
-}
-
-/// The rows of `a` then those of `b` (same column count).
-fn stack(a: &DMatrix<f64>, b: &DMatrix<f64>) -> DMatrix<f64> {
-    DMatrix::from_fn(a.nrows() + b.nrows(), a.ncols(), |r, c| {
-        if r < a.nrows() {
-            a[(r, c)]
-        } else {
-            b[(r - a.nrows(), c)]
-        }
-    })
 }
 
 /// Preprocessed samples: `[C, S, S]` planes in [0, 1] and standardised targets.
