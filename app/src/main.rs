@@ -5,6 +5,7 @@ use anyhow::Result;
 use clap::{Parser, Subcommand};
 
 mod cmd;
+mod plot;
 mod report;
 
 /// RGMP: geometric-prior skill selection + ARGN + GMM for robot manipulation.

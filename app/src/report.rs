@@ -2,12 +2,14 @@
 //! timings and a decay-map overlay. Reads traces and the skill library; computes nothing of the
 //! pipeline.
 
+use crate::plot::{self, LineChart, Series};
 use anyhow::{Context, Result};
-use image::{Rgb, RgbImage};
+use image::RgbImage;
 use rgmp::argn::EpochStats;
 use rgmp::eval::EvalReport;
 use rgmp::pipeline::Trace;
 use rgmp::skills::SkillLibrary;
+use rgmp::Skill;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
@@ -104,12 +106,12 @@ pub fn write_demo_report(
     for skill in skills.skills() {
         let m = &skills.get(skill)?.meta;
         let name = format!("curves_{skill}.png");
-        curves(&m.history)
+        curves(skill, &m.history)?
             .save(dir.join(&name))
             .with_context(|| format!("writing {}", dir.join(&name).display()))?;
         let _ = writeln!(
             md,
-            "![{skill} training curve: training loss (blue), validation MSE (orange)]({name})\n"
+            "![{skill} training curves: training loss and validation MSE per epoch]({name})\n"
         );
     }
     let _ = writeln!(md, "## Timings\n");
@@ -168,64 +170,26 @@ pub fn decay_strip(t: &Trace) -> RgbImage {
     out
 }
 
-/// A small line chart of training loss and validation MSE per epoch.
-pub fn curves(history: &[EpochStats]) -> RgbImage {
-    let (w, h) = (480u32, 240u32);
-    let (l, r, t, b) = (40.0f64, 10.0f64, 10.0f64, 25.0f64);
-    let mut img = RgbImage::from_pixel(w, h, Rgb([255, 255, 255]));
-    let axis = Rgb([90, 90, 90]);
-    line(&mut img, (l, t), (l, h as f64 - b), axis);
-    line(
-        &mut img,
-        (l, h as f64 - b),
-        (w as f64 - r, h as f64 - b),
-        axis,
-    );
-    let values: Vec<f64> = history
-        .iter()
-        .flat_map(|e| std::iter::once(e.train_loss).chain(e.val_mse))
-        .filter(|v| v.is_finite())
-        .collect();
-    let top = values.iter().copied().fold(0.0, f64::max).max(1e-9);
-    let n = history.len().max(2) as f64;
-    let at = |i: usize, v: f64| {
-        (
-            l + (w as f64 - l - r) * i as f64 / (n - 1.0),
-            (h as f64 - b) - (h as f64 - b - t) * (v / top).clamp(0.0, 1.0),
-        )
-    };
-    // Horizontal grid at quarters of the top value.
-    for q in 1..=4 {
-        let y = at(0, top * q as f64 / 4.0).1;
-        line(&mut img, (l, y), (w as f64 - r, y), Rgb([225, 225, 225]));
-    }
-    let series = |img: &mut RgbImage, f: &dyn Fn(&EpochStats) -> Option<f64>, c: Rgb<u8>| {
-        let pts: Vec<(f64, f64)> = history
+/// The training curves of one skill: training loss and validation MSE per epoch, with axes,
+/// ticks, units and a legend, on a log scale (losses fall by decades).
+pub fn curves(skill: Skill, history: &[EpochStats]) -> Result<RgbImage> {
+    let epochs = |f: &dyn Fn(&EpochStats) -> Option<f64>| -> Vec<(f64, f64)> {
+        history
             .iter()
-            .enumerate()
-            .filter_map(|(i, e)| f(e).filter(|v| v.is_finite()).map(|v| at(i, v)))
-            .collect();
-        for p in pts.windows(2) {
-            line(img, p[0], p[1], c);
-        }
+            .filter_map(|e| f(e).map(|v| (e.epoch as f64, v)))
+            .collect()
     };
-    series(&mut img, &|e| Some(e.train_loss), Rgb([31, 119, 180]));
-    series(&mut img, &|e| e.val_mse, Rgb([255, 127, 14]));
-    img
-}
-
-fn line(img: &mut RgbImage, a: (f64, f64), b: (f64, f64), c: Rgb<u8>) {
-    let steps = ((b.0 - a.0).abs().max((b.1 - a.1).abs()).ceil() as usize).max(1);
-    for s in 0..=steps {
-        let f = s as f64 / steps as f64;
-        let (x, y) = (a.0 + (b.0 - a.0) * f, a.1 + (b.1 - a.1) * f);
-        for (dx, dy) in [(0i64, 0i64), (0, 1)] {
-            let (px, py) = (x.round() as i64 + dx, y.round() as i64 + dy);
-            if px >= 0 && py >= 0 && (px as u32) < img.width() && (py as u32) < img.height() {
-                img.put_pixel(px as u32, py as u32, c);
-            }
-        }
+    LineChart {
+        title: format!("{skill}: ARGN training"),
+        x_label: "epoch".into(),
+        y_label: "MSE (normalised joint units²)".into(),
+        log_y: true,
+        series: vec![
+            Series::new("training loss", plot::BLUE, epochs(&|e| Some(e.train_loss))),
+            Series::new("validation MSE", plot::ORANGE, epochs(&|e| e.val_mse)),
+        ],
     }
+    .render(640, 360)
 }
 
 #[cfg(test)]
@@ -243,9 +207,9 @@ mod tests {
                 seconds: 1.0,
             })
             .collect();
-        let img = curves(&history);
+        let img = curves(Skill::SideGrasp, &history).unwrap();
         let count = |c: [u8; 3]| img.pixels().filter(|p| p.0 == c).count();
-        assert!(count([31, 119, 180]) > 50);
-        assert!(count([255, 127, 14]) > 50);
+        assert!(count(plot::BLUE) > 50);
+        assert!(count(plot::ORANGE) > 50);
     }
 }

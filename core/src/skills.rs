@@ -246,12 +246,58 @@ impl SkillModel {
         })
     }
 
-    /// Writes the skill folder (created if needed).
+    /// Writes the skill folder, replacing any folder already at `dir`.
+    ///
+    /// The files go to a temporary sibling folder first, which is then renamed into place: a
+    /// process killed part-way leaves either the old folder or the new one, never a folder that
+    /// loads half-written.
     pub fn save(&self, dir: &Path) -> Result<(), SkillError> {
-        std::fs::create_dir_all(dir).map_err(|source| SkillError::Io {
-            path: dir.to_path_buf(),
-            source,
-        })?;
+        let io = |path: &Path| {
+            let path = path.to_path_buf();
+            move |source| SkillError::Io { path, source }
+        };
+        let name = dir
+            .file_name()
+            .ok_or_else(|| SkillError::Invalid {
+                path: dir.to_path_buf(),
+                problem: "a skill folder needs a name".into(),
+            })?
+            .to_string_lossy()
+            .into_owned();
+        let parent = match dir.parent() {
+            Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
+            _ => PathBuf::from("."),
+        };
+        std::fs::create_dir_all(&parent).map_err(io(&parent))?;
+        let pid = std::process::id();
+        let tmp = parent.join(format!(".{name}.partial-{pid}"));
+        if tmp.exists() {
+            std::fs::remove_dir_all(&tmp).map_err(io(&tmp))?;
+        }
+        std::fs::create_dir_all(&tmp).map_err(io(&tmp))?;
+        if let Err(e) = self.write_files(&tmp) {
+            let _ = std::fs::remove_dir_all(&tmp);
+            return Err(e);
+        }
+        let old = parent.join(format!(".{name}.old-{pid}"));
+        let had_old = dir.exists();
+        if had_old {
+            std::fs::rename(dir, &old).map_err(io(dir))?;
+        }
+        if let Err(e) = std::fs::rename(&tmp, dir) {
+            if had_old {
+                let _ = std::fs::rename(&old, dir);
+            }
+            return Err(io(dir)(e));
+        }
+        if had_old {
+            std::fs::remove_dir_all(&old).map_err(io(&old))?;
+        }
+        Ok(())
+    }
+
+    /// Writes the skill's files into an existing folder `dir`.
+    fn write_files(&self, dir: &Path) -> Result<(), SkillError> {
         self.argn.save(dir).map_err(|source| SkillError::Argn {
             path: dir.to_path_buf(),
             source,
@@ -544,5 +590,60 @@ impl SkillLibrary {
             model.save(&root.join(skill.as_str()))?;
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod save_tests {
+    use super::*;
+    use crate::argn::Preset;
+
+    fn tiny_model() -> SkillModel {
+        let mut argn = ArgnConfig::preset(Preset::Tiny);
+        argn.input_size = 32;
+        let samples: Vec<Sample> = (0..8)
+            .map(|i| Sample {
+                image: image::RgbImage::from_pixel(40, 30, image::Rgb([30 * i as u8, 90, 200])),
+                mask: None,
+                target: JointTarget([0.1 * i as f64, 0.2, -0.1 * i as f64, 0.0, 1.0, 0.0]),
+            })
+            .collect();
+        let training = SkillTraining {
+            argn,
+            train: TrainConfig {
+                epochs: 1,
+                batch_size: 4,
+                progress: false,
+                ..Default::default()
+            },
+            gmm_k: 2,
+            gmm_seed: 0,
+        };
+        train_skill(Skill::LiftUp, &samples, &[], &[], &training).unwrap()
+    }
+
+    #[test]
+    fn saving_replaces_the_folder_whole_and_leaves_no_temporary_folder() {
+        let model = tiny_model();
+        let root = tempfile::tempdir().unwrap();
+        let dir = root.path().join("lift_up");
+        model.save(&dir).unwrap();
+        std::fs::write(dir.join("stale.txt"), "from an older run").unwrap();
+        // What a killed save leaves behind must not confuse the next load or save.
+        std::fs::create_dir(root.path().join(".lift_up.partial-1")).unwrap();
+        model.save(&dir).unwrap();
+        assert!(
+            !dir.join("stale.txt").exists(),
+            "the old folder was replaced"
+        );
+        let names: Vec<String> = std::fs::read_dir(root.path())
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .collect();
+        let mut names = names;
+        names.sort();
+        assert_eq!(names, vec![".lift_up.partial-1", "lift_up"]);
+        let library = SkillLibrary::load(root.path()).unwrap();
+        assert_eq!(library.skills().collect::<Vec<_>>(), vec![Skill::LiftUp]);
     }
 }

@@ -2,7 +2,10 @@
 //!
 //! The binary lives in the same target directory as the test executable
 //! (`target/<profile>/rgmp`). `cargo test --workspace` does not build another package's binary,
-//! so the first call builds it with the same profile.
+//! so the first call builds it with the same profile. It builds the workspace's binaries
+//! (`--workspace --bins`) rather than `-p rgmp-app` alone, so that features resolve as in
+//! `cargo test --workspace` and the build reuses what the test build compiled instead of
+//! compiling the rerun stack again with other features.
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
@@ -29,7 +32,7 @@ pub fn rgmp_bin() -> &'static Path {
         let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
         let manifest = Path::new(env!("CARGO_MANIFEST_DIR")).join("../Cargo.toml");
         let mut cmd = Command::new(cargo);
-        cmd.args(["build", "--quiet", "-p", "rgmp-app", "--bin", "rgmp"])
+        cmd.args(["build", "--quiet", "--workspace", "--bins"])
             .arg("--manifest-path")
             .arg(&manifest)
             .arg("--target-dir")

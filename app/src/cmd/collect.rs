@@ -63,21 +63,17 @@ pub fn run(args: Args) -> Result<()> {
     cfg.validate()?;
     let mut rec =
         Recorder::create(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
-    let started = std::time::Instant::now();
     let quiet = args.quiet;
+    let mut progress = super::common::Progress::new("collect: episodes");
     let collected = collect(&robot, &cfg, &mut rec, |done, total| {
         if !quiet {
-            let eta = started.elapsed().as_secs_f64() / done as f64 * (total - done) as f64;
-            eprint!("\rcollect {done}/{total} episodes  ({eta:.1} s left)   ");
+            progress.update(done, total);
         }
     });
     // Whatever happened, close the file so every finished episode stays readable.
     let finished = rec
         .finish()
         .with_context(|| format!("finishing {}", args.out.display()));
-    if !quiet {
-        eprintln!();
-    }
     collected.with_context(|| format!("collecting into {}", args.out.display()))?;
     let n = finished?;
     println!(

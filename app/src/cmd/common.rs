@@ -134,3 +134,44 @@ fn load_depth(path: &Path, w: u32, h: u32) -> Result<Vec<f32>> {
         })
         .collect())
 }
+
+/// Progress of a counted job on stderr: one self-overwriting line on a terminal; on a log (CI,
+/// a file) a plain line at every tenth of the way and at the end, so a non-interactive log
+/// still shows where a long job is.
+pub struct Progress {
+    label: String,
+    started: std::time::Instant,
+    terminal: bool,
+    last_tenth: usize,
+}
+
+impl Progress {
+    pub fn new(label: impl Into<String>) -> Self {
+        use std::io::IsTerminal as _;
+        Progress {
+            label: label.into(),
+            started: std::time::Instant::now(),
+            terminal: std::io::stderr().is_terminal(),
+            last_tenth: 0,
+        }
+    }
+
+    /// Reports `done` of `total` (call after each item).
+    pub fn update(&mut self, done: usize, total: usize) {
+        let elapsed = self.started.elapsed().as_secs_f64();
+        let eta = elapsed / done.max(1) as f64 * total.saturating_sub(done) as f64;
+        let line = format!("{} {done}/{total}  ({eta:.1} s left)", self.label);
+        if self.terminal {
+            eprint!("\r{line}   ");
+            if done >= total {
+                eprintln!();
+            }
+        } else {
+            let tenth = done * 10 / total.max(1);
+            if tenth > self.last_tenth || done >= total {
+                self.last_tenth = tenth;
+                eprintln!("{line}");
+            }
+        }
+    }
+}

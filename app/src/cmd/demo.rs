@@ -107,11 +107,11 @@ pub fn run(args: Args) -> Result<()> {
         cfg.depth = false;
         let mut rec =
             Recorder::create(&path).with_context(|| format!("creating {}", path.display()))?;
+        let mut progress = super::common::Progress::new(format!("[demo] collecting {skill}:"));
         let collected = collect(&robot, &cfg, &mut rec, |done, total| {
-            eprint!("\r[demo] collecting {skill}: {done}/{total}   ");
+            progress.update(done, total);
         });
         let finished = rec.finish();
-        eprintln!();
         collected.with_context(|| format!("collecting {skill} into {}", path.display()))?;
         finished.with_context(|| format!("finishing {}", path.display()))?;
         let episodes = read_episodes(&path, &EpisodeFilter::default().skill(skill))

@@ -1,7 +1,10 @@
-//! 2-D logging in image pixels: the camera image, labelled boxes and the target mask.
+//! 2-D logging in image pixels: the camera image (raw or encoded, see [`ImageCodec`]),
+//! labelled boxes and the target mask.
 
 use rerun::components::ImageFormat;
-use rerun::{AnnotationContext, Boxes2D, ChannelDatatype, Color, Image, RecordingStream};
+use rerun::{
+    AnnotationContext, Boxes2D, ChannelDatatype, Color, EncodedImage, Image, RecordingStream,
+};
 use rgmp::scene::BoxPx;
 
 use crate::error::{log_at, log_static_at};
@@ -22,21 +25,90 @@ const PALETTE: [[u8; 3]; 8] = [
 /// Colour of a target box and mask.
 pub const TARGET_COLOUR: [u8; 4] = [255, 40, 40, 255];
 
-/// Logs an RGB image.
+/// How an image goes into a recording.
+///
+/// A raw 640×480 RGB frame is 0.9 MB before Rerun's LZ4; a JPEG at quality 85 is about
+/// 30–60 kB. Keep [`ImageCodec::Raw`] for views that need exact pixel values.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ImageCodec {
+    /// Uncompressed pixels (`Image`).
+    Raw,
+    /// Lossless PNG (`EncodedImage`).
+    Png,
+    /// JPEG at this quality, 1–100 (`EncodedImage`).
+    Jpeg { quality: u8 },
+}
+
+impl Default for ImageCodec {
+    /// JPEG at quality 85: camera frames stay sharp to the eye at a twentieth of the size.
+    fn default() -> Self {
+        ImageCodec::Jpeg { quality: 85 }
+    }
+}
+
+impl ImageCodec {
+    /// Checks the setting: a JPEG quality outside 1–100 is an error naming `entity`.
+    fn validate(self, entity: &str) -> Result<Self, RerunError> {
+        match self {
+            ImageCodec::Jpeg { quality } if !(1..=100).contains(&quality) => Err(RerunError::data(
+                entity,
+                format!("JPEG quality {quality} is not in 1..=100"),
+            )),
+            c => Ok(c),
+        }
+    }
+}
+
+/// Encodes `bytes` (`w × h`, `colour`) as PNG or JPEG; the error names `entity`.
+pub(crate) fn encode(
+    entity: &str,
+    codec: ImageCodec,
+    bytes: &[u8],
+    [w, h]: [u32; 2],
+    colour: image::ExtendedColorType,
+) -> Result<Vec<u8>, RerunError> {
+    use image::ImageEncoder as _;
+    let mut out = Vec::new();
+    let result = match codec.validate(entity)? {
+        ImageCodec::Raw => return Ok(bytes.to_vec()),
+        ImageCodec::Png => {
+            image::codecs::png::PngEncoder::new(&mut out).write_image(bytes, w, h, colour)
+        }
+        ImageCodec::Jpeg { quality } => {
+            image::codecs::jpeg::JpegEncoder::new_with_quality(&mut out, quality)
+                .write_image(bytes, w, h, colour)
+        }
+    };
+    result.map_err(|e| RerunError::data(entity, format!("encoding the image: {e}")))?;
+    Ok(out)
+}
+
+/// Logs an RGB image, raw or encoded with `codec`.
 pub fn log_image(
     rec: &RecordingStream,
     entity: &str,
     image: &image::RgbImage,
+    codec: ImageCodec,
 ) -> Result<(), RerunError> {
     let (w, h) = image.dimensions();
     if w == 0 || h == 0 {
         return Err(RerunError::data(entity, "empty image"));
     }
-    log_at(
-        rec,
+    if codec == ImageCodec::Raw {
+        return log_at(
+            rec,
+            entity,
+            &Image::from_rgb24(image.as_raw().clone(), [w, h]),
+        );
+    }
+    let bytes = encode(
         entity,
-        &Image::from_rgb24(image.as_raw().clone(), [w, h]),
-    )
+        codec,
+        image.as_raw(),
+        [w, h],
+        image::ExtendedColorType::Rgb8,
+    )?;
+    log_at(rec, entity, &EncodedImage::from_file_contents(bytes))
 }
 
 /// Logs one box `[x1, y1, x2, y2]` (pixels) with its label, in the target colour.

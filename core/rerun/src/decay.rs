@@ -2,10 +2,12 @@
 //! stages (computed by `rgmp::argn::view`) on the camera image.
 
 use rerun::components::Colormap;
-use rerun::{ChannelDatatype, DepthImage, Image, RecordingStream};
+use rerun::{ChannelDatatype, DepthImage, EncodedImage, RecordingStream};
 use rgmp::argn::{stages_overlay, DecayMap};
 
+use crate::camera::encode;
 use crate::error::log_at;
+use crate::ImageCodec;
 use crate::{paths, RerunError};
 
 /// Logs each map at `argn/decay/stage{n}` (a `DepthImage` coloured with inferno over the map's
@@ -31,10 +33,18 @@ pub fn log_decay_maps(
     }
     let overlay = decay_overlay(maps, image_size)?;
     let (w, h) = overlay.dimensions();
+    // Lossless (JPEG has no alpha); mostly smooth colour, so PNG is ~10x smaller than raw.
+    let png = encode(
+        paths::CAMERA_DECAY_OVERLAY,
+        ImageCodec::Png,
+        overlay.as_raw(),
+        [w, h],
+        image::ExtendedColorType::Rgba8,
+    )?;
     log_at(
         rec,
         paths::CAMERA_DECAY_OVERLAY,
-        &Image::from_rgba32(overlay.into_raw(), [w, h]).with_draw_order(5.0),
+        &EncodedImage::from_file_contents(png).with_draw_order(5.0),
     )
 }
 

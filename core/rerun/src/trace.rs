@@ -5,7 +5,7 @@
 
 use crate::{
     log_box, log_boxes, log_decay_maps, log_gmm_ee, log_image, log_mask, log_robot, log_scalar,
-    log_text, paths, EeComponent, Logger, RerunError, Sink,
+    log_text, paths, EeComponent, ImageCodec, Logger, RerunError, Sink,
 };
 use rerun::{Color, Points3D, RecordingStream};
 use rgmp::eval::TrialResult;
@@ -38,6 +38,7 @@ pub struct TraceLogger {
     logger: Logger,
     robot: Arc<Robot>,
     gmm: Arc<BTreeMap<Skill, GmmEeView>>,
+    codec: ImageCodec,
 }
 
 fn components(view: &GmmEeView) -> Vec<EeComponent> {
@@ -87,15 +88,24 @@ impl TraceLogger {
             logger,
             robot: Arc::clone(robot),
             gmm,
+            codec: ImageCodec::default(),
         })
+    }
+
+    /// How camera images are stored (default: JPEG at quality 85; [`ImageCodec::Raw`] keeps
+    /// exact pixels at about 20× the size).
+    pub fn with_image_codec(mut self, codec: ImageCodec) -> Self {
+        self.codec = codec;
+        self
     }
 
     /// Queues `trace` for logging at `trial` on the trial timeline; returns at once.
     pub fn log_trace(&self, trial: i64, trace: Arc<Trace>) {
         let robot = Arc::clone(&self.robot);
         let gmm = Arc::clone(&self.gmm);
+        let codec = self.codec;
         self.logger
-            .submit(move |rec| write_trace(rec, trial, &trace, &robot, &gmm));
+            .submit(move |rec| write_trace(rec, trial, &trace, &robot, &gmm, codec));
     }
 
     /// Queues an evaluation trial's outcome as scalars (`scalars/skill_ok`, `scalars/executed`,
@@ -137,10 +147,11 @@ fn write_trace(
     t: &Trace,
     robot: &Robot,
     gmm: &BTreeMap<Skill, GmmEeView>,
+    codec: ImageCodec,
 ) -> Result<(), RerunError> {
     rec.set_time_sequence(paths::TRIAL, trial);
     let (w, h) = t.image.dimensions();
-    log_image(rec, paths::CAMERA_IMAGE, &t.image)?;
+    log_image(rec, paths::CAMERA_IMAGE, &t.image, codec)?;
     let g = &t.gss;
     log_box(
         rec,

@@ -14,7 +14,7 @@ use rgmp::JointTarget;
 use rgmp_rerun::{
     blueprint_entity_paths, entity_paths, entity_paths_from_bytes, log_box, log_boxes,
     log_decay_maps, log_gmm_ee, log_image, log_mask, log_robot, log_scalar, log_text, paths,
-    EeComponent, Logger, RerunError, Sink,
+    EeComponent, ImageCodec, Logger, RerunError, Sink,
 };
 
 fn decay_maps() -> Vec<DecayMap> {
@@ -98,7 +98,7 @@ fn log_everything(logger: &Logger) -> BTreeSet<String> {
         logger.submit(move |rec| {
             rec.set_time_sequence(paths::TRIAL, trial);
             let image = image::RgbImage::from_fn(64, 48, |x, y| image::Rgb([x as u8, y as u8, 0]));
-            log_image(rec, paths::CAMERA_IMAGE, &image)?;
+            log_image(rec, paths::CAMERA_IMAGE, &image, ImageCodec::default())?;
             log_box(rec, paths::CAMERA_TARGET, [10.0, 8.0, 30.0, 40.0], "fanta")?;
             log_boxes(
                 rec,
@@ -244,7 +244,10 @@ fn bad_inputs_of_each_primitive_are_errors() {
         log_boxes(&rec, "bs", &[([0.0, f64::NAN, 1.0, 1.0], "x")]),
         "bs",
     );
-    is_data(log_image(&rec, "img", &image::RgbImage::new(0, 0)), "img");
+    is_data(
+        log_image(&rec, "img", &image::RgbImage::new(0, 0), ImageCodec::Raw),
+        "img",
+    );
     let mut maps = decay_maps();
     maps[1].mean.pop();
     is_data(log_decay_maps(&rec, &maps, [64, 48]), "argn/decay/stage2");
@@ -273,6 +276,56 @@ fn bad_inputs_of_each_primitive_are_errors() {
         log_robot(&rec, "robot/x", &robot, &poses, [0, 0, 0, 255]),
         "robot/x",
     );
+}
+
+/// A rendered camera frame of the simulated world (what every trace logs).
+fn scene_frame() -> image::RgbImage {
+    use rgmp::scene::{RenderOptions, Scene, SceneConfig};
+    let robot = Robot::default_arm().unwrap();
+    let scene = Scene::generate(&SceneConfig::new(3, &["fanta", "cup"]), &robot).unwrap();
+    scene.render(&robot, &RenderOptions::default()).rgb
+}
+
+/// Bytes of a memory recording holding `frames` copies of `image` logged with `codec`.
+fn recording_size(image: &image::RgbImage, codec: ImageCodec, frames: i64) -> usize {
+    let logger = Logger::new("rgmp_test", Sink::Memory).unwrap();
+    for trial in 0..frames {
+        let image = image.clone();
+        logger.submit(move |rec| {
+            rec.set_time_sequence(paths::TRIAL, trial);
+            log_image(rec, paths::CAMERA_IMAGE, &image, codec)
+        });
+    }
+    let bytes = logger.finish().unwrap().unwrap();
+    assert!(entity_paths_from_bytes(&bytes)
+        .unwrap()
+        .contains(paths::CAMERA_IMAGE));
+    bytes.len()
+}
+
+#[test]
+fn encoded_camera_frames_are_far_smaller_than_raw_ones() {
+    let frame = scene_frame();
+    let raw = recording_size(&frame, ImageCodec::Raw, 3);
+    let jpeg = recording_size(&frame, ImageCodec::default(), 3);
+    let png = recording_size(&frame, ImageCodec::Png, 3);
+    assert!(jpeg * 5 <= raw, "JPEG {jpeg} B against raw {raw} B");
+    assert!(png < raw, "PNG {png} B against raw {raw} B");
+}
+
+#[test]
+fn a_jpeg_quality_out_of_range_is_an_error_naming_the_entity() {
+    let (rec, _storage) = rgmp_rerun::rerun::RecordingStreamBuilder::new("rgmp_test")
+        .memory()
+        .unwrap();
+    let image = image::RgbImage::new(8, 8);
+    for quality in [0, 101] {
+        let err = log_image(&rec, "cam", &image, ImageCodec::Jpeg { quality }).unwrap_err();
+        assert!(
+            err.to_string().contains("cam") && err.to_string().contains("quality"),
+            "{err}"
+        );
+    }
 }
 
 #[test]
@@ -384,7 +437,7 @@ fn measure_submit_versus_inline_logging() {
     );
     let job = |robot: Arc<Robot>, image: Arc<image::RgbImage>, maps: Arc<Vec<DecayMap>>| {
         move |rec: &rgmp_rerun::rerun::RecordingStream| {
-            log_image(rec, paths::CAMERA_IMAGE, &image)?;
+            log_image(rec, paths::CAMERA_IMAGE, &image, ImageCodec::default())?;
             log_decay_maps(rec, &maps, [640, 480])?;
             let poses = robot.fk(&JointTarget([0.1, -0.4, 1.2, 0.0, 0.8, 0.0]), 0.02);
             log_robot(

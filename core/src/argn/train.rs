@@ -524,10 +524,21 @@ pub fn train(
         } else {
             stale += 1;
         }
-        bar.println(format!(
-            "epoch {epoch:>3}: train {train_loss:.4}{}  lr {lr:.2e}",
-            val_mse.map(|v| format!("  val {v:.4}")).unwrap_or_default()
-        ));
+        if tc.progress {
+            let line = format!(
+                "epoch {epoch:>3}/{}: train {train_loss:.4}{}  lr {lr:.2e}  {:.1} s",
+                tc.epochs,
+                val_mse.map(|v| format!("  val {v:.4}")).unwrap_or_default(),
+                t0.elapsed().as_secs_f64()
+            );
+            // indicatif hides the bar (and drops its println) when stderr is not a terminal:
+            // a CI log still gets a line per epoch.
+            if bar.is_hidden() {
+                eprintln!("[ARGN] {line}");
+            } else {
+                bar.println(line);
+            }
+        }
         if val_mse.is_some() && stale > tc.patience {
             stopped_early = true;
             break;
