@@ -45,6 +45,13 @@ fn demo_writes_skills_report_and_a_recording_with_every_view() {
     }
     assert!(report.contains("decay_overlay.png"));
     assert!(d.join("decay_overlay.png").is_file());
+    // Camera frames and the decay overlay are stored as JPEG: about 0.12 MB a trial (raw
+    // frames made it 1 MB). The quick demo runs 3 trials on each of 6 objects.
+    let rrd_bytes = std::fs::metadata(d.join("demo.rrd")).unwrap().len();
+    assert!(
+        rrd_bytes < 18 * 250_000,
+        "demo.rrd is {rrd_bytes} B for 18 trials"
+    );
     let paths = rgmp_rerun::entity_paths(&d.join("demo.rrd")).unwrap();
     for p in [
         "camera/image",

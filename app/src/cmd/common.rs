@@ -78,6 +78,44 @@ pub struct RerunArgs {
     /// Stream to a running Rerun viewer (default address when no value is given).
     #[arg(long, num_args = 0..=1, default_missing_value = "")]
     pub connect: Option<String>,
+    #[command(flatten)]
+    pub images: RrdImageArgs,
+}
+
+/// How camera frames are stored in a Rerun recording.
+#[derive(clap::Args, Debug, Clone, Copy)]
+pub struct RrdImageArgs {
+    /// Camera frames in the recording: jpeg (small; the default), png (lossless) or raw
+    /// (exact pixels, about 20x larger than jpeg).
+    #[arg(long, value_enum, default_value_t = RrdImages::Jpeg)]
+    pub rrd_images: RrdImages,
+    /// JPEG quality (1-100) with --rrd-images jpeg.
+    #[arg(long, default_value_t = 85)]
+    pub rrd_jpeg_quality: u8,
+}
+
+#[derive(clap::ValueEnum, Debug, Clone, Copy, PartialEq, Eq)]
+pub enum RrdImages {
+    Jpeg,
+    Png,
+    Raw,
+}
+
+impl RrdImageArgs {
+    pub fn codec(&self) -> Result<rgmp_rerun::ImageCodec> {
+        use rgmp_rerun::ImageCodec;
+        Ok(match self.rrd_images {
+            RrdImages::Raw => ImageCodec::Raw,
+            RrdImages::Png => ImageCodec::Png,
+            RrdImages::Jpeg => {
+                let quality = self.rrd_jpeg_quality;
+                if !(1..=100).contains(&quality) {
+                    bail!("--rrd-jpeg-quality must be in 1..=100, got {quality}");
+                }
+                ImageCodec::Jpeg { quality }
+            }
+        })
+    }
 }
 
 impl RerunArgs {
@@ -87,11 +125,10 @@ impl RerunArgs {
             return Ok(None);
         }
         let sink = rgmp_rerun::sink(self.rrd.as_deref(), self.connect.as_deref());
-        Ok(Some(rgmp_rerun::TraceLogger::new(
-            sink,
-            &rgmp.skills,
-            &rgmp.robot,
-        )?))
+        let codec = self.images.codec()?;
+        Ok(Some(
+            rgmp_rerun::TraceLogger::new(sink, &rgmp.skills, &rgmp.robot)?.with_image_codec(codec),
+        ))
     }
 }
 

@@ -55,6 +55,8 @@ pub struct Args {
         default_value = "fanta,coke,spray,hand,squashed_coke,tissue"
     )]
     pub objects: Vec<String>,
+    #[command(flatten)]
+    pub images: super::common::RrdImageArgs,
 }
 
 /// The demonstrations of each skill: the objects the expert grasps with it.
@@ -174,7 +176,8 @@ pub fn run(args: Args) -> Result<()> {
         rgmp_rerun::sink(Some(&rrd), None),
         &rgmp.skills,
         &rgmp.robot,
-    )?;
+    )?
+    .with_image_codec(args.images.codec()?);
     let mut shown: Option<Arc<Trace>> = None;
     let mut traces: Vec<Arc<Trace>> = Vec::new();
     let mut n = 0i64;

@@ -12,12 +12,74 @@ use crate::{paths, RerunError};
 
 /// Logs each map at `argn/decay/stage{n}` (a `DepthImage` coloured with inferno over the map's
 /// own value range) and the overlay of all maps at [`paths::CAMERA_DECAY_OVERLAY`], at the
-/// camera image's `[width, height]`.
+/// camera image's `[width, height]`, as a transparent PNG drawn over the camera image.
 pub fn log_decay_maps(
     rec: &RecordingStream,
     maps: &[DecayMap],
     image_size: [u32; 2],
 ) -> Result<(), RerunError> {
+    log_stage_maps(rec, maps)?;
+    let overlay = decay_overlay(maps, image_size)?;
+    let (w, h) = overlay.dimensions();
+    // Lossless (JPEG has no alpha).
+    let png = encode(
+        paths::CAMERA_DECAY_OVERLAY,
+        ImageCodec::Png,
+        overlay.as_raw(),
+        [w, h],
+        image::ExtendedColorType::Rgba8,
+    )?;
+    log_at(
+        rec,
+        paths::CAMERA_DECAY_OVERLAY,
+        &EncodedImage::from_file_contents(png).with_draw_order(5.0),
+    )
+}
+
+/// Like [`log_decay_maps`], but the overlay is blended over `background` (the camera image it
+/// belongs to) once, here, and stored opaque with `codec`: it looks the same in the viewer as
+/// the transparent overlay on the image, and a JPEG of it is about a tenth of the RGBA PNG.
+pub fn log_decay_maps_over(
+    rec: &RecordingStream,
+    maps: &[DecayMap],
+    background: &image::RgbImage,
+    codec: ImageCodec,
+) -> Result<(), RerunError> {
+    log_stage_maps(rec, maps)?;
+    let (w, h) = background.dimensions();
+    let overlay = decay_overlay(maps, [w, h])?;
+    let mut blended = background.clone();
+    for (px, over) in blended.pixels_mut().zip(overlay.pixels()) {
+        let a = u16::from(over.0[3]);
+        for c in 0..3 {
+            let mixed = (u16::from(over.0[c]) * a + u16::from(px.0[c]) * (255 - a) + 127) / 255;
+            px.0[c] = mixed as u8;
+        }
+    }
+    // Drawn above the camera image, as the transparent overlay is.
+    let entity = paths::CAMERA_DECAY_OVERLAY;
+    if codec == ImageCodec::Raw {
+        return log_at(
+            rec,
+            entity,
+            &rerun::Image::from_rgb24(blended.into_raw(), [w, h]).with_draw_order(5.0),
+        );
+    }
+    let bytes = encode(
+        entity,
+        codec,
+        blended.as_raw(),
+        [w, h],
+        image::ExtendedColorType::Rgb8,
+    )?;
+    log_at(
+        rec,
+        entity,
+        &EncodedImage::from_file_contents(bytes).with_draw_order(5.0),
+    )
+}
+
+fn log_stage_maps(rec: &RecordingStream, maps: &[DecayMap]) -> Result<(), RerunError> {
     for map in maps {
         let entity = paths::argn_decay_stage(map.stage);
         let (lo, hi) = check_map(&entity, map)?;
@@ -31,21 +93,7 @@ pub fn log_decay_maps(
         .with_depth_range([f64::from(lo), f64::from(hi.max(lo + f32::EPSILON))]);
         log_at(rec, &entity, &heat)?;
     }
-    let overlay = decay_overlay(maps, image_size)?;
-    let (w, h) = overlay.dimensions();
-    // Lossless (JPEG has no alpha); mostly smooth colour, so PNG is ~10x smaller than raw.
-    let png = encode(
-        paths::CAMERA_DECAY_OVERLAY,
-        ImageCodec::Png,
-        overlay.as_raw(),
-        [w, h],
-        image::ExtendedColorType::Rgba8,
-    )?;
-    log_at(
-        rec,
-        paths::CAMERA_DECAY_OVERLAY,
-        &EncodedImage::from_file_contents(png).with_draw_order(5.0),
-    )
+    Ok(())
 }
 
 /// All stages' maps blended into one RGBA overlay at `[width, height]` (see

@@ -35,7 +35,7 @@ mod trace;
 
 pub use blueprint::default_blueprint;
 pub use camera::{log_box, log_boxes, log_image, log_mask, ImageCodec, TARGET_COLOUR};
-pub use decay::{decay_overlay, log_decay_maps};
+pub use decay::{decay_overlay, log_decay_maps, log_decay_maps_over};
 pub use error::RerunError;
 pub use gmm::{ellipsoid_axes, log_gmm_ee, EeComponent, GMM_SIGMA};
 pub use logger::{Job, Logger, Sink, DEFAULT_VIEWER_ADDR};

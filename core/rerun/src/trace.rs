@@ -4,8 +4,8 @@
 //! every evaluation trial's scalars on the `trial` timeline. Reads traces only.
 
 use crate::{
-    log_box, log_boxes, log_decay_maps, log_gmm_ee, log_image, log_mask, log_robot, log_scalar,
-    log_text, paths, EeComponent, ImageCodec, Logger, RerunError, Sink,
+    log_box, log_boxes, log_decay_maps_over, log_gmm_ee, log_image, log_mask, log_robot,
+    log_scalar, log_text, paths, EeComponent, ImageCodec, Logger, RerunError, Sink,
 };
 use rerun::{Color, Points3D, RecordingStream};
 use rgmp::eval::TrialResult;
@@ -150,7 +150,6 @@ fn write_trace(
     codec: ImageCodec,
 ) -> Result<(), RerunError> {
     rec.set_time_sequence(paths::TRIAL, trial);
-    let (w, h) = t.image.dimensions();
     log_image(rec, paths::CAMERA_IMAGE, &t.image, codec)?;
     let g = &t.gss;
     log_box(
@@ -175,7 +174,7 @@ fn write_trace(
         .collect();
     log_boxes(rec, paths::CAMERA_INSTANCES, &instances)?;
     if !t.decay_maps.is_empty() {
-        log_decay_maps(rec, &t.decay_maps, [w, h])?;
+        log_decay_maps_over(rec, &t.decay_maps, &t.image, codec)?;
     }
     log_robot(rec, paths::ROBOT_A_IN, robot, &t.poses.a_in, A_IN_COLOUR)?;
     log_robot(

@@ -13,8 +13,8 @@ use rgmp::robot::Robot;
 use rgmp::JointTarget;
 use rgmp_rerun::{
     blueprint_entity_paths, entity_paths, entity_paths_from_bytes, log_box, log_boxes,
-    log_decay_maps, log_gmm_ee, log_image, log_mask, log_robot, log_scalar, log_text, paths,
-    EeComponent, ImageCodec, Logger, RerunError, Sink,
+    log_decay_maps, log_decay_maps_over, log_gmm_ee, log_image, log_mask, log_robot, log_scalar,
+    log_text, paths, EeComponent, ImageCodec, Logger, RerunError, Sink,
 };
 
 fn decay_maps() -> Vec<DecayMap> {
@@ -311,6 +311,35 @@ fn encoded_camera_frames_are_far_smaller_than_raw_ones() {
     let png = recording_size(&frame, ImageCodec::Png, 3);
     assert!(jpeg * 5 <= raw, "JPEG {jpeg} B against raw {raw} B");
     assert!(png < raw, "PNG {png} B against raw {raw} B");
+}
+
+#[test]
+fn the_blended_overlay_is_smaller_than_the_transparent_one() {
+    let frame = Arc::new(scene_frame());
+    let (w, h) = frame.dimensions();
+    let size = |blend: bool| {
+        let logger = Logger::new("rgmp_test", Sink::Memory).unwrap();
+        let frame = Arc::clone(&frame);
+        logger.submit(move |rec| {
+            if blend {
+                log_decay_maps_over(rec, &decay_maps(), &frame, ImageCodec::default())
+            } else {
+                log_decay_maps(rec, &decay_maps(), [w, h])
+            }
+        });
+        let bytes = logger.finish().unwrap().unwrap();
+        assert!(entity_paths_from_bytes(&bytes)
+            .unwrap()
+            .contains(paths::CAMERA_DECAY_OVERLAY));
+        bytes.len()
+    };
+    let (transparent, blended) = (size(false), size(true));
+    // Blocky test maps are JPEG's worst case; the demo's smooth maps gain far more (see the
+    // per-trial bound in tests/pipeline_cli.rs).
+    assert!(
+        blended < transparent,
+        "blended {blended} B, transparent {transparent} B"
+    );
 }
 
 #[test]
