@@ -144,8 +144,21 @@ impl LineChart {
         DB: DrawingBackend + 'a,
         Y: Ranged<ValueType = f64> + ValueFormatter<f64>,
     {
+        let integer_x = self
+            .series
+            .iter()
+            .flat_map(|s| &s.points)
+            .all(|(x, _)| !x.is_finite() || x.fract() == 0.0);
+        let x_format = move |x: &f64| {
+            if integer_x {
+                format!("{x:.0}")
+            } else {
+                format!("{x}")
+            }
+        };
         chart
             .configure_mesh()
+            .x_label_formatter(&x_format)
             .x_desc(&self.x_label)
             .y_desc(&self.y_label)
             .label_style((FAMILY, 13))

@@ -171,7 +171,7 @@ pub fn decay_strip(t: &Trace) -> RgbImage {
 }
 
 /// The training curves of one skill: training loss and validation MSE per epoch, with axes,
-/// ticks, units and a legend, on a log scale (losses fall by decades).
+/// ticks, units and a legend (on a log scale when the losses span a decade).
 pub fn curves(skill: Skill, history: &[EpochStats]) -> Result<RgbImage> {
     let epochs = |f: &dyn Fn(&EpochStats) -> Option<f64>| -> Vec<(f64, f64)> {
         history
@@ -179,11 +179,20 @@ pub fn curves(skill: Skill, history: &[EpochStats]) -> Result<RgbImage> {
             .filter_map(|e| f(e).map(|v| (e.epoch as f64, v)))
             .collect()
     };
+    let values: Vec<f64> = history
+        .iter()
+        .flat_map(|e| std::iter::once(e.train_loss).chain(e.val_mse))
+        .filter(|v| v.is_finite() && *v > 0.0)
+        .collect();
+    let (lo, hi) = values
+        .iter()
+        .fold((f64::INFINITY, 0.0f64), |(l, h), &v| (l.min(v), h.max(v)));
     LineChart {
         title: format!("{skill}: ARGN training"),
         x_label: "epoch".into(),
         y_label: "MSE (normalised joint units²)".into(),
-        log_y: true,
+        // A log scale once the losses span a decade.
+        log_y: hi > 10.0 * lo,
         series: vec![
             Series::new("training loss", plot::BLUE, epochs(&|e| Some(e.train_loss))),
             Series::new("validation MSE", plot::ORANGE, epochs(&|e| e.val_mse)),
