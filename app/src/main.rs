@@ -35,6 +35,8 @@ enum Command {
     Train(cmd::train::Args),
     /// One GSS → ARGN → GMM step on an image with a skill library.
     Run(cmd::run::Args),
+    /// Execute a joint target on a generated scene in physics: does the grasp lift and hold?
+    Execute(cmd::execute::Args),
     /// The paper's protocol in the simulated world: Acc_s, Acc_t, Acc per object.
     Eval(cmd::eval::Args),
     /// The main job: collect demonstrations, train every skill, evaluate, write a report and a
@@ -53,6 +55,7 @@ fn main() {
         Command::Demos(args) => cmd::demos::run(args),
         Command::Train(args) => cmd::train::run(args),
         Command::Run(args) => cmd::run::run(args),
+        Command::Execute(args) => cmd::execute::run(args),
         Command::Eval(args) => cmd::eval::run(args),
         Command::Demo(args) => cmd::demo::run(args),
     };

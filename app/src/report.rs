@@ -62,23 +62,54 @@ pub fn write_demo_report(
     let _ = writeln!(md, "## Evaluation\n");
     let _ = writeln!(
         md,
-        "Acc_s: GSS chose the object's skill. Acc_t: the execution check passed, among the \
-         trials with the right skill. Acc = Acc_s × Acc_t.\n"
+        "Acc_s: GSS chose the object's skill. Acc_t: among the trials with the right skill, the \
+         grasp lifted the object in physics (rapier3d: the target ends ≥ 3 cm up, held between \
+         both fingers, no link touching the table or another object, nothing else moved more \
+         than 1 cm). Acc = Acc_s × Acc_t. Brackets: 95 % Wilson intervals. Acc (a_in): the \
+         network's target before GMM refinement, executed the same way. Failures: trials per \
+         reason.\n"
     );
     md.push_str(&eval.table());
-    let failures: Vec<_> = eval.trials.iter().filter(|t| t.failure.is_some()).collect();
-    if !failures.is_empty() {
-        let _ = writeln!(md, "\nFailed trials:\n");
-        for t in failures {
-            let _ = writeln!(
-                md,
-                "- {} trial {} ({:?}): {}",
-                t.object,
-                t.trial,
-                t.instruction,
-                t.failure.as_deref().unwrap_or("")
-            );
+    let _ = writeln!(md, "\n### Trials\n");
+    let _ = writeln!(
+        md,
+        "| object | trial | scene seed | skill | a* | lift mm | slip mm | contacts | a_in | why |\n|---|---|---|---|---|---|---|---|---|---|"
+    );
+    for t in &eval.trials {
+        let (lift, slip, contacts) = match &t.physics {
+            Some(p) => (
+                format!("{:.1}", p.lift_m * 1e3),
+                p.slip_m.map_or("–".into(), |v| format!("{:.1}", v * 1e3)),
+                if p.contacts.is_empty() {
+                    "–".to_string()
+                } else {
+                    p.contacts
+                        .iter()
+                        .map(|c| format!("{}–{}", c.link, c.other))
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                },
+            ),
+            None => ("–".into(), "–".into(), "–".into()),
+        };
+        let mut why = t.failure.clone().unwrap_or_default();
+        if !t.executed && !t.explain.is_empty() {
+            why = format!("{why} (explainer: {})", t.explain.join("; "));
         }
+        let _ = writeln!(
+            md,
+            "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
+            t.object,
+            t.trial,
+            t.scene_seed,
+            t.chosen_skill.map_or("–".to_string(), |s| s.to_string()),
+            if t.executed { "ok" } else { "FAIL" },
+            lift,
+            slip,
+            contacts,
+            if t.executed_a_in { "ok" } else { "FAIL" },
+            why.replace('|', "/")
+        );
     }
     let _ = writeln!(md, "\n## Training\n");
     let _ = writeln!(
@@ -121,7 +152,7 @@ pub fn write_demo_report(
     let _ = writeln!(
         md,
         "Median per step over {} steps: GSS {:.1} ms, ARGN {:.1} ms, GMM {:.3} ms, FK {:.2} ms, \
-         total {:.1} ms (including the execution check).\n",
+         total {:.1} ms (including the physics execution of a* and a_in).\n",
         traces.len(),
         median(traces.iter().map(|t| t.timings.gss_ms).collect()),
         median(traces.iter().map(|t| t.timings.argn_ms).collect()),

@@ -20,7 +20,7 @@
 use k::nalgebra::{DMatrix, DVector, Point3};
 use rgmp::robot::Robot;
 use rgmp::scene::{Jitter, Scene, SceneConfig};
-use rgmp::{eval, expert, JointTarget, Skill};
+use rgmp::{eval, expert, physics, JointTarget, Skill};
 
 /// Polynomial features of a 2-D input up to `degree`.
 fn features(u: f64, v: f64, degree: usize) -> Vec<f64> {
@@ -132,8 +132,17 @@ fn main() {
                     .map(|(scene, _)| {
                         let f = DVector::from_vec(row(scene, kind, degree));
                         let q = JointTarget(std::array::from_fn(|j| weights[j].dot(&f)));
-                        let c = eval::check(scene, &robot, 0, Skill::SideGrasp, &q);
-                        passed += usize::from(c.success);
+                        let run = physics::execute(
+                            scene,
+                            &robot,
+                            0,
+                            Skill::SideGrasp,
+                            &q,
+                            &physics::PhysicsOptions::default(),
+                        )
+                        .expect("finite joints");
+                        passed += usize::from(run.success);
+                        let c = eval::explain(scene, &robot, 0, Skill::SideGrasp, &q);
                         c.position_error_m * 1e3
                     })
                     .collect();

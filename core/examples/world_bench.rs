@@ -71,12 +71,12 @@ fn main() {
         let p = expert::plan(&sc, &robot, 0, rgmp::Skill::SideGrasp).unwrap();
         plan.push(s.elapsed().as_secs_f64() * 1e3);
         let s = Instant::now();
-        let c = eval::check(&sc, &robot, 0, rgmp::Skill::SideGrasp, &p.joints);
+        let c = eval::explain(&sc, &robot, 0, rgmp::Skill::SideGrasp, &p.joints);
         check.push(s.elapsed().as_secs_f64() * 1e3);
-        assert!(c.success);
+        assert!(c.looks_right);
     }
     println!(
-        "scene generate (2 objects, graspable): median {:.2} ms; expert plan {:.2} ms; execution check {:.2} ms",
+        "scene generate (2 objects, graspable): median {:.2} ms; expert plan {:.2} ms; geometric explainer {:.2} ms",
         median(gen),
         median(plan),
         median(check)

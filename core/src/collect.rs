@@ -25,7 +25,7 @@ use crate::expert::{self, ExpertError};
 use crate::record::Timestamp;
 use crate::record::{DepthImage, EpisodeMeta, JointSample, Provenance, RecordError, Recorder};
 use crate::robot::Robot;
-use crate::scene::{RenderOptions, Scene, SceneConfig, SceneError, OBJECT_NAMES};
+use crate::scene::{Camera, RenderOptions, Scene, SceneConfig, SceneError, OBJECT_NAMES};
 use crate::types::Skill;
 use rand::seq::SliceRandom;
 use rand::{Rng, SeedableRng};
@@ -147,8 +147,11 @@ pub fn collect(
         meta.object = Some(target.to_string());
         meta.box_px = Some(scene.objects[0].bbox_px);
         meta.scene_seed = Some(seed);
+        // The calibration a user would have: the nominal head camera. The scene's mounting
+        // error (camera shake) is in the image, not in what training is told.
+        let calibrated = Camera::head(cfg.width, cfg.height);
         meta.provenance =
-            Provenance::current(Some(scene.camera), Some(robot.urdf_text().as_bytes()));
+            Provenance::current(Some(calibrated), Some(robot.urdf_text().as_bytes()));
         let record = |e| CollectError::Record {
             episode: k,
             source: e,

@@ -1,11 +1,12 @@
 //! One RGMP step, end to end: instruction + observation → GSS decision → the selected skill's
 //! ARGN (given the target mask when the skill was trained with it) → `a_in` → GMM refinement →
 //! `a*` → the arm's link poses at both, and, where the world's ground truth is known, the
-//! execution check. Every intermediate value lands in a [`Trace`]; views (Rerun, the app, the
+//! physics execution of both (Acc_t) and the geometric explanation. Every intermediate value lands in a [`Trace`]; views (Rerun, the app, the
 //! report, JSON) read traces and never call back into the pipeline.
 
 use crate::argn::{ArgnError, DecayMap, PredictOptions};
-use crate::eval::{self, ExecutionCheck};
+use crate::eval::{self, Explanation};
+use crate::physics::{self, Execution, PhysicsOptions};
 use crate::expert;
 use crate::gmm::{RefineMode, Refinement};
 use crate::gss::{box_iou, Gss, GssDecision, GssError};
@@ -28,13 +29,16 @@ pub struct Observation {
 }
 
 impl Observation {
-    /// The head camera's view of a simulated scene (arm at home), with depth.
+    /// The head camera's view of a simulated scene (arm at home), with depth, and the camera's
+    /// *nominal* calibration: the scene's mounting error (camera shake) is in the world and the
+    /// image, never in what the pipeline is told, as on a real robot.
     pub fn of_scene(scene: &Scene, robot: &Robot) -> Observation {
         let frame = scene.render(robot, &RenderOptions::default());
+        let (w, h) = frame.rgb.dimensions();
         Observation {
             rgb: frame.rgb,
             depth: Some(frame.depth),
-            camera: scene.camera,
+            camera: Camera::head(w, h),
         }
     }
 }
@@ -52,6 +56,8 @@ pub struct GroundTruth<'a> {
 pub struct PipelineConfig {
     /// What GMM refinement does with `a_in`.
     pub refine: RefineMode,
+    /// How a step with ground truth is executed in physics.
+    pub physics: PhysicsOptions,
 }
 
 /// Wall-clock time of each stage, milliseconds.
@@ -61,6 +67,7 @@ pub struct StepTimings {
     pub argn_ms: f64,
     pub gmm_ms: f64,
     pub fk_ms: f64,
+    /// Physics execution of `a*` and `a_in` and the explanations (steps with ground truth).
     pub check_ms: f64,
     pub total_ms: f64,
 }
@@ -85,10 +92,13 @@ pub struct TraceTruth {
     pub skill: Skill,
     /// The scripted expert's joint target for the chosen skill, when it has one.
     pub expert: Option<JointTarget>,
-    /// The execution check of `a*` (the paper's Acc_t for this trial).
-    pub check: ExecutionCheck,
-    /// The same check of `a_in`, to see what refinement changed.
-    pub check_a_in: ExecutionCheck,
+    /// `a*` executed in physics: its `success` is the paper's Acc_t for this trial.
+    pub execution: Execution,
+    /// `a_in` executed the same way, to see what refinement changed.
+    pub execution_a_in: Execution,
+    /// The geometric explanation of `a*` (why it fails; it does not decide).
+    pub explain: Explanation,
+    pub explain_a_in: Explanation,
 }
 
 /// Everything one step computed.
@@ -276,8 +286,14 @@ impl Rgmp {
             .ok()
             .map(|p| p.joints);
         let poses = expert.map(|q| self.robot.fk(&q, opening));
-        let check = eval::check(gt.scene, &self.robot, gt.object, skill, a_star);
-        let check_a_in = eval::check(gt.scene, &self.robot, gt.object, skill, a_in);
+        let run = |q: &JointTarget| {
+            physics::execute(gt.scene, &self.robot, gt.object, skill, q, &self.config.physics)
+                .map_err(|e| PipelineError::Truth(e.to_string()))
+        };
+        let execution = run(a_star)?;
+        let execution_a_in = run(a_in)?;
+        let explain = eval::explain(gt.scene, &self.robot, gt.object, skill, a_star);
+        let explain_a_in = eval::explain(gt.scene, &self.robot, gt.object, skill, a_in);
         Ok((
             TraceTruth {
                 object: o.name.clone(),
@@ -285,8 +301,10 @@ impl Rgmp {
                 iou: box_iou(&gss.target.bbox_px, &o.bbox_px),
                 skill: o.grasp.skill,
                 expert,
-                check,
-                check_a_in,
+                execution,
+                execution_a_in,
+                explain,
+                explain_a_in,
             },
             poses,
         ))

@@ -422,8 +422,9 @@ pub struct DemoSamples {
 }
 
 /// Turns demonstrations into training samples. With `masks`, each sample gets the target mask
-/// GSS finds for the episode's instruction (what the pipeline will give the network at run
-/// time); an episode where GSS fails is skipped and reported.
+/// GSS finds for the episode's instruction, with the episode's depth when it was recorded (what
+/// the pipeline will give the network at run time); an episode where GSS fails is skipped and
+/// reported.
 pub fn demo_samples(episodes: &[crate::record::StoredEpisode], masks: Option<&Gss>) -> DemoSamples {
     let mut out = DemoSamples {
         samples: Vec::with_capacity(episodes.len()),
@@ -435,12 +436,16 @@ pub fn demo_samples(episodes: &[crate::record::StoredEpisode], masks: Option<&Gs
         let mask = match masks {
             None => None,
             Some(gss) => {
+                // The calibration recorded with the episode (the nominal one for simulated
+                // demonstrations), and its depth when it has one: the same GSS path, with the
+                // same depth use, as the pipeline at run time.
                 let camera = e
                     .meta
                     .provenance
                     .camera
                     .unwrap_or_else(|| Camera::head(e.rgb.width(), e.rgb.height()));
-                match gss.select(&e.meta.instruction, &e.rgb, &camera) {
+                let depth = e.depth.as_ref().map(|d| d.as_raw().as_slice());
+                match gss.select_with_depth(&e.meta.instruction, &e.rgb, &camera, depth) {
                     Ok(d) => Some(d.mask.to_image()),
                     Err(err) => {
                         out.skipped.push(format!("episode {}: {err}", stored.index));

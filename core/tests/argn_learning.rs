@@ -2,11 +2,16 @@
 //!
 //! Each demonstration is a scene with the fanta can at a random reachable position (seeded
 //! placement, appearance jitter on), rendered by the head camera, labelled with the scripted
-//! expert's side-grasp joint target.
+//! expert's side-grasp joint target. The target mask, where a check uses one, is GSS's (the
+//! offline grounder and segmenter with depth, told the nominal camera calibration), exactly
+//! what the pipeline gives the network; the scores are physics executions (Acc_t).
 
 use rgmp::argn::{train, ArgnConfig, Augment, Head, Preset, Sample, TrainConfig};
+use rgmp::collect::instruction_for;
+use rgmp::gss::Gss;
+use rgmp::physics::{self, PhysicsOptions};
 use rgmp::robot::Robot;
-use rgmp::scene::{Jitter, RenderOptions, Scene, SceneConfig};
+use rgmp::scene::{Camera, Jitter, RenderOptions, Scene, SceneConfig};
 use rgmp::{expert, Skill};
 
 /// Render size of the demonstrations (ARGN resizes to its input size anyway).
@@ -14,8 +19,8 @@ const WIDTH: u32 = 320;
 const HEIGHT: u32 = 240;
 
 /// `count` demonstrations of grasping the fanta can from the side, scene seeds from `seed`,
-/// with the given appearance jitter; with `mask`, each carries the can's mask (the renderer's,
-/// standing in for GSS's).
+/// with the given appearance jitter; with `mask`, each carries the can's mask as GSS finds it
+/// for "pick up the fanta" (with depth and the nominal camera).
 fn demonstrations(
     robot: &Robot,
     count: usize,
@@ -30,9 +35,16 @@ fn demonstrations(
             let scene = Scene::generate(&cfg, robot).expect("scene");
             let frame = scene.render(robot, &RenderOptions::default());
             let mask = mask.then(|| {
-                image::GrayImage::from_fn(WIDTH, HEIGHT, |x, y| {
-                    image::Luma([if frame.id_at(x, y) == 1 { 255 } else { 0 }])
-                })
+                Gss::offline()
+                    .select_with_depth(
+                        &instruction_for("fanta"),
+                        &frame.rgb,
+                        &Camera::head(WIDTH, HEIGHT),
+                        Some(&frame.depth),
+                    )
+                    .expect("GSS finds the fanta can")
+                    .mask
+                    .to_image()
             });
             let image = frame.rgb;
             let target = expert::plan(&scene, robot, 0, Skill::SideGrasp)
@@ -98,7 +110,7 @@ fn argn_tiny_keypoint_head_learns_side_grasp_targets_from_40_demonstrations() {
 }
 
 /// The `paper` preset with the keypoint head (what `rgmp train` uses) on 40 demonstrations,
-/// scored by the execution check (Acc_t) on 100 new scenes; fails below `floor`. `mask` adds
+/// scored by physics execution (Acc_t) on 100 new scenes; fails below `floor`. `mask` adds
 /// the target-mask channel. What any regressor from the can's position can reach on these
 /// scenes: `cargo run --release -p rgmp --no-default-features --example argn_ceiling`.
 ///
@@ -138,9 +150,11 @@ fn paper_preset_execution_check(mask: bool, jitter: Jitter, floor: f64) {
             .predict_with(&s.image, s.mask.as_ref(), Default::default())
             .unwrap()
             .joints;
-        let c = rgmp::eval::check(scene, &robot, 0, Skill::SideGrasp, &p);
+        let c = rgmp::eval::explain(scene, &robot, 0, Skill::SideGrasp, &p);
         position_errors.push(c.position_error_m);
-        if c.success {
+        let run = physics::execute(scene, &robot, 0, Skill::SideGrasp, &p, &PhysicsOptions::default())
+            .unwrap();
+        if run.success {
             passed += 1;
         }
     }

@@ -144,8 +144,8 @@ fn expert_targets_pass_moved_targets_fail() {
             let scene = Scene::generate(&SceneConfig::new(seed, &names), &r).unwrap();
             let skill = scene.objects[0].skill;
             let plan = expert::plan(&scene, &r, 0, skill).unwrap();
-            let chk = eval::check(&scene, &r, 0, skill, &plan.joints);
-            assert!(chk.success, "{target} seed {seed}: {:?}", chk.reasons);
+            let chk = eval::explain(&scene, &r, 0, skill, &plan.joints);
+            assert!(chk.looks_right, "{target} seed {seed}: {:?}", chk.reasons);
             // 5 cm away in a horizontal direction: must fail.
             let dir = Vector3::new((seed as f64).cos(), (seed as f64).sin(), 0.0);
             let moved = Isometry3::from_parts(
@@ -153,8 +153,8 @@ fn expert_targets_pass_moved_targets_fail() {
                 plan.world_from_tcp.rotation,
             );
             if let Ok(sol) = r.ik(&moved, &plan.joints, &IkOptions::default()) {
-                let chk = eval::check(&scene, &r, 0, skill, &sol.joints);
-                assert!(!chk.success, "{target} seed {seed}: moved target passed");
+                let chk = eval::explain(&scene, &r, 0, skill, &sol.joints);
+                assert!(!chk.looks_right, "{target} seed {seed}: moved target passed");
                 assert!(
                     chk.reasons.iter().any(|s| s.starts_with("position")),
                     "{:?}",
@@ -182,8 +182,8 @@ fn target_inside_another_object_is_a_collision() {
         plan.world_from_tcp.rotation,
     );
     let sol = r.ik(&inside, &plan.joints, &IkOptions::default()).unwrap();
-    let chk = eval::check(&scene, &r, 0, Skill::SideGrasp, &sol.joints);
-    assert!(!chk.success);
+    let chk = eval::explain(&scene, &r, 0, Skill::SideGrasp, &sol.joints);
+    assert!(!chk.looks_right);
     assert!(
         chk.reasons
             .iter()
@@ -198,11 +198,11 @@ fn wrong_skill_and_limits_are_reported() {
     let r = robot();
     let scene = Scene::generate(&SceneConfig::new(2, &["tissue"]), &r).unwrap();
     let plan = expert::plan(&scene, &r, 0, Skill::TopPinch).unwrap();
-    let chk = eval::check(&scene, &r, 0, Skill::SideGrasp, &plan.joints);
-    assert!(!chk.success && chk.reasons.iter().any(|s| s.starts_with("wrong skill")));
+    let chk = eval::explain(&scene, &r, 0, Skill::SideGrasp, &plan.joints);
+    assert!(!chk.looks_right && chk.reasons.iter().any(|s| s.starts_with("wrong skill")));
     let mut q = plan.joints;
     q.0[2] = 3.0; // elbow beyond 150°
-    let chk = eval::check(&scene, &r, 0, Skill::TopPinch, &q);
+    let chk = eval::explain(&scene, &r, 0, Skill::TopPinch, &q);
     assert!(
         chk.limit_violations.iter().any(|s| s.contains("elbow")),
         "{:?}",
@@ -210,7 +210,7 @@ fn wrong_skill_and_limits_are_reported() {
     );
     let mut q = plan.joints;
     q.0[0] = f64::NAN;
-    assert!(!eval::check(&scene, &r, 0, Skill::TopPinch, &q).success);
+    assert!(!eval::explain(&scene, &r, 0, Skill::TopPinch, &q).looks_right);
 }
 
 #[test]

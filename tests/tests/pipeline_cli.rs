@@ -198,14 +198,69 @@ fn eval_prints_accuracy_per_object() {
     );
     let r: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     let objects = r["objects"].as_array().unwrap();
+    let trials = r["trials"].as_array().unwrap();
     assert_eq!(objects.len(), 2);
-    for o in objects {
-        assert_eq!(o["trials"], 2);
-        let acc = o["acc"].as_f64().unwrap();
-        let acc_s = o["acc_s"].as_f64().unwrap();
-        assert!((0.0..=acc_s).contains(&acc), "{o}");
+    assert_eq!(trials.len(), 4);
+    check_scores(&r);
+    // Every trial that had a step carries its physics outcome and its scene seed.
+    for t in trials {
+        assert!(t["scene_seed"].as_u64().is_some(), "{t}");
+        if t["chosen_skill"].is_string() {
+            let p = &t["physics"];
+            assert!(p["lift_m"].as_f64().is_some(), "{t}");
+            // A trial succeeds when the skill is right and physics lifted the target.
+            let want = t["skill_ok"] == true && p["success"] == true;
+            assert_eq!(t["executed"].as_bool().unwrap(), want, "{t}");
+        }
     }
-    assert_eq!(r["trials"].as_array().unwrap().len(), 4);
+}
+
+/// The scores agree with the trials they summarise: Acc_s counts the right skills, Acc_t the
+/// physics successes among them, Acc the successes among all; every Wilson interval contains
+/// its rate; every failed trial has a reason that is counted.
+fn check_scores(r: &serde_json::Value) {
+    let trials = r["trials"].as_array().unwrap();
+    for o in r["objects"].as_array().unwrap() {
+        let name = o["object"].as_str().unwrap();
+        let mine: Vec<_> = trials.iter().filter(|t| t["object"] == name).collect();
+        let n = mine.len();
+        let right = mine.iter().filter(|t| t["skill_ok"] == true).count();
+        let lifted = mine
+            .iter()
+            .filter(|t| t["skill_ok"] == true && t["physics"]["success"] == true)
+            .count();
+        let lifted_a_in = mine
+            .iter()
+            .filter(|t| t["skill_ok"] == true && t["physics_a_in"]["success"] == true)
+            .count();
+        assert_eq!(o["trials"].as_u64().unwrap() as usize, n, "{o}");
+        assert_eq!(o["acc_s"]["successes"].as_u64().unwrap() as usize, right, "{o}");
+        assert_eq!(o["acc"]["successes"].as_u64().unwrap() as usize, lifted, "{o}");
+        assert_eq!(o["acc_a_in"]["successes"].as_u64().unwrap() as usize, lifted_a_in, "{o}");
+        if right > 0 {
+            assert_eq!(o["acc_t"]["trials"].as_u64().unwrap() as usize, right, "{o}");
+            assert_eq!(o["acc_t"]["successes"].as_u64().unwrap() as usize, lifted, "{o}");
+        } else {
+            assert!(o["acc_t"].is_null(), "{o}");
+        }
+        for key in ["acc_s", "acc_t", "acc", "acc_a_in"] {
+            let rate = &o[key];
+            if rate.is_null() {
+                continue;
+            }
+            let v = rate["value"].as_f64().unwrap();
+            let [lo, hi] = [rate["ci95"][0].as_f64().unwrap(), rate["ci95"][1].as_f64().unwrap()];
+            assert!(lo <= v && v <= hi && (0.0..=1.0).contains(&lo) && hi <= 1.0, "{key}: {o}");
+        }
+        let failed = n - lifted;
+        let counted: u64 = o["failure_counts"]
+            .as_object()
+            .unwrap()
+            .values()
+            .map(|v| v.as_u64().unwrap())
+            .sum();
+        assert!(counted as usize >= failed, "{failed} failures, {counted} counted: {o}");
+    }
 }
 
 #[test]

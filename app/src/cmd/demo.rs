@@ -1,6 +1,7 @@
 //! `rgmp demo`: the main job on the embedded default in one command — collect scripted
 //! demonstrations per skill, train each skill (ARGN + GMM), evaluate the paper's protocol, and
-//! write `DIR/demo.rrd`, `DIR/report.md` (+ its PNGs) and `DIR/skills/`.
+//! write `DIR/demo.rrd`, `DIR/report.md` (+ its PNGs), `DIR/eval.json` (the evaluation, as
+//! `rgmp eval --json` prints it) and `DIR/skills/`.
 
 use crate::report;
 use anyhow::{Context, Result};
@@ -104,7 +105,9 @@ pub fn run(args: Args) -> Result<()> {
             pool: OBJECT_NAMES.iter().map(|s| s.to_string()).collect(),
             max: 2,
         };
-        cfg.depth = false;
+        // Depth is recorded so that training masks come from the same GSS path, with the same
+        // depth use, as the evaluation's.
+        cfg.depth = true;
         let mut rec =
             Recorder::create(&path).with_context(|| format!("creating {}", path.display()))?;
         let collected = collect(&robot, &cfg, &mut rec, |done, total| {
@@ -221,10 +224,14 @@ pub fn run(args: Args) -> Result<()> {
         &traces,
         shown.as_deref(),
     )?;
+    let json = out.join("eval.json");
+    std::fs::write(&json, serde_json::to_string_pretty(&report)?)
+        .with_context(|| format!("writing {}", json.display()))?;
     print!("{}", report.table());
     println!(
-        "wrote {}, {} and {} in {:.0} s",
+        "wrote {}, {}, {} and {} in {:.0} s",
         md.display(),
+        json.display(),
         rrd.display(),
         skills_dir.display(),
         started.elapsed().as_secs_f64()

@@ -5,6 +5,7 @@ pub mod common;
 pub mod demo;
 pub mod demos;
 pub mod eval;
+pub mod execute;
 pub mod gmm;
 pub mod gss;
 pub mod run;

@@ -3,7 +3,7 @@
 //! A [`Logger`] owns a `rerun::RecordingStream` on a background thread and runs submitted jobs
 //! there, so the pipeline's loop only pays for a channel send. Jobs compose the primitive
 //! functions of this crate ([`log_image`], [`log_box`], [`log_mask`], [`log_decay_maps`],
-//! [`log_robot`], [`log_gmm_ee`], [`log_text`], [`log_scalar`], ...), each writing one entity
+//! [`log_robot`], [`log_execution`], [`log_gmm_ee`], [`log_text`], [`log_scalar`], ...), each writing one entity
 //! (or a few sub-entities) at a path from [`paths`]; [`default_blueprint`] lays the views
 //! out over those paths. With feature `read`, [`entity_paths`] decodes an `.rrd` back.
 //!
@@ -24,6 +24,7 @@ mod blueprint;
 mod camera;
 mod decay;
 mod error;
+mod execution;
 mod gmm;
 mod logger;
 pub mod paths;
@@ -41,7 +42,8 @@ pub use gmm::{ellipsoid_axes, log_gmm_ee, EeComponent, GMM_SIGMA};
 pub use logger::{Job, Logger, Sink, DEFAULT_VIEWER_ADDR};
 #[cfg(feature = "read")]
 pub use read::{blueprint_entity_paths, entity_paths, entity_paths_from_bytes};
-pub use robot::log_robot;
+pub use execution::{body_entity, log_execution, SIM_TIME};
+pub use robot::{log_robot, log_shapes};
 pub use text::{log_scalar, log_text};
 pub use trace::{decision_markdown, sink, TraceLogger};
 

@@ -1,10 +1,10 @@
-//! The arm drawn from its collision primitives, placed in the world frame for one
-//! configuration: boxes, circular cylinders, spheres, and elliptic cylinders as a mesh.
+//! The arm (or any set of primitives) drawn from its collision primitives: boxes, circular
+//! cylinders, spheres, and elliptic cylinders as a mesh.
 
 use k::nalgebra::{Isometry3, Point3};
 use rerun::components::FillMode;
 use rerun::{Boxes3D, Color, Cylinders3D, Ellipsoids3D, Mesh3D, Quaternion, RecordingStream};
-use rgmp::geometry::ShapeKind;
+use rgmp::geometry::{Shape, ShapeKind};
 use rgmp::robot::{LinkPoses, Robot};
 
 use crate::error::log_at;
@@ -34,12 +34,28 @@ pub fn log_robot(
             ),
         ));
     }
+    let shapes: Vec<(&str, Shape)> = robot
+        .world_shapes(poses)
+        .into_iter()
+        .map(|(link, shape)| (robot.links()[link].name.as_str(), shape))
+        .collect();
+    log_shapes(rec, entity, &shapes, colour)
+}
+
+/// Logs primitives (each labelled) in `entity`'s frame, all in `colour` (RGBA). Sub-entities:
+/// `boxes`, `cylinders`, `spheres`, `elliptic_cylinders`, each only when there are such shapes.
+pub fn log_shapes(
+    rec: &RecordingStream,
+    entity: &str,
+    shapes: &[(&str, Shape)],
+    colour: [u8; 4],
+) -> Result<(), RerunError> {
     let mut boxes = Prims::default();
     let mut cylinders = Prims::default();
     let mut spheres = Prims::default();
     let mut mesh = Mesh::default();
-    for (link, shape) in robot.world_shapes(poses) {
-        let name = robot.links()[link].name.as_str();
+    for (name, shape) in shapes {
+        let name = *name;
         let pose = &shape.frame_from_shape;
         match shape.kind {
             ShapeKind::Box { half } => {

@@ -1,14 +1,18 @@
 //! The paper's evaluation protocol in the simulated world: per target object, trials in new
 //! seeded scenes (the target plus up to two distractors), an instruction naming the target, one
-//! pipeline step each; Acc_s (GSS chose the object's skill), Acc_t (the execution check passes,
-//! among the trials with the right skill) and Acc = Acc_s × Acc_t (the share of trials that
-//! succeed end to end).
+//! pipeline step each; Acc_s (GSS chose the object's skill), Acc_t (the grasp lifts and holds
+//! the object in physics, [`crate::physics::execute`], among the trials with the right skill)
+//! and Acc = Acc_s × Acc_t (the share of trials that succeed end to end), each with its 95 %
+//! Wilson interval; the same for `a_in` (before GMM refinement); and a count of failure
+//! reasons.
 
 use crate::collect::{distractors_for, Distractors};
+use crate::physics::{Contact, Execution};
 use crate::pipeline::{GroundTruth, Observation, Rgmp, Trace};
 use crate::scene::{Scene, SceneConfig, SceneError, OBJECT_NAMES};
 use crate::types::Skill;
 use serde::Serialize;
+use std::collections::BTreeMap;
 use std::fmt::Write as _;
 
 /// What to evaluate.
@@ -37,6 +41,36 @@ impl Protocol {
     }
 }
 
+/// What physics made of one joint target.
+#[derive(Debug, Clone, Serialize)]
+pub struct PhysicsOutcome {
+    pub success: bool,
+    /// How far the target rose, metres.
+    pub lift_m: f64,
+    pub held: bool,
+    /// Movement of the target in the gripper during lift and hold, metres.
+    pub slip_m: Option<f64>,
+    /// Every contact of a link, first touch of each pair.
+    pub contacts: Vec<Contact>,
+    /// Failure categories ([`crate::physics::Failure::kind`]) and sentences.
+    pub failure_kinds: Vec<String>,
+    pub failures: Vec<String>,
+}
+
+impl From<&Execution> for PhysicsOutcome {
+    fn from(e: &Execution) -> Self {
+        PhysicsOutcome {
+            success: e.success,
+            lift_m: e.lift_m,
+            held: e.held,
+            slip_m: e.slip_m,
+            contacts: e.contacts.clone(),
+            failure_kinds: e.failures.iter().map(|f| f.kind().to_string()).collect(),
+            failures: e.reasons(),
+        }
+    }
+}
+
 /// One trial's outcome.
 #[derive(Debug, Clone, Serialize)]
 pub struct TrialResult {
@@ -51,10 +85,70 @@ pub struct TrialResult {
     pub skill_ok: bool,
     /// IoU of the GSS box with the target's.
     pub iou: Option<f64>,
+    /// `a*` lifted the target in physics with the right skill: the trial's success.
     pub executed: bool,
+    /// `a_in` (before refinement) would have.
+    pub executed_a_in: bool,
+    /// Physics of `a*` and of `a_in`.
+    pub physics: Option<PhysicsOutcome>,
+    pub physics_a_in: Option<PhysicsOutcome>,
+    /// The geometric explainer's reasons for `a*` (empty when it looks right).
+    pub explain: Vec<String>,
     pub position_error_m: Option<f64>,
-    /// Why the trial failed: the step's error or the check's reasons.
+    /// Why the trial failed: the step's error, the wrong skill or the physics failures.
     pub failure: Option<String>,
+    /// Failure categories of this trial (`wrong_skill`, `step_error` or physics kinds).
+    pub failure_kinds: Vec<String>,
+}
+
+/// A proportion with its 95 % Wilson score interval.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Rate {
+    pub successes: usize,
+    pub trials: usize,
+    pub value: f64,
+    pub ci95: [f64; 2],
+}
+
+impl Rate {
+    pub fn new(successes: usize, trials: usize) -> Self {
+        Rate {
+            successes,
+            trials,
+            value: successes as f64 / trials.max(1) as f64,
+            ci95: wilson(successes, trials),
+        }
+    }
+}
+
+impl std::fmt::Display for Rate {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "{:.2} [{:.2}, {:.2}]",
+            self.value, self.ci95[0], self.ci95[1]
+        )
+    }
+}
+
+/// The 95 % Wilson score interval of `k` successes in `n` trials (`[0, 1]` for `n = 0`).
+///
+/// ```
+/// let [lo, hi] = rgmp::eval::wilson(9, 10);
+/// assert!((lo - 0.596).abs() < 1e-3 && (hi - 0.982).abs() < 1e-3);
+/// assert_eq!(rgmp::eval::wilson(0, 0), [0.0, 1.0]);
+/// ```
+pub fn wilson(k: usize, n: usize) -> [f64; 2] {
+    if n == 0 {
+        return [0.0, 1.0];
+    }
+    let z = 1.959_963_984_540_054_f64;
+    let (k, n) = (k as f64, n as f64);
+    let p = k / n;
+    let denom = 1.0 + z * z / n;
+    let centre = (p + z * z / (2.0 * n)) / denom;
+    let half = z * (p * (1.0 - p) / n + z * z / (4.0 * n * n)).sqrt() / denom;
+    [(centre - half).max(0.0), (centre + half).min(1.0)]
 }
 
 /// Accuracy on one object.
@@ -62,10 +156,15 @@ pub struct TrialResult {
 pub struct ObjectScore {
     pub object: String,
     pub trials: usize,
-    pub acc_s: f64,
-    /// `None` when no trial chose the right skill.
-    pub acc_t: Option<f64>,
-    pub acc: f64,
+    pub acc_s: Rate,
+    /// Among the trials with the right skill (`None` when there were none).
+    pub acc_t: Option<Rate>,
+    pub acc: Rate,
+    /// The same for `a_in`, before GMM refinement.
+    pub acc_t_a_in: Option<Rate>,
+    pub acc_a_in: Rate,
+    /// How many trials failed for each reason (a trial can have several).
+    pub failure_counts: BTreeMap<String, usize>,
 }
 
 /// The whole evaluation.
@@ -177,8 +276,13 @@ pub fn evaluate(
                 skill_ok: false,
                 iou: None,
                 executed: false,
+                executed_a_in: false,
+                physics: None,
+                physics_a_in: None,
+                explain: Vec::new(),
                 position_error_m: None,
                 failure: None,
+                failure_kinds: Vec::new(),
             };
             match &outcome {
                 Ok(trace) => {
@@ -187,21 +291,37 @@ pub fn evaluate(
                     result.skill_ok = trace.skill == expected_skill;
                     if let Some(t) = &trace.truth {
                         result.iou = Some(t.iou);
-                        result.executed = t.check.success;
-                        result.position_error_m = Some(t.check.position_error_m);
-                        if !t.check.success {
-                            result.failure = Some(t.check.reasons.join("; "));
+                        result.executed = t.execution.success;
+                        result.executed_a_in = t.execution_a_in.success;
+                        result.physics = Some((&t.execution).into());
+                        result.physics_a_in = Some((&t.execution_a_in).into());
+                        result.explain = t.explain.reasons.clone();
+                        result.position_error_m = Some(t.explain.position_error_m);
+                        if !t.execution.success {
+                            result.failure = Some(t.execution.reasons().join("; "));
+                            result.failure_kinds = t
+                                .execution
+                                .failures
+                                .iter()
+                                .map(|f| f.kind().to_string())
+                                .collect();
+                            result.failure_kinds.dedup();
                         }
                     }
                     if !result.skill_ok {
                         result.executed = false;
+                        result.executed_a_in = false;
                         result.failure = Some(format!(
                             "chose {} for a {expected_skill} object",
                             trace.skill
                         ));
+                        result.failure_kinds = vec!["wrong_skill".into()];
                     }
                 }
-                Err(e) => result.failure = Some(e.to_string()),
+                Err(e) => {
+                    result.failure = Some(e.to_string());
+                    result.failure_kinds = vec!["step_error".into()];
+                }
             }
             on_trial(&result, outcome.as_ref().ok());
             trials.push(result);
@@ -222,26 +342,53 @@ fn score(object: &str, trials: &[TrialResult]) -> ObjectScore {
     let n = mine.len();
     let right = mine.iter().filter(|t| t.skill_ok).count();
     let executed = mine.iter().filter(|t| t.skill_ok && t.executed).count();
+    let executed_a_in = mine
+        .iter()
+        .filter(|t| t.skill_ok && t.executed_a_in)
+        .count();
+    let mut failure_counts = BTreeMap::new();
+    for t in &mine {
+        let mut kinds = t.failure_kinds.clone();
+        kinds.sort();
+        kinds.dedup();
+        for k in kinds {
+            *failure_counts.entry(k).or_insert(0) += 1;
+        }
+    }
     ObjectScore {
         object: object.to_string(),
         trials: n,
-        acc_s: right as f64 / n.max(1) as f64,
-        acc_t: (right > 0).then(|| executed as f64 / right as f64),
-        acc: executed as f64 / n.max(1) as f64,
+        acc_s: Rate::new(right, n),
+        acc_t: (right > 0).then(|| Rate::new(executed, right)),
+        acc: Rate::new(executed, n),
+        acc_t_a_in: (right > 0).then(|| Rate::new(executed_a_in, right)),
+        acc_a_in: Rate::new(executed_a_in, n),
+        failure_counts,
     }
 }
 
 impl EvalReport {
-    /// The per-object table (Markdown).
+    /// The per-object table (Markdown): rates with their 95 % Wilson intervals, `a_in`'s
+    /// Acc beside `a*`'s, and the failure counts.
     pub fn table(&self) -> String {
-        let mut s =
-            String::from("| object | trials | Acc_s | Acc_t | Acc |\n|---|---|---|---|---|\n");
+        let mut s = String::from(
+            "| object | trials | Acc_s | Acc_t | Acc | Acc (a_in) | failures |\n|---|---|---|---|---|---|---|\n",
+        );
         for o in &self.objects {
-            let acc_t = o.acc_t.map_or("–".to_string(), |v| format!("{v:.2}"));
+            let acc_t = o.acc_t.map_or("–".to_string(), |v| v.to_string());
+            let failures = if o.failure_counts.is_empty() {
+                "–".to_string()
+            } else {
+                o.failure_counts
+                    .iter()
+                    .map(|(k, n)| format!("{k} {n}"))
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            };
             let _ = writeln!(
                 s,
-                "| {} | {} | {:.2} | {} | {:.2} |",
-                o.object, o.trials, o.acc_s, acc_t, o.acc
+                "| {} | {} | {} | {} | {} | {} | {} |",
+                o.object, o.trials, o.acc_s, acc_t, o.acc, o.acc_a_in, failures
             );
         }
         s

@@ -98,6 +98,8 @@ pub struct Robot {
     limits: [JointLimit; DOF],
     links: Vec<LinkGeometry>,
     gripper_max_opening: f64,
+    /// Index into `links` of the link the fingers slide on (the gripper's palm).
+    palm_link: Option<usize>,
     /// Link pairs (indices into `links`) checked for self-collision.
     self_pairs: Vec<(usize, usize)>,
     home: JointTarget,
@@ -384,6 +386,12 @@ impl Robot {
             let name = n.joint().name.clone();
             link_node_names.iter().position(|m| *m == name)
         };
+        // The link that carries the fingers (the palm), via the first finger's parent node.
+        let palm_link = links
+            .iter()
+            .position(|l| l.is_finger)
+            .and_then(|f| link_nodes[f].parent())
+            .and_then(|p| link_of_node(&p));
         let ancestors: Vec<Vec<usize>> = link_nodes
             .iter()
             .map(|n| {
@@ -435,6 +443,7 @@ impl Robot {
             limits,
             links,
             gripper_max_opening,
+            palm_link,
             self_pairs,
             home: JointTarget::default(),
             shoulder: Vector3::zeros(),
@@ -504,6 +513,12 @@ impl Robot {
     /// Largest gripper opening (distance between the fingers), metres.
     pub fn gripper_max_opening(&self) -> f64 {
         self.gripper_max_opening
+    }
+
+    /// Index into [`Robot::links`] of the link the fingers slide on (the gripper's palm), when
+    /// the robot has fingers.
+    pub fn palm_link(&self) -> Option<usize> {
+        self.palm_link
     }
 
     /// Link pairs checked for self-collision (indices into [`Robot::links`]).

@@ -149,6 +149,9 @@ fn part(kind: ShapeKind, pose: Isometry3<f64>, material: Material) -> Part {
     }
 }
 
+/// Radius of the tissue's central tuft (the part a top pinch holds), metres.
+pub const TISSUE_TUFT_RADIUS: f64 = 0.009;
+
 /// Standard 330 ml can: radius 33 mm, height 122 mm.
 pub const CAN_RADIUS: f64 = 0.033;
 pub const CAN_HEIGHT: f64 = 0.122;
@@ -262,15 +265,30 @@ pub fn entry(name: &str) -> Option<CatalogEntry> {
             name: "tissue",
             skill: Skill::TopPinch,
             footprint_radius: (0.075f64.powi(2) + 0.065f64.powi(2)).sqrt(),
-            parts: vec![part(
-                cuboid(0.15, 0.13, 0.004),
-                at(0.0, 0.0, 0.002),
-                Material {
-                    color: [0.95, 0.95, 0.93],
-                    pattern: Pattern::Quilted,
-                    specular: 0.0,
-                },
-            )],
+            // A tissue lying as it does when pulled from its box: a 4 mm folded sheet whose
+            // centre is puffed up into a soft tuft (18 mm across, 9 mm above the table), which
+            // is what the fingertips pinch (see `physics`). The whole stays under GSS's 12 mm
+            // sheet height.
+            parts: vec![
+                part(
+                    cuboid(0.15, 0.13, 0.004),
+                    at(0.0, 0.0, 0.002),
+                    Material {
+                        color: [0.95, 0.95, 0.93],
+                        pattern: Pattern::Quilted,
+                        specular: 0.0,
+                    },
+                ),
+                part(
+                    cyl(TISSUE_TUFT_RADIUS, 0.006),
+                    at(0.0, 0.0, 0.006),
+                    Material {
+                        color: [0.95, 0.95, 0.93],
+                        pattern: Pattern::Quilted,
+                        specular: 0.0,
+                    },
+                ),
+            ],
             grasp: GraspSpec {
                 skill: Skill::TopPinch,
                 point: Point3::new(0.0, 0.0, 0.02),
