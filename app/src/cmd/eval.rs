@@ -1,5 +1,7 @@
 //! `rgmp eval`: the paper's protocol in the simulated world with a skill library — per object
-//! Acc_s, Acc_t and Acc as a table (or JSON), every trial optionally logged to Rerun.
+//! Acc_s, Acc_t (physics) and Acc with 95 % Wilson intervals, a_in beside a*, failure counts,
+//! as a table (or JSON with every trial's physics outcome), every trial optionally logged to
+//! Rerun.
 
 use super::common::{PipelineArgs, RerunArgs};
 use anyhow::{Context, Result};
@@ -64,7 +66,7 @@ pub fn run(args: Args) -> Result<()> {
 /// One line per trial.
 pub fn trial_line(t: &rgmp::eval::TrialResult) -> String {
     format!(
-        "{:<14} trial {:>2}  {:<28} skill {:<10} {}  {}",
+        "{:<14} trial {:>2}  {:<28} skill {:<10} {}  lift {:>5}  {}",
         t.object,
         t.trial,
         format!("{:?}", t.instruction),
@@ -74,6 +76,9 @@ pub fn trial_line(t: &rgmp::eval::TrialResult) -> String {
         } else {
             "FAIL"
         },
+        t.physics
+            .as_ref()
+            .map_or("-".to_string(), |p| format!("{:.0}mm", p.lift_m * 1e3)),
         t.failure.as_deref().unwrap_or("")
     )
 }

@@ -26,7 +26,7 @@ pub fn log_execution(rec: &RecordingStream, root: &str, run: &Execution) -> Resu
     if tl.frames.is_empty() {
         return Err(RerunError::data(
             root,
-            "the execution has no timeline (run it with PhysicsOptions::timeline_hz)".into(),
+            "the execution has no timeline (run it with PhysicsOptions::timeline_hz)",
         ));
     }
     let entities: Vec<String> = tl

@@ -31,10 +31,6 @@ pub fn to_vector(v: &Vector3<f64>) -> Vector {
     Vector::new(v.x as f32, v.y as f32, v.z as f32)
 }
 
-/// An nalgebra vector from a rapier vector.
-pub fn to_vector3(v: Vector) -> Vector3<f64> {
-    Vector3::new(v.x as f64, v.y as f64, v.z as f64)
-}
 
 #[cfg(test)]
 mod tests {
@@ -52,6 +48,6 @@ mod tests {
         let p = Vector3::new(0.01, 0.02, 0.03);
         let a = to_iso(&to_pose(&iso)) * k::nalgebra::Point3::from(p);
         let b = to_pose(&iso).transform_point(to_vector(&p));
-        assert!((to_vector3(b) - a.coords).norm() < 1e-6);
+        assert!((Vector3::new(b.x as f64, b.y as f64, b.z as f64) - a.coords).norm() < 1e-6);
     }
 }

@@ -5,8 +5,8 @@
 //! forward kinematics along the motion, drives the two fingers with force-limited prismatic
 //! motors, and runs the skill:
 //!
-//! home → pre-grasp (8 cm back along the tool axis) → the joint target (minimum-jerk joint
-//! paths) → close → lift 5 cm → hold 1 s.
+//! home → 15 cm above the pre-grasp → pre-grasp (8 cm back along the tool axis, or 6 or 4 where the arm cannot fold that far) → the joint
+//! target (minimum-jerk joint paths) → close → lift 5 cm → hold 1 s.
 //!
 //! The trial succeeds when the target ends at least 3 cm above where it stood, held between
 //! both fingers; when nothing but the fingers touched it on the way, and they did not shove it
@@ -344,6 +344,9 @@ pub enum PhysicsError {
     NoGripper,
 }
 
+/// Height of the approach's via point above the pre-grasp, metres.
+const VIA_HEIGHT_M: f64 = 0.15;
+
 /// A contact closer than this counts as touching, metres.
 const TOUCH_M: f32 = 1e-4;
 /// A link counts as touching the table when more than this inside it, metres: the kinematic
@@ -424,20 +427,29 @@ pub fn execute(
     let opening = crate::pipeline::skill_opening(robot, skill);
     let tcp = robot.tcp(joints);
     let ik = IkOptions {
-        restarts: 2,
+        restarts: 4,
         ..IkOptions::default()
     };
-    let pre_pose = tcp * Translation3::new(0.0, 0.0, -opts.pre_grasp_m);
     let lift_pose = Translation3::new(0.0, 0.0, opts.lift_m) * tcp;
-    let pre = match robot.ik(&pre_pose, joints, &ik) {
-        Ok(s) => s.joints,
-        Err(e) => {
-            out.failures.push(Failure::Unreachable {
-                pose: "pre-grasp".into(),
-                why: e.to_string(),
-            });
-            return Ok(out);
+    // The pre-grasp backs off the full distance, or less where the arm cannot fold that far.
+    let mut pre = None;
+    let mut why = String::new();
+    for frac in [1.0, 0.75, 0.5] {
+        let pose = tcp * Translation3::new(0.0, 0.0, -opts.pre_grasp_m * frac);
+        match robot.ik(&pose, joints, &ik) {
+            Ok(s) => {
+                pre = Some((pose, s.joints));
+                break;
+            }
+            Err(e) => why = e.to_string(),
         }
+    }
+    let Some((pre_pose, pre)) = pre else {
+        out.failures.push(Failure::Unreachable {
+            pose: "pre-grasp".into(),
+            why,
+        });
+        return Ok(out);
     };
     let lifted = match robot.ik(&lift_pose, joints, &ik) {
         Ok(s) => s.joints,
@@ -464,7 +476,15 @@ pub fn execute(
             .skip(1)
             .map(move |p| (phase, p.position))
     };
-    plan.extend(segment(Phase::Approach, &home, &pre));
+    // Over the clutter: through a via point 15 cm above the pre-grasp when it is reachable.
+    let via_pose = Translation3::new(0.0, 0.0, VIA_HEIGHT_M) * pre_pose;
+    match robot.ik(&via_pose, &pre, &ik) {
+        Ok(via) => {
+            plan.extend(segment(Phase::Approach, &home, &via.joints));
+            plan.extend(segment(Phase::Approach, &via.joints, &pre));
+        }
+        Err(_) => plan.extend(segment(Phase::Approach, &home, &pre)),
+    }
     plan.extend(segment(Phase::Reach, &pre, joints));
     let close_steps = (opts.close_s * rate).ceil() as usize;
     let close_start = plan.len();
