@@ -53,7 +53,7 @@ fn expert_targets_succeed_and_perturbed_ones_fail() {
     for (seed, objects, target, index) in [
         ("80001", "coke,cup", "coke", 0),
         ("80002", "box,squashed_coke", "squashed_coke", 1),
-        ("80003", "tissue,sprite", "tissue", 0),
+        ("80003", "spray,sprite", "spray", 0),
     ] {
         let q = expert_target(p, seed, objects, index);
         let ok = execute(p, seed, objects, target, &q);

@@ -176,6 +176,33 @@ fn run_finds_the_target_and_picks_its_skill() {
         .any(|p| p.trim_start_matches('/') == "camera/target"));
 }
 
+/// The CI floor on `rgmp demo --quick`'s evaluation (18 trials, 6 objects): GSS picks the right
+/// skill in at least 90 % of the trials (measured 18/18; it is deterministic) and at least one
+/// trial in 18 lifts its object end to end in physics (measured 3/18 = 0.17: the quick run's
+/// tiny network on 20 demonstrations is weak, and the tissue pinch does not hold yet). The
+/// floor is what a broken pipeline (wrong camera, masks, physics or skills) would miss, without
+/// flaking on the quick training's variation. The scores must also agree with the trials.
+#[test]
+fn demo_quick_evaluation_reaches_its_floor() {
+    let r: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(demo().join("eval.json")).unwrap()).unwrap();
+    check_scores(&r);
+    let objects = r["objects"].as_array().unwrap();
+    let total = |key: &str| -> (u64, u64) {
+        objects.iter().fold((0, 0), |(k, n), o| {
+            (
+                k + o[key]["successes"].as_u64().unwrap(),
+                n + o[key]["trials"].as_u64().unwrap(),
+            )
+        })
+    };
+    let (right, n) = total("acc_s");
+    let (lifted, n2) = total("acc");
+    assert_eq!((n, n2), (18, 18), "{r}");
+    assert!(right as f64 >= 0.9 * n as f64, "Acc_s {right}/{n}");
+    assert!(lifted >= 1, "Acc {lifted}/{n}: no trial lifted its object");
+}
+
 #[test]
 fn eval_prints_accuracy_per_object() {
     let skills = demo().join("skills");

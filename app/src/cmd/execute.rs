@@ -23,7 +23,7 @@ pub struct Args {
     pub target: String,
     /// Six joint angles in radians, comma-separated, in the URDF's joint order (e.g. an
     /// `expert_target` from `rgmp scene --json`).
-    #[arg(long, value_delimiter = ',', required = true, allow_negative_numbers = true)]
+    #[arg(long, value_delimiter = ',', required = true, allow_hyphen_values = true)]
     pub joints: Vec<f64>,
     /// The skill to run (default: the target's own skill).
     #[arg(long)]

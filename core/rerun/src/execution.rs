@@ -11,7 +11,8 @@ use crate::{log_shapes, log_text, RerunError};
 /// The timeline the motion is logged on (seconds of simulated time).
 pub const SIM_TIME: &str = "sim_time";
 
-/// Entity of timeline body `i` named `name` under `root`.
+/// Entity of a timeline body named `name` under `root`; `i` numbers the objects in scene order
+/// (ignored for the arm's links).
 pub fn body_entity(root: &str, kind: BodyKind, i: usize, name: &str) -> String {
     match kind {
         BodyKind::Object => format!("{root}/objects/{i}_{name}"),
@@ -29,11 +30,15 @@ pub fn log_execution(rec: &RecordingStream, root: &str, run: &Execution) -> Resu
             "the execution has no timeline (run it with PhysicsOptions::timeline_hz)",
         ));
     }
+    let mut objects = 0;
     let entities: Vec<String> = tl
         .bodies
         .iter()
-        .enumerate()
-        .map(|(i, b)| body_entity(root, b.kind, i, &b.name))
+        .map(|b| {
+            let e = body_entity(root, b.kind, objects, &b.name);
+            objects += usize::from(b.kind == BodyKind::Object);
+            e
+        })
         .collect();
     rec.set_duration_secs(SIM_TIME, 0.0);
     for (b, entity) in tl.bodies.iter().zip(&entities) {
