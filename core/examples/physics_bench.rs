@@ -4,10 +4,10 @@
 //!
 //! `cargo run -p rgmp --example physics_bench`
 
+use rgmp::expert;
 use rgmp::physics::{self, PhysicsOptions};
 use rgmp::robot::Robot;
 use rgmp::scene::{Scene, SceneConfig};
-use rgmp::expert;
 use std::time::Instant;
 
 fn main() {

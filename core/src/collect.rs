@@ -150,8 +150,7 @@ pub fn collect(
         // The calibration a user would have: the nominal head camera. The scene's mounting
         // error (camera shake) is in the image, not in what training is told.
         let calibrated = Camera::head(cfg.width, cfg.height);
-        meta.provenance =
-            Provenance::current(Some(calibrated), Some(robot.urdf_text().as_bytes()));
+        meta.provenance = Provenance::current(Some(calibrated), Some(robot.urdf_text().as_bytes()));
         let record = |e| CollectError::Record {
             episode: k,
             source: e,

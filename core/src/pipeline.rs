@@ -6,10 +6,10 @@
 
 use crate::argn::{ArgnError, DecayMap, PredictOptions};
 use crate::eval::{self, Explanation};
-use crate::physics::{self, Execution, PhysicsOptions};
 use crate::expert;
 use crate::gmm::{RefineMode, Refinement};
 use crate::gss::{box_iou, Gss, GssDecision, GssError};
+use crate::physics::{self, Execution, PhysicsOptions};
 use crate::robot::{LinkPoses, Robot};
 use crate::scene::{BoxPx, Camera, RenderOptions, Scene};
 use crate::skills::{SkillError, SkillLibrary};
@@ -287,8 +287,15 @@ impl Rgmp {
             .map(|p| p.joints);
         let poses = expert.map(|q| self.robot.fk(&q, opening));
         let run = |q: &JointTarget| {
-            physics::execute(gt.scene, &self.robot, gt.object, skill, q, &self.config.physics)
-                .map_err(|e| PipelineError::Truth(e.to_string()))
+            physics::execute(
+                gt.scene,
+                &self.robot,
+                gt.object,
+                skill,
+                q,
+                &self.config.physics,
+            )
+            .map_err(|e| PipelineError::Truth(e.to_string()))
         };
         let execution = run(a_star)?;
         let execution_a_in = run(a_in)?;

@@ -152,8 +152,15 @@ fn paper_preset_execution_check(mask: bool, jitter: Jitter, floor: f64) {
             .joints;
         let c = rgmp::eval::explain(scene, &robot, 0, Skill::SideGrasp, &p);
         position_errors.push(c.position_error_m);
-        let run = physics::execute(scene, &robot, 0, Skill::SideGrasp, &p, &PhysicsOptions::default())
-            .unwrap();
+        let run = physics::execute(
+            scene,
+            &robot,
+            0,
+            Skill::SideGrasp,
+            &p,
+            &PhysicsOptions::default(),
+        )
+        .unwrap();
         if run.success {
             passed += 1;
         }

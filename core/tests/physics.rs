@@ -29,8 +29,11 @@ fn scene(robot: &Robot, oi: usize, k: u64) -> Scene {
             names.push(n);
         }
     }
-    Scene::generate(&SceneConfig::new(7_000_000 + 10_000 * oi as u64 + k, &names), robot)
-        .expect("scene")
+    Scene::generate(
+        &SceneConfig::new(7_000_000 + 10_000 * oi as u64 + k, &names),
+        robot,
+    )
+    .expect("scene")
 }
 
 /// Executes the expert's target in `scenes` new scenes of each object; fails when fewer than
@@ -94,7 +97,11 @@ fn expert_pinch_lifts_the_tissue() {
 }
 
 /// The expert's TCP moved by `f(tcp)`, solved by IK from the expert's joints.
-fn moved(robot: &Robot, plan: &expert::ExpertPlan, f: impl Fn(&Isometry3<f64>) -> Isometry3<f64>) -> JointTarget {
+fn moved(
+    robot: &Robot,
+    plan: &expert::ExpertPlan,
+    f: impl Fn(&Isometry3<f64>) -> Isometry3<f64>,
+) -> JointTarget {
     let goal = f(&plan.world_from_tcp);
     robot
         .ik(&goal, &plan.joints, &IkOptions::default())
@@ -140,7 +147,9 @@ fn shifted_rolled_or_too_deep_targets_fail() {
             // grasp 1 cm deeper still closes around a can with the palm 2 mm short of it, and
             // holds, as on a real gripper: physics decides.)
             if skill != Skill::SideGrasp {
-                let q = moved(&robot, &plan, |t| Translation3::from(approach(t) * 0.01) * t);
+                let q = moved(&robot, &plan, |t| {
+                    Translation3::from(approach(t) * 0.01) * t
+                });
                 fails(&sc, &robot, skill, &q, "pushed 1 cm too deep");
             }
         }
@@ -211,16 +220,30 @@ fn runs_are_deterministic_and_record_a_timeline() {
     let b = physics::execute(&sc, &robot, 0, Skill::SideGrasp, &plan.joints, &opts).unwrap();
     assert_eq!(a.lift_m.to_bits(), b.lift_m.to_bits());
     assert_eq!(a.contacts, b.contacts);
-    let (fa, fb) = (a.timeline.frames.last().unwrap(), b.timeline.frames.last().unwrap());
+    let (fa, fb) = (
+        a.timeline.frames.last().unwrap(),
+        b.timeline.frames.last().unwrap(),
+    );
     assert_eq!(fa.poses, fb.poses);
     // Links, fingers and objects, in every frame; about 30 frames per simulated second.
     let tl = &a.timeline;
     assert_eq!(tl.bodies.len(), fa.poses.len());
-    assert!(tl.bodies.iter().any(|b| b.kind == physics::BodyKind::Finger));
+    assert!(tl
+        .bodies
+        .iter()
+        .any(|b| b.kind == physics::BodyKind::Finger));
     let expected = (a.sim_s * 30.0) as usize;
-    assert!(tl.frames.len().abs_diff(expected) <= 2, "{} frames", tl.frames.len());
+    assert!(
+        tl.frames.len().abs_diff(expected) <= 2,
+        "{} frames",
+        tl.frames.len()
+    );
     // The target's last pose is lifted.
-    let obj = tl.bodies.iter().position(|b| b.kind == physics::BodyKind::Object).unwrap();
+    let obj = tl
+        .bodies
+        .iter()
+        .position(|b| b.kind == physics::BodyKind::Object)
+        .unwrap();
     let z0 = tl.frames[0].poses[obj].translation.z;
     assert!(fa.poses[obj].translation.z - z0 > 0.03);
 }
@@ -244,6 +267,10 @@ fn bad_input_is_an_error_naming_the_field() {
     let mut q = robot.home();
     q.0[2] = 3.0;
     let run = physics::execute(&sc, &robot, 0, Skill::SideGrasp, &q, &opts).unwrap();
-    assert!(!run.success && run.failures[0].kind() == "joint_limits", "{:?}", run.failures);
+    assert!(
+        !run.success && run.failures[0].kind() == "joint_limits",
+        "{:?}",
+        run.failures
+    );
     assert!(run.reasons()[0].contains("elbow"));
 }

@@ -154,7 +154,10 @@ fn expert_targets_pass_moved_targets_fail() {
             );
             if let Ok(sol) = r.ik(&moved, &plan.joints, &IkOptions::default()) {
                 let chk = eval::explain(&scene, &r, 0, skill, &sol.joints);
-                assert!(!chk.looks_right, "{target} seed {seed}: moved target passed");
+                assert!(
+                    !chk.looks_right,
+                    "{target} seed {seed}: moved target passed"
+                );
                 assert!(
                     chk.reasons.iter().any(|s| s.starts_with("position")),
                     "{:?}",

@@ -10,7 +10,15 @@ fn expert_target(dir: &Path, seed: &str, objects: &str, index: usize) -> Vec<f64
     run_ok(
         dir,
         &[
-            "scene", "--seed", seed, "--objects", objects, "--out", "s.png", "--json", "s.json",
+            "scene",
+            "--seed",
+            seed,
+            "--objects",
+            objects,
+            "--out",
+            "s.png",
+            "--json",
+            "s.json",
         ],
     );
     let v: serde_json::Value =
@@ -24,7 +32,10 @@ fn expert_target(dir: &Path, seed: &str, objects: &str, index: usize) -> Vec<f64
 }
 
 fn joined(q: &[f64]) -> String {
-    q.iter().map(|v| format!("{v}")).collect::<Vec<_>>().join(",")
+    q.iter()
+        .map(|v| format!("{v}"))
+        .collect::<Vec<_>>()
+        .join(",")
 }
 
 fn execute(dir: &Path, seed: &str, objects: &str, target: &str, q: &[f64]) -> serde_json::Value {
@@ -93,7 +104,10 @@ fn text_output_and_a_recording_of_the_motion() {
         ],
     );
     let text = String::from_utf8_lossy(&out.stdout);
-    assert!(text.starts_with("SUCCESS side_grasp on the fanta"), "{text}");
+    assert!(
+        text.starts_with("SUCCESS side_grasp on the fanta"),
+        "{text}"
+    );
     assert!(text.contains("contact: left_finger – fanta"), "{text}");
     let paths = rgmp_rerun::entity_paths(&p.join("x.rrd")).unwrap();
     for e in [
@@ -103,7 +117,9 @@ fn text_output_and_a_recording_of_the_motion() {
         "execution/outcome",
     ] {
         assert!(
-            paths.iter().any(|x| x.trim_start_matches('/').starts_with(e)),
+            paths
+                .iter()
+                .any(|x| x.trim_start_matches('/').starts_with(e)),
             "{e} not in {paths:?}"
         );
     }

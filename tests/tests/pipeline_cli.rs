@@ -261,12 +261,32 @@ fn check_scores(r: &serde_json::Value) {
             .filter(|t| t["skill_ok"] == true && t["physics_a_in"]["success"] == true)
             .count();
         assert_eq!(o["trials"].as_u64().unwrap() as usize, n, "{o}");
-        assert_eq!(o["acc_s"]["successes"].as_u64().unwrap() as usize, right, "{o}");
-        assert_eq!(o["acc"]["successes"].as_u64().unwrap() as usize, lifted, "{o}");
-        assert_eq!(o["acc_a_in"]["successes"].as_u64().unwrap() as usize, lifted_a_in, "{o}");
+        assert_eq!(
+            o["acc_s"]["successes"].as_u64().unwrap() as usize,
+            right,
+            "{o}"
+        );
+        assert_eq!(
+            o["acc"]["successes"].as_u64().unwrap() as usize,
+            lifted,
+            "{o}"
+        );
+        assert_eq!(
+            o["acc_a_in"]["successes"].as_u64().unwrap() as usize,
+            lifted_a_in,
+            "{o}"
+        );
         if right > 0 {
-            assert_eq!(o["acc_t"]["trials"].as_u64().unwrap() as usize, right, "{o}");
-            assert_eq!(o["acc_t"]["successes"].as_u64().unwrap() as usize, lifted, "{o}");
+            assert_eq!(
+                o["acc_t"]["trials"].as_u64().unwrap() as usize,
+                right,
+                "{o}"
+            );
+            assert_eq!(
+                o["acc_t"]["successes"].as_u64().unwrap() as usize,
+                lifted,
+                "{o}"
+            );
         } else {
             assert!(o["acc_t"].is_null(), "{o}");
         }
@@ -276,8 +296,14 @@ fn check_scores(r: &serde_json::Value) {
                 continue;
             }
             let v = rate["value"].as_f64().unwrap();
-            let [lo, hi] = [rate["ci95"][0].as_f64().unwrap(), rate["ci95"][1].as_f64().unwrap()];
-            assert!(lo <= v && v <= hi && (0.0..=1.0).contains(&lo) && hi <= 1.0, "{key}: {o}");
+            let [lo, hi] = [
+                rate["ci95"][0].as_f64().unwrap(),
+                rate["ci95"][1].as_f64().unwrap(),
+            ];
+            assert!(
+                lo <= v && v <= hi && (0.0..=1.0).contains(&lo) && hi <= 1.0,
+                "{key}: {o}"
+            );
         }
         let failed = n - lifted;
         let counted: u64 = o["failure_counts"]
@@ -286,7 +312,10 @@ fn check_scores(r: &serde_json::Value) {
             .values()
             .map(|v| v.as_u64().unwrap())
             .sum();
-        assert!(counted as usize >= failed, "{failed} failures, {counted} counted: {o}");
+        assert!(
+            counted as usize >= failed,
+            "{failed} failures, {counted} counted: {o}"
+        );
     }
 }
 

@@ -23,7 +23,12 @@ pub struct Args {
     pub target: String,
     /// Six joint angles in radians, comma-separated, in the URDF's joint order (e.g. an
     /// `expert_target` from `rgmp scene --json`).
-    #[arg(long, value_delimiter = ',', required = true, allow_hyphen_values = true)]
+    #[arg(
+        long,
+        value_delimiter = ',',
+        required = true,
+        allow_hyphen_values = true
+    )]
     pub joints: Vec<f64>,
     /// The skill to run (default: the target's own skill).
     #[arg(long)]
@@ -53,13 +58,16 @@ struct Outcome<'a> {
 pub fn run(args: Args) -> Result<()> {
     let robot = Robot::default_arm().context("loading the embedded robot")?;
     let names: Vec<&str> = args.objects.iter().map(|s| s.trim()).collect();
-    let target = names.iter().position(|n| *n == args.target.trim()).with_context(|| {
-        format!(
-            "--target {:?} is not one of --objects ({})",
-            args.target,
-            names.join(", ")
-        )
-    })?;
+    let target = names
+        .iter()
+        .position(|n| *n == args.target.trim())
+        .with_context(|| {
+            format!(
+                "--target {:?} is not one of --objects ({})",
+                args.target,
+                names.join(", ")
+            )
+        })?;
     if args.joints.len() != rgmp::types::DOF {
         bail!(
             "--joints needs {} angles (radians, comma-separated), got {}",
@@ -77,8 +85,14 @@ pub fn run(args: Args) -> Result<()> {
         );
     }
     // The scene exactly as `rgmp scene` makes it (its target at index `target`).
-    let scene = Scene::generate(&SceneConfig::new(args.seed, &names), &robot)
-        .with_context(|| format!("making the scene (seed {}, objects {})", args.seed, names.join(",")))?;
+    let scene =
+        Scene::generate(&SceneConfig::new(args.seed, &names), &robot).with_context(|| {
+            format!(
+                "making the scene (seed {}, objects {})",
+                args.seed,
+                names.join(",")
+            )
+        })?;
     let skill = args.skill.unwrap_or(scene.objects[target].skill);
     let opts = if args.rrd.is_some() {
         PhysicsOptions::with_timeline()

@@ -38,11 +38,11 @@ pub use blueprint::default_blueprint;
 pub use camera::{log_box, log_boxes, log_image, log_mask, TARGET_COLOUR};
 pub use decay::{decay_overlay, log_decay_maps};
 pub use error::RerunError;
+pub use execution::{body_entity, log_execution, SIM_TIME};
 pub use gmm::{ellipsoid_axes, log_gmm_ee, EeComponent, GMM_SIGMA};
 pub use logger::{Job, Logger, Sink, DEFAULT_VIEWER_ADDR};
 #[cfg(feature = "read")]
 pub use read::{blueprint_entity_paths, entity_paths, entity_paths_from_bytes};
-pub use execution::{body_entity, log_execution, SIM_TIME};
 pub use robot::{log_robot, log_shapes};
 pub use text::{log_scalar, log_text};
 pub use trace::{decision_markdown, sink, TraceLogger};

@@ -137,6 +137,8 @@ impl std::fmt::Display for Rate {
 /// let [lo, hi] = rgmp::eval::wilson(9, 10);
 /// assert!((lo - 0.596).abs() < 1e-3 && (hi - 0.982).abs() < 1e-3);
 /// assert_eq!(rgmp::eval::wilson(0, 0), [0.0, 1.0]);
+/// assert_eq!(rgmp::eval::wilson(0, 3)[0], 0.0);
+/// assert_eq!(rgmp::eval::wilson(3, 3)[1], 1.0);
 /// ```
 pub fn wilson(k: usize, n: usize) -> [f64; 2] {
     if n == 0 {
@@ -148,7 +150,8 @@ pub fn wilson(k: usize, n: usize) -> [f64; 2] {
     let denom = 1.0 + z * z / n;
     let centre = (p + z * z / (2.0 * n)) / denom;
     let half = z * (p * (1.0 - p) / n + z * z / (4.0 * n * n)).sqrt() / denom;
-    [(centre - half).max(0.0), (centre + half).min(1.0)]
+    // The interval always holds p (rounding can put a bound a hair past it at k = 0 or n).
+    [(centre - half).clamp(0.0, p), (centre + half).clamp(p, 1.0)]
 }
 
 /// Accuracy on one object.

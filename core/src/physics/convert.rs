@@ -31,7 +31,6 @@ pub fn to_vector(v: &Vector3<f64>) -> Vector {
     Vector::new(v.x as f32, v.y as f32, v.z as f32)
 }
 
-
 #[cfg(test)]
 mod tests {
     use super::*;

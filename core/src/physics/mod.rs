@@ -256,11 +256,9 @@ impl std::fmt::Display for Failure {
                 by_m * 1e3,
                 phase.as_str()
             ),
-            Failure::NotLifted { lift_m } => write!(
-                f,
-                "the target rose {:.1} mm (needs 30 mm)",
-                lift_m * 1e3
-            ),
+            Failure::NotLifted { lift_m } => {
+                write!(f, "the target rose {:.1} mm (needs 30 mm)", lift_m * 1e3)
+            }
             Failure::NotHeld => write!(f, "the target is not held between both fingers"),
         }
     }
@@ -541,9 +539,10 @@ pub fn execute(
     // Judge.
     let end = w.origin(w.objects[target]);
     out.lift_m = end.z - start[target].z;
-    out.held = w.fingers.iter().all(|f| {
-        touching(&w, f.body, w.objects[target])
-    });
+    out.held = w
+        .fingers
+        .iter()
+        .all(|f| touching(&w, f.body, w.objects[target]));
     if let Some(g) = grasp_in_palm {
         let now = w.pose(palm_body).inverse() * w.pose(w.objects[target]);
         out.slip_m = Some((now.translation.vector - g.translation.vector).norm());
@@ -597,7 +596,11 @@ pub fn execute(
 }
 
 /// Whether any collider of body `a` is within [`TOUCH_M`] of one of body `b`.
-fn touching(w: &TrialWorld, a: rapier3d::prelude::RigidBodyHandle, b: rapier3d::prelude::RigidBodyHandle) -> bool {
+fn touching(
+    w: &TrialWorld,
+    a: rapier3d::prelude::RigidBodyHandle,
+    b: rapier3d::prelude::RigidBodyHandle,
+) -> bool {
     let np = &w.world.narrow_phase;
     w.world.bodies[a].colliders().iter().any(|&ca| {
         w.world.bodies[b].colliders().iter().any(|&cb| {
@@ -638,7 +641,11 @@ fn record_contacts(
             if seen.contains_key(&(link, object)) {
                 continue;
             }
-            let limit = if object.is_none() { TABLE_TOUCH_M } else { TOUCH_M };
+            let limit = if object.is_none() {
+                TABLE_TOUCH_M
+            } else {
+                TOUCH_M
+            };
             let touches = pair
                 .manifolds()
                 .iter()
@@ -706,4 +713,3 @@ fn timeline_frame(w: &TrialWorld, t: f64, phase: Phase) -> TimelineFrame {
     }
     TimelineFrame { t, phase, poses }
 }
-
