@@ -48,7 +48,7 @@ use crate::scene::Scene;
 use crate::types::{JointTarget, Skill};
 use k::nalgebra::{Isometry3, Translation3};
 use serde::Serialize;
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, BTreeSet};
 use world::{Owner, TrialWorld};
 
 /// Mass and friction (against a rubber gripper pad) of one object.
@@ -498,7 +498,7 @@ pub fn execute(
     let mut max_moved = vec![0.0f64; count];
     // The target's largest displacement before closing, and when it happened.
     let mut pushed: (f64, Phase) = (0.0, Phase::Approach);
-    let mut seen: BTreeMap<(usize, Option<usize>), ()> = BTreeMap::new();
+    let mut seen: BTreeSet<(usize, Option<usize>)> = BTreeSet::new();
     let timeline_every = opts
         .timeline_hz
         .map(|hz| ((rate / hz).round() as usize).max(1));
@@ -621,7 +621,7 @@ fn record_contacts(
     target: usize,
     phase: Phase,
     t: f64,
-    seen: &mut BTreeMap<(usize, Option<usize>), ()>,
+    seen: &mut BTreeSet<(usize, Option<usize>)>,
     out: &mut Execution,
 ) {
     let np = &w.world.narrow_phase;
@@ -638,7 +638,7 @@ fn record_contacts(
                 Owner::Object(i) => Some(i),
                 Owner::Link(_) => continue,
             };
-            if seen.contains_key(&(link, object)) {
+            if seen.contains(&(link, object)) {
                 continue;
             }
             let limit = if object.is_none() {
@@ -653,7 +653,7 @@ fn record_contacts(
             if !touches {
                 continue;
             }
-            seen.insert((link, object), ());
+            seen.insert((link, object));
             let geom = &robot.links()[link];
             out.contacts.push(Contact {
                 link: geom.name.clone(),
