@@ -134,7 +134,7 @@ fn shifted_rolled_or_too_deep_targets_fail() {
             // 2 cm sideways: along the closing axis, so one finger lands on the object. (The
             // hand's 22 mm fingers leave 34 mm each side in the 90 mm opening: 2 cm off still
             // encloses them, and holds.)
-            if OBJECTS[oi] != "hand" {
+            if sc.objects[0].name != "hand" {
                 let q = moved(&robot, &plan, |t| Translation3::from(closing(t) * 0.02) * t);
                 fails(&sc, &robot, skill, &q, "shifted 2 cm sideways");
             }

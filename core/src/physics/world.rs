@@ -149,8 +149,11 @@ pub(super) fn build(
     surfaces: &[Surface],
     opts: &PhysicsOptions,
 ) -> TrialWorld {
-    let mut world = PhysicsWorld::default();
-    world.gravity = to_vector(&Vector3::new(0.0, 0.0, -9.81));
+    // rgmp's world is z-up (rapier's default gravity is along -y).
+    let mut world = PhysicsWorld {
+        gravity: to_vector(&Vector3::new(0.0, 0.0, -9.81)),
+        ..Default::default()
+    };
     world.integration_parameters.dt = (1.0 / opts.rate_hz) as f32;
     world.integration_parameters.num_solver_iterations = opts.solver_iterations;
     // Recycling reuses a pair's contacts until it moved 5 cm: far too coarse for fingers that
