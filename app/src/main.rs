@@ -15,7 +15,7 @@ struct Cli {
     #[arg(long, global = true)]
     no_window: bool,
     #[command(subcommand)]
-    command: Command,
+    command: Option<Command>,
 }
 
 #[derive(Subcommand, Debug)]
@@ -40,12 +40,17 @@ enum Command {
     /// The main job: collect demonstrations, train every skill, evaluate, write a report and a
     /// Rerun recording.
     Demo(cmd::demo::Args),
+    /// The interactive debugger and teleop station (the default with no subcommand).
+    App(cmd::app::Args),
 }
 
 fn main() {
     let cli = Cli::parse();
-    let _ = cli.no_window;
-    let result: Result<()> = match cli.command {
+    let no_window = cli.no_window;
+    let command = cli
+        .command
+        .unwrap_or_else(|| Command::App(cmd::app::Args::default()));
+    let result: Result<()> = match command {
         Command::Scene(args) => cmd::scene::run(args),
         Command::Gss(args) => cmd::gss::run(args),
         Command::Gmm(args) => cmd::gmm::run(args),
@@ -54,7 +59,8 @@ fn main() {
         Command::Train(args) => cmd::train::run(args),
         Command::Run(args) => cmd::run::run(args),
         Command::Eval(args) => cmd::eval::run(args),
-        Command::Demo(args) => cmd::demo::run(args),
+        Command::Demo(args) => cmd::demo::run(args, no_window),
+        Command::App(args) => cmd::app::run(args, no_window),
     };
     if let Err(err) = result {
         eprintln!("error: {}", error_chain(&err));

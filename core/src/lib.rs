@@ -18,6 +18,7 @@ pub mod expert;
 pub mod geometry;
 pub mod gmm;
 pub mod gss;
+pub mod library;
 pub mod pipeline;
 pub mod record;
 pub mod robot;

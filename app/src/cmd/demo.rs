@@ -4,17 +4,13 @@
 
 use crate::report;
 use anyhow::{Context, Result};
-use rgmp::argn::{ArgnConfig, Augment, Head, Preset, TrainConfig};
-use rgmp::collect::{collect, CollectConfig, Distractors};
+use rgmp::argn::{Head, Preset};
 use rgmp::eval::{evaluate, Protocol};
 use rgmp::gmm::RefineMode;
 use rgmp::gss::Gss;
 use rgmp::pipeline::{Rgmp, Trace};
-use rgmp::record::{read_episodes, EpisodeFilter, Recorder};
+use rgmp::library::{build_library, BuildProgress, LibraryBuild};
 use rgmp::robot::Robot;
-use rgmp::scene::OBJECT_NAMES;
-use rgmp::skills::{demo_samples, train_skill, SkillLibrary, SkillModel, SkillTraining};
-use rgmp::Skill;
 use std::path::PathBuf;
 use std::sync::Arc;
 use std::time::Instant;
@@ -57,17 +53,7 @@ pub struct Args {
     pub objects: Vec<String>,
 }
 
-/// The demonstrations of each skill: the objects the expert grasps with it.
-fn skill_targets(skill: Skill) -> Vec<String> {
-    OBJECT_NAMES
-        .iter()
-        .filter(|n| rgmp::scene::catalog::entry(n).is_some_and(|e| e.skill == skill))
-        .filter(|n| !matches!(**n, "cup" | "box"))
-        .map(|s| s.to_string())
-        .collect()
-}
-
-pub fn run(args: Args) -> Result<()> {
+pub fn run(args: Args, no_window: bool) -> Result<()> {
     let started = Instant::now();
     let demos = args.demos.unwrap_or(if args.quick { 20 } else { 40 });
     let epochs = args.epochs.unwrap_or(if args.quick { 20 } else { 40 });
@@ -78,87 +64,37 @@ pub fn run(args: Args) -> Result<()> {
         None => Preset::Small,
     };
     let out = &args.out;
-    std::fs::create_dir_all(out.join("demos"))
-        .with_context(|| format!("creating {}", out.display()))?;
+    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     let robot = Robot::default_arm().context("loading the embedded robot")?;
     let gss = Gss::offline();
 
-    // 1. Demonstrations, recorded and read back (the same path `rgmp train` takes).
-    let mut models: Vec<SkillModel> = Vec::new();
-    let mut collect_s = 0.0;
-    let mut train_s = 0.0;
-    for (i, skill) in Skill::ALL.into_iter().enumerate() {
-        let t = Instant::now();
-        let path = out.join("demos").join(format!("{skill}.mcap"));
-        if path.exists() {
-            std::fs::remove_file(&path).with_context(|| format!("replacing {}", path.display()))?;
-        }
-        let targets = skill_targets(skill);
-        let mut cfg = CollectConfig::new(
-            skill,
-            &targets.iter().map(String::as_str).collect::<Vec<_>>(),
-            demos,
-            args.seed * 100_000 + i as u64 * 10_000,
-        );
-        cfg.distractors = Distractors::Random {
-            pool: OBJECT_NAMES.iter().map(|s| s.to_string()).collect(),
-            max: 2,
-        };
-        cfg.depth = false;
-        let mut rec =
-            Recorder::create(&path).with_context(|| format!("creating {}", path.display()))?;
-        let collected = collect(&robot, &cfg, &mut rec, |done, total| {
-            eprint!("\r[demo] collecting {skill}: {done}/{total}   ");
-        });
-        let finished = rec.finish();
-        eprintln!();
-        collected.with_context(|| format!("collecting {skill} into {}", path.display()))?;
-        finished.with_context(|| format!("finishing {}", path.display()))?;
-        let episodes = read_episodes(&path, &EpisodeFilter::default().skill(skill))
-            .with_context(|| format!("reading back {}", path.display()))?;
-        let data = demo_samples(&episodes, Some(&gss));
-        for s in &data.skipped {
-            eprintln!("[demo] {skill}: skipped {s} (GSS found no target)");
-        }
-        collect_s += t.elapsed().as_secs_f64();
-
-        // 2. Train ARGN (with the GSS target mask) and fit the GMM.
-        let t = Instant::now();
-        let mut argn = ArgnConfig::preset(preset);
-        argn.target_channel = true;
-        argn.head = args.head;
-        let training = SkillTraining {
-            argn,
-            train: TrainConfig {
-                epochs,
-                batch_size: 8,
-                seed: args.seed,
-                patience: epochs.max(10) / 2,
-                warmup_epochs: 2.min(epochs.saturating_sub(1)),
-                progress: true,
-                augment: Augment::default(),
-                ..Default::default()
-            },
-            gmm_k: 6,
-            gmm_seed: args.seed,
-        };
-        eprintln!(
-            "[demo] training {skill}: {} demonstrations of {}, {preset} network",
-            data.samples.len(),
-            data.objects.join(", ")
-        );
-        let model = train_skill(
-            skill,
-            &data.samples,
-            &data.objects,
-            &[path.display().to_string()],
-            &training,
-        )?;
-        train_s += t.elapsed().as_secs_f64();
-        models.push(model);
-    }
+    // 1-2. Demonstrations recorded and read back, then ARGN + GMM per skill.
+    let build = LibraryBuild {
+        out: out.clone(),
+        seed: args.seed,
+        demos_per_skill: demos,
+        epochs,
+        preset,
+        head: args.head,
+        progress_bars: true,
+    };
     let skills_dir = out.join("skills");
-    let library = SkillLibrary::from_models(&skills_dir, models);
+    let (library, times) = build_library(&build, &robot, &gss, &skills_dir, |p| match p {
+        BuildProgress::Collecting { skill, done, total } => {
+            eprint!("\r[demo] collecting {skill}: {done}/{total}   ");
+            if done == total {
+                eprintln!();
+            }
+        }
+        BuildProgress::Training { skill, demos } => {
+            eprintln!("[demo] training {skill}: {demos} demonstrations, {preset} network")
+        }
+        BuildProgress::Skipped { skill, what } => {
+            eprintln!("[demo] {skill}: skipped {what} (GSS found no target)")
+        }
+    })
+    .context("building the skill library")?;
+    let (collect_s, train_s) = (times.collect_s, times.train_s);
     library
         .save(&skills_dir)
         .with_context(|| format!("saving the skills to {}", skills_dir.display()))?;
@@ -178,8 +114,14 @@ pub fn run(args: Args) -> Result<()> {
     let mut shown: Option<Arc<Trace>> = None;
     let mut traces: Vec<Arc<Trace>> = Vec::new();
     let mut n = 0i64;
+    let mut trace_lines: Vec<String> = Vec::new();
     let report = evaluate(&rgmp, &protocol, |trial, trace| {
         eprintln!("[demo] {}", super::eval::trial_line(trial));
+        trace_lines.push(rgmp_gui::timeline::trace_line(
+            trial,
+            trace,
+            [protocol.width, protocol.height],
+        ));
         if let Some(tr) = trace {
             // One copy per trial, shared by the logger and the report.
             let tr = Arc::new(tr.clone());
@@ -197,6 +139,9 @@ pub fn run(args: Args) -> Result<()> {
         .finish()
         .with_context(|| format!("writing {}", rrd.display()))?;
     let eval_s = t.elapsed().as_secs_f64();
+    let traces_path = out.join("eval-traces.jsonl");
+    std::fs::write(&traces_path, trace_lines.join("\n") + "\n")
+        .with_context(|| format!("writing {}", traces_path.display()))?;
 
     // 4. The report.
     let shown = shown.or_else(|| traces.first().cloned());
@@ -229,5 +174,15 @@ pub fn run(args: Args) -> Result<()> {
         skills_dir.display(),
         started.elapsed().as_secs_f64()
     );
+    // Where a display exists, open the app on the results.
+    if !no_window && rgmp_gui::display_available() {
+        eprintln!("[demo] opening the app (pass --no-window to skip)");
+        rgmp_gui::run_window(rgmp_gui::AppOptions {
+            skills: Some(skills_dir),
+            eval: Some(traces_path),
+            seed: args.seed,
+            ..Default::default()
+        })?;
+    }
     Ok(())
 }

@@ -4,6 +4,8 @@
 use super::common::{PipelineArgs, RerunArgs};
 use anyhow::{Context, Result};
 use rgmp::eval::{evaluate, EvalReport, Protocol};
+use std::io::Write as _;
+use std::path::PathBuf;
 use std::sync::Arc;
 
 #[derive(clap::Args, Debug)]
@@ -29,6 +31,9 @@ pub struct Args {
     /// Do not print per-trial progress.
     #[arg(long)]
     pub quiet: bool,
+    /// Write every trial and its trace as JSON lines here (`rgmp app --eval FILE` opens it).
+    #[arg(long)]
+    pub traces: Option<PathBuf>,
 }
 
 pub fn run(args: Args) -> Result<()> {
@@ -39,7 +44,21 @@ pub fn run(args: Args) -> Result<()> {
     let logger = args.rerun.logger(&rgmp)?;
     let quiet = args.quiet || args.json;
     let mut n = 0usize;
+    let mut traces = match &args.traces {
+        Some(p) => Some(std::io::BufWriter::new(
+            std::fs::File::create(p).with_context(|| format!("creating {}", p.display()))?,
+        )),
+        None => None,
+    };
+    let mut write_error: Option<std::io::Error> = None;
     let report = evaluate(&rgmp, &protocol, |trial, trace| {
+        if let Some(w) = traces.as_mut() {
+            let line =
+                rgmp_gui::timeline::trace_line(trial, trace, [protocol.width, protocol.height]);
+            if let Err(e) = writeln!(w, "{line}") {
+                write_error.get_or_insert(e);
+            }
+        }
         if let (Some(l), Some(t)) = (&logger, trace) {
             l.log_trace(n as i64, Arc::new(t.clone()));
             l.log_trial(n as i64, trial);
@@ -50,6 +69,12 @@ pub fn run(args: Args) -> Result<()> {
         }
     })
     .context("evaluating")?;
+    if let (Some(p), Some(mut w)) = (&args.traces, traces) {
+        if let Some(e) = write_error {
+            return Err(e).with_context(|| format!("writing {}", p.display()));
+        }
+        w.flush().with_context(|| format!("writing {}", p.display()))?;
+    }
     if let Some(l) = logger {
         l.finish().context("writing the Rerun recording")?;
     }

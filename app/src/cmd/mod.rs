@@ -1,5 +1,6 @@
 //! One module per subcommand.
 
+pub mod app;
 pub mod collect;
 pub mod common;
 pub mod demo;
