@@ -60,6 +60,10 @@ impl RgmpApp {
     pub fn new(cc: &eframe::CreationContext<'_>, opts: &AppOptions) -> anyhow::Result<Self> {
         let mut app = RgmpApp::headless(opts)?;
         app.state.workers.set_waker(cc.egui_ctx.clone());
+        // Instructions, file names and VLM replies can hold any character: draw a box for a
+        // glyph the fonts lack instead of panicking (egui_kittest's default).
+        cc.egui_ctx
+            .set_missing_glyph_policy(egui::MissingGlyphPolicy::Tofu);
         app.cache.view3d_texture = cc.wgpu_render_state.as_ref().map(gpu::init);
         app.start(opts);
         Ok(app)
@@ -111,7 +115,7 @@ impl RgmpApp {
                     ui.label(format!("{} · {n}", state.notices.len()));
                 }
                 None => {
-                    ui.weak("rgmp: GSS → ARGN → GMM. Space is the e-stop.");
+                    ui.weak("rgmp: GSS -> ARGN -> GMM. Space is the e-stop.");
                 }
             });
         });

@@ -183,9 +183,9 @@ pub enum RecordAction {
     Path(String),
     /// Create the file and start the first episode.
     Start,
-    /// → : save the episode and start the next on a new scene.
+    /// -> : save the episode and start the next on a new scene.
     Next,
-    /// ← : discard the episode and record it again.
+    /// <- : discard the episode and record it again.
     Redo,
     /// Esc: save the episode if it has a label, else drop it; close the file.
     Stop,
@@ -917,7 +917,7 @@ impl AppState {
         s.dropped_s0 = self.teleop.dropped_s;
         s.wall_t0 = Instant::now();
         self.record.message = Some(format!(
-            "recording episode {}: jog to the grasp, close the gripper (G), then → to save",
+            "recording episode {}: jog to the grasp, close the gripper (G), then -> to save",
             s.saved
         ));
     }

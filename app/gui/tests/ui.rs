@@ -3,7 +3,7 @@
 
 use egui::Key;
 use egui_kittest::kittest::Queryable;
-use egui_kittest::{Harness, SnapshotOptions};
+use egui_kittest::{Harness, SnapshotOptions, SnapshotResults};
 use rgmp::robot::Robot;
 use rgmp_gui::headless::{harness, type_instruction, wait};
 use rgmp_gui::state::{Action, Library, RecordAction, RecordEvent, Tab, TeleopAction};
@@ -165,6 +165,8 @@ fn space_stops_motion_until_reset() {
     assert!(t.estop);
     assert!(t.path.is_none());
     assert_eq!(t.joints, frozen, "nothing moves under the e-stop");
+    h.state_mut().state.apply(Action::Tab(Tab::Teleop));
+    h.run_steps(2);
     h.get_by_label("ENGAGED");
     h.get_by_label("Reset e-stop").click();
     h.step();
@@ -280,8 +282,14 @@ fn snapshots_of_the_main_panels() {
     // Deterministic panels only (no timings, no trained weights): GSS, camera, teleop.
     let mut h = stepped();
     let state_trace = h.state().state.trace.clone().unwrap();
-    let mut app = RgmpApp::headless(&AppOptions::default()).unwrap();
+    let mut app = RgmpApp::headless(&AppOptions {
+        seed: 1,
+        ..Default::default()
+    })
+    .unwrap();
     app.state.trace = Some(state_trace);
+    // Only what GSS decided (deterministic): no TCP points from the trained network.
+    app.state.layers.tcp_points = false;
     app.state.trace_scene_id = app.state.scene_id;
     let mut p = Harness::builder()
         .with_size(egui::vec2(560.0, 900.0))
@@ -292,8 +300,10 @@ fn snapshots_of_the_main_panels() {
             },
             app,
         );
+    let mut results = SnapshotResults::new();
     p.run_steps(2);
     p.snapshot_options("gss_panel", &snapshot_options());
+    results.extend_harness(&mut p);
     let mut p = Harness::builder()
         .with_size(egui::vec2(700.0, 560.0))
         .wgpu()
@@ -305,6 +315,7 @@ fn snapshots_of_the_main_panels() {
         );
     p.run_steps(2);
     p.snapshot_options("camera_panel", &snapshot_options());
+    results.extend_harness(&mut p);
     let mut p = Harness::builder()
         .with_size(egui::vec2(560.0, 760.0))
         .wgpu()
@@ -316,7 +327,9 @@ fn snapshots_of_the_main_panels() {
         );
     p.run_steps(2);
     p.snapshot_options("teleop_panel", &snapshot_options());
+    results.extend_harness(&mut p);
     h.step();
+    results.unwrap();
 }
 
 /// The child of the SIGKILL test: records two finished episodes, then keeps a third open

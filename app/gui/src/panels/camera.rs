@@ -133,7 +133,7 @@ pub fn show(state: &AppState, cache: &mut UiCache, ui: &mut Ui) -> Vec<Action> {
             );
             if l.label {
                 let text = format!(
-                    "{} → {} ({:.2})",
+                    "{} -> {} ({:.2})",
                     gss.target.label, gss.skill, gss.target.score
                 );
                 let at = to_screen(b[0], b[1]) - Vec2::new(0.0, 2.0);

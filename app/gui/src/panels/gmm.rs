@@ -97,14 +97,14 @@ pub fn show(state: &AppState, _cache: &mut UiCache, ui: &mut Ui) -> Vec<Action> 
                                 [c.covariance[i][i], c.covariance[i][j]],
                                 [c.covariance[j][i], c.covariance[j][j]],
                             ];
-                            let colour = if k == r.component {
-                                Color32::from_rgb(240, 60, 200)
+                            let (colour, name) = if k == r.component {
+                                (Color32::from_rgb(240, 60, 200), format!("nearest: component {k} (2σ)"))
                             } else {
-                                Color32::from_rgb(110, 110, 240)
+                                (Color32::from_rgb(110, 110, 240), "components (2σ)".to_string())
                             };
                             p.line(
                                 Line::new(
-                                    format!("component {k} (2σ)"),
+                                    name,
                                     PlotPoints::from(ellipse([c.centre[i], c.centre[j]], cov)),
                                 )
                                 .color(colour),

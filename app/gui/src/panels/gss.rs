@@ -75,7 +75,7 @@ pub fn show(state: &AppState, _cache: &mut UiCache, ui: &mut Ui) -> Vec<Action> 
             fallbacks.push("no ground truth: the instruction names no object on the table".into());
         }
         for f in fallbacks {
-            ui.colored_label(BAD, format!("⚠ {f}"));
+            ui.colored_label(BAD, format!("! {f}"));
         }
 
         ui.separator();
@@ -115,12 +115,15 @@ pub fn show(state: &AppState, _cache: &mut UiCache, ui: &mut Ui) -> Vec<Action> 
                 let inputs = r
                     .inputs
                     .iter()
-                    .map(|(k, v)| format!("{k}={v}"))
+                    .map(|(k, v)| match v.as_f64() {
+                        Some(x) if !v.is_i64() && !v.is_u64() => format!("{k}={x:.3}"),
+                        _ => format!("{k}={v}"),
+                    })
                     .collect::<Vec<_>>()
                     .join(", ");
                 ui.label(RichText::new(inputs).size(11.0));
                 ui.label(if r.result {
-                    RichText::new(format!("true → {}", r.skill)).color(Color32::from_rgb(40, 205, 90))
+                    RichText::new(format!("true -> {}", r.skill)).color(Color32::from_rgb(40, 205, 90))
                 } else {
                     RichText::new("false").weak()
                 });

@@ -1,4 +1,4 @@
-//! The record panel: skill, object, instruction and file; start, → next, ← redo, Esc stop;
+//! The record panel: skill, object, instruction and file; start, -> next, <- redo, Esc stop;
 //! the episode count, achieved rates against target, dropped frames and the writer's backlog.
 
 use super::{UiCache, BAD};
@@ -61,10 +61,10 @@ pub fn show(state: &AppState, _cache: &mut UiCache, ui: &mut Ui) -> Vec<Action> 
         if ui.add_enabled(idle, egui::Button::new("Start recording")).clicked() {
             actions.push(Action::Record(RecordAction::Start));
         }
-        if ui.add_enabled(!idle, egui::Button::new("→ save, next")).clicked() {
+        if ui.add_enabled(!idle, egui::Button::new("-> save, next")).clicked() {
             actions.push(Action::Record(RecordAction::Next));
         }
-        if ui.add_enabled(!idle, egui::Button::new("← redo")).clicked() {
+        if ui.add_enabled(!idle, egui::Button::new("<- redo")).clicked() {
             actions.push(Action::Record(RecordAction::Redo));
         }
         if ui.add_enabled(!idle, egui::Button::new("Esc stop")).clicked() {

@@ -17,8 +17,8 @@ pub const KEYS: [(&str, &str); 14] = [
     ("H", "home"),
     ("Space", "e-stop (freezes every motion until reset)"),
     ("Enter", "step (in the instruction field)"),
-    ("→", "record: save the episode, next on a new scene"),
-    ("←", "record: discard the episode, record it again"),
+    ("Right arrow", "record: save the episode, next on a new scene"),
+    ("Left arrow", "record: discard the episode, record it again"),
     ("Esc", "record: stop (saves a labelled episode)"),
     ("drag / scroll", "3-D view: orbit, pan (right drag), zoom"),
 ];

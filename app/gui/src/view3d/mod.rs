@@ -18,7 +18,7 @@ pub fn eye(v: &View3d) -> Point3<f32> {
     ) * v.distance
 }
 
-/// World → clip (wgpu's depth range 0..1), column-major for the shader.
+/// World -> clip (wgpu's depth range 0..1), column-major for the shader.
 pub fn view_proj(v: &View3d, aspect: f32) -> [[f32; 4]; 4] {
     let view = Matrix4::look_at_rh(&eye(v), &Point3::from(v.target), &Vector3::z());
     let proj = Perspective3::new(aspect.max(0.1), 45f32.to_radians(), 0.02, 20.0);
