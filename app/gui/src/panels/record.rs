@@ -43,14 +43,14 @@ pub fn show(state: &AppState, _cache: &mut UiCache, ui: &mut Ui) -> Vec<Action> 
             }
             let l = ui.label("instruction");
             let mut text = r.instruction.clone();
-            ui.add(egui::TextEdit::singleline(&mut text)).labelled_by(l.id);
+            ui.add(egui::TextEdit::singleline(&mut text).desired_width(360.0)).labelled_by(l.id);
             ui.end_row();
             if text != r.instruction {
                 actions.push(Action::Record(RecordAction::Instruction(text)));
             }
             let l = ui.label("file (MCAP)");
             let mut path = r.path.clone();
-            ui.add(egui::TextEdit::singleline(&mut path)).labelled_by(l.id);
+            ui.add(egui::TextEdit::singleline(&mut path).desired_width(360.0)).labelled_by(l.id);
             ui.end_row();
             if path != r.path {
                 actions.push(Action::Record(RecordAction::Path(path)));

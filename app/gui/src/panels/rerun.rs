@@ -17,7 +17,8 @@ pub fn show(state: &AppState, _cache: &mut UiCache, ui: &mut Ui) -> Vec<Action> 
         let mut addr = r.address.clone();
         ui.add(
             egui::TextEdit::singleline(&mut addr)
-                .hint_text("default: rerun+http://127.0.0.1:9876/proxy"),
+                .hint_text("default: rerun+http://127.0.0.1:9876/proxy")
+                .desired_width(360.0),
         )
         .labelled_by(l.id);
         if addr != r.address {
@@ -26,7 +27,7 @@ pub fn show(state: &AppState, _cache: &mut UiCache, ui: &mut Ui) -> Vec<Action> 
         ui.end_row();
         let l = ui.label(".rrd file");
         let mut rrd = r.rrd.clone();
-        ui.add(egui::TextEdit::singleline(&mut rrd)).labelled_by(l.id);
+        ui.add(egui::TextEdit::singleline(&mut rrd).desired_width(360.0)).labelled_by(l.id);
         if rrd != r.rrd {
             actions.push(Action::Rerun(RerunAction::RrdPath(rrd)));
         }
