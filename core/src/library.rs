@@ -9,7 +9,9 @@ use crate::gss::Gss;
 use crate::record::{read_episodes, EpisodeFilter, RecordError, Recorder};
 use crate::robot::Robot;
 use crate::scene::OBJECT_NAMES;
-use crate::skills::{demo_samples, train_skill, SkillError, SkillLibrary, SkillModel, SkillTraining};
+use crate::skills::{
+    demo_samples, train_skill, SkillError, SkillLibrary, SkillModel, SkillTraining,
+};
 use crate::types::Skill;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -56,7 +58,10 @@ pub enum BuildProgress {
         demos: usize,
     },
     /// A demonstration left out (GSS found no target in it).
-    Skipped { skill: Skill, what: String },
+    Skipped {
+        skill: Skill,
+        what: String,
+    },
 }
 
 impl BuildProgress {

@@ -199,7 +199,14 @@ pub fn keys(state: &AppState, ctx: &egui::Context) -> (Vec<Action>, Jog, f64) {
         if i.key_pressed(Key::Space) {
             actions.push(Action::Teleop(TeleopAction::EStop));
         }
-        let nums = [Key::Num1, Key::Num2, Key::Num3, Key::Num4, Key::Num5, Key::Num6];
+        let nums = [
+            Key::Num1,
+            Key::Num2,
+            Key::Num3,
+            Key::Num4,
+            Key::Num5,
+            Key::Num6,
+        ];
         for (j, k) in nums.into_iter().enumerate() {
             if i.key_pressed(k) {
                 actions.push(Action::Teleop(TeleopAction::Select(j)));
@@ -222,13 +229,15 @@ pub fn keys(state: &AppState, ctx: &egui::Context) -> (Vec<Action>, Jog, f64) {
                 actions.push(Action::Record(RecordAction::Stop));
             }
         }
-        let axis = |pos: Key, neg: Key| {
-            (i.key_down(pos) as i32 - i.key_down(neg) as i32) as f64
-        };
+        let axis = |pos: Key, neg: Key| (i.key_down(pos) as i32 - i.key_down(neg) as i32) as f64;
         let plus = i.key_down(Key::Plus) || i.key_down(Key::Equals);
         let jog = Jog {
             joint: (plus as i32 - i.key_down(Key::Minus) as i32) as f64,
-            cart: [axis(Key::W, Key::S), axis(Key::A, Key::D), axis(Key::R, Key::F)],
+            cart: [
+                axis(Key::W, Key::S),
+                axis(Key::A, Key::D),
+                axis(Key::R, Key::F),
+            ],
             yaw: axis(Key::Q, Key::E),
         };
         (actions, jog, dt)

@@ -111,15 +111,28 @@ pub fn run(opts: &AppOptions, dir: &Path) -> Result<Vec<PathBuf>> {
             Library::Loading(_) | Library::Building { .. }
         )
     };
-    wait(&mut h, "the skill library to load", Duration::from_secs(120), lib_settled)?;
+    wait(
+        &mut h,
+        "the skill library to load",
+        Duration::from_secs(120),
+        lib_settled,
+    )?;
     if !matches!(h.state().state.library, Library::Ready { .. }) {
         shots.take(&mut h, "01-no-skill-library")?;
         h.get_by_label("Build a quick library").click();
-        wait(&mut h, "the quick build to start", Duration::from_secs(60), |a| {
-            matches!(&a.state.library, Library::Building { fraction, .. } if *fraction > 0.0)
-        })?;
+        wait(
+            &mut h,
+            "the quick build to start",
+            Duration::from_secs(60),
+            |a| matches!(&a.state.library, Library::Building { fraction, .. } if *fraction > 0.0),
+        )?;
         shots.take(&mut h, "02-building-quick-library")?;
-        wait(&mut h, "the quick library", Duration::from_secs(1800), lib_settled)?;
+        wait(
+            &mut h,
+            "the quick library",
+            Duration::from_secs(1800),
+            lib_settled,
+        )?;
     }
     if let Library::Failed(e) = &h.state().state.library {
         bail!("the skill library did not load: {e}");
@@ -209,22 +222,30 @@ pub fn run(opts: &AppOptions, dir: &Path) -> Result<Vec<PathBuf>> {
     h.key_press(Key::ArrowRight);
     h.run_steps(5);
     h.key_press(Key::Escape);
-    wait(&mut h, "the recording to finish", Duration::from_secs(60), |a| {
-        a.state.record.session.is_none()
-            && a.state
-                .record
-                .message
-                .as_deref()
-                .is_some_and(|m| m.contains("finished"))
-    })?;
+    wait(
+        &mut h,
+        "the recording to finish",
+        Duration::from_secs(60),
+        |a| {
+            a.state.record.session.is_none()
+                && a.state
+                    .record
+                    .message
+                    .as_deref()
+                    .is_some_and(|m| m.contains("finished"))
+        },
+    )?;
     shots.take(&mut h, "12-record-finished")?;
 
     // The timeline: the recording, a corrupt file, an evaluation run.
     apply(&mut h, Action::Tab(Tab::Timeline));
     apply(&mut h, Action::Timeline(TimelineAction::Open(mcap.clone())));
-    wait(&mut h, "the recording to open", Duration::from_secs(60), |a| {
-        !a.state.timeline.loading
-    })?;
+    wait(
+        &mut h,
+        "the recording to open",
+        Duration::from_secs(60),
+        |a| !a.state.timeline.loading,
+    )?;
     apply(&mut h, Action::Timeline(TimelineAction::Frame(20)));
     shots.take(&mut h, "13-timeline-recording")?;
     let bad = tmp.path().join("corrupt.mcap");
@@ -235,16 +256,22 @@ pub fn run(opts: &AppOptions, dir: &Path) -> Result<Vec<PathBuf>> {
     }
     std::fs::write(&bad, &bytes).context("writing the corrupt copy")?;
     apply(&mut h, Action::Timeline(TimelineAction::Open(bad)));
-    wait(&mut h, "the corrupt file's error", Duration::from_secs(60), |a| {
-        !a.state.timeline.loading
-    })?;
+    wait(
+        &mut h,
+        "the corrupt file's error",
+        Duration::from_secs(60),
+        |a| !a.state.timeline.loading,
+    )?;
     shots.take(&mut h, "14-timeline-corrupt-file")?;
     let traces = tmp.path().join("eval.jsonl");
     write_small_eval(h.state(), &traces)?;
     apply(&mut h, Action::Timeline(TimelineAction::Open(traces)));
-    wait(&mut h, "the evaluation to open", Duration::from_secs(60), |a| {
-        !a.state.timeline.loading
-    })?;
+    wait(
+        &mut h,
+        "the evaluation to open",
+        Duration::from_secs(60),
+        |a| !a.state.timeline.loading,
+    )?;
     apply(&mut h, Action::Timeline(TimelineAction::Rerun));
     wait(&mut h, "the re-run", Duration::from_secs(120), |a| {
         !a.state.timeline.comparing
@@ -273,8 +300,8 @@ fn write_small_eval(app: &RgmpApp, path: &Path) -> Result<()> {
         bail!("no pipeline");
     };
     let protocol = rgmp::eval::Protocol::new(&["fanta", "squashed_coke"], 1, 5);
-    let mut out = std::fs::File::create(path)
-        .with_context(|| format!("creating {}", path.display()))?;
+    let mut out =
+        std::fs::File::create(path).with_context(|| format!("creating {}", path.display()))?;
     let mut lines = Vec::new();
     rgmp::eval::evaluate(p, &protocol, |trial, trace| {
         lines.push(crate::timeline::trace_line(

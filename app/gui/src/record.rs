@@ -16,6 +16,9 @@ use std::sync::Arc;
 
 /// Image frames per second recorded during an episode.
 pub const FRAME_HZ: f64 = 30.0;
+/// Size of the frames recorded during the motion (the observation that training reads is
+/// recorded at the scene's full size). Half of 640×480 keeps the CPU renderer at 30 Hz.
+pub const FRAME_SIZE: [u32; 2] = [320, 240];
 
 /// What the UI tells the recorder.
 pub enum RecMsg {
@@ -97,7 +100,11 @@ impl RecorderHandle {
                             );
                             let depth =
                                 DepthImage::from_raw(frame.width(), frame.height(), frame.depth);
-                            scene = Some(s);
+                            // The motion frames are rendered smaller (see FRAME_SIZE).
+                            let mut small = (*s).clone();
+                            small.camera.intrinsics =
+                                small.camera.intrinsics.resized(FRAME_SIZE[0], FRAME_SIZE[1]);
+                            scene = Some(Arc::new(small));
                             rec.begin_episode(*meta, stamp, &frame.rgb, depth.as_ref())
                                 .map(|_| None)
                         }

@@ -7,8 +7,8 @@ use crate::teleop::{Jog, Teleop};
 use crate::timeline::{self, Opened};
 use crate::workers::Workers;
 use rgmp::gmm::{RefineMode, Refinement};
+use rgmp::gss::{box_iou, VlmSkillSelector};
 use rgmp::gss::{parse_instruction, Gss, NamesOnlySelector, VlmClient, VlmConfig, VlmGrounder};
-use rgmp::gss::{VlmSkillSelector, box_iou};
 use rgmp::library::{build_library, LibraryBuild};
 use rgmp::pipeline::{GroundTruth, Observation, Rgmp, Trace};
 use rgmp::record::{EpisodeMeta, JointSample, Provenance, Timestamp};
@@ -49,8 +49,14 @@ pub enum Library {
     /// None loaded; the message says why (and the app offers to build one).
     Missing(String),
     Loading(PathBuf),
-    Building { fraction: f32, what: String },
-    Ready { root: PathBuf, skills: Vec<Skill> },
+    Building {
+        fraction: f32,
+        what: String,
+    },
+    Ready {
+        root: PathBuf,
+        skills: Vec<Skill>,
+    },
     Failed(String),
 }
 
@@ -247,7 +253,10 @@ pub enum Action {
     Refine(RefineMode),
     Teleop(TeleopAction),
     /// A UI frame of `dt` seconds with these keys held.
-    Tick { dt: f64, jog: Jog },
+    Tick {
+        dt: f64,
+        jog: Jog,
+    },
     /// The window lost focus or a text field took the keyboard.
     FocusLost(&'static str),
     Record(RecordAction),
@@ -470,7 +479,11 @@ impl AppState {
     /// Whether a worker is still busy (tests and the headless script wait on this).
     pub fn busy(&self) -> bool {
         self.workers.running() > 0
-            || self.record.session.as_ref().is_some_and(|s| s.handle.backlog() > 0)
+            || self
+                .record
+                .session
+                .as_ref()
+                .is_some_and(|s| s.handle.backlog() > 0)
     }
 
     /// Applies every answer the workers have sent; returns how many.
@@ -667,7 +680,10 @@ impl AppState {
         }
         self.library = Library::Loading(dir.clone());
         let selector = self.settings.selector;
-        let (url, model) = (self.settings.vlm_url.clone(), self.settings.vlm_model.clone());
+        let (url, model) = (
+            self.settings.vlm_url.clone(),
+            self.settings.vlm_model.clone(),
+        );
         self.workers.spawn("load-skills", move || {
             Action::PipelineLoaded(load_pipeline(&dir, selector, &url, &model))
         });
@@ -690,7 +706,10 @@ impl AppState {
         let tx = self.workers.sender();
         let waker = self.workers.waker();
         let selector = self.settings.selector;
-        let (url, model) = (self.settings.vlm_url.clone(), self.settings.vlm_model.clone());
+        let (url, model) = (
+            self.settings.vlm_url.clone(),
+            self.settings.vlm_model.clone(),
+        );
         self.workers.spawn("build-skills", move || {
             let robot = match Robot::default_arm() {
                 Ok(r) => r,
@@ -769,7 +788,11 @@ impl AppState {
         if t.refinement.mode == self.refine_mode {
             return;
         }
-        match p.skills.get(t.skill).and_then(|m| m.refine(&t.a_in, self.refine_mode)) {
+        match p
+            .skills
+            .get(t.skill)
+            .and_then(|m| m.refine(&t.a_in, self.refine_mode))
+        {
             Ok(r) => self.refined = Some(r),
             Err(e) => self.step_error = Some(format!("refinement: {e}")),
         }
@@ -803,9 +826,7 @@ impl AppState {
                         let name = format!("{target:?}");
                         self.teleop.go_to(&self.robot, &name, &q)
                     }
-                    None => {
-                        self.teleop.message = Some(format!("no {target:?} target: step first"))
-                    }
+                    None => self.teleop.message = Some(format!("no {target:?} target: step first")),
                 }
             }
             TeleopAction::EStop => self.teleop.stop(),
@@ -820,7 +841,12 @@ impl AppState {
                 self.timeline.frame = ((self.timeline.play_t * FRAME_HZ) as usize) % t;
             }
         }
-        let grasped = self.record.session.as_ref().filter(|s| s.in_episode).map(|_| 0);
+        let grasped = self
+            .record
+            .session
+            .as_ref()
+            .filter(|s| s.in_episode)
+            .map(|_| 0);
         let before = (self.teleop.joints, self.teleop.opening);
         let samples = self
             .teleop
@@ -1135,11 +1161,18 @@ impl AppState {
         row("success", line.ok().to_string(), ok.to_string());
         if let Some(old) = &line.trace {
             row("skill", old.skill.to_string(), new.skill.to_string());
-            row("target", old.gss.target.label.clone(), new.gss.target.label.clone());
+            row(
+                "target",
+                old.gss.target.label.clone(),
+                new.gss.target.label.clone(),
+            );
             row(
                 "target box IoU (stored vs re-run)",
                 "1.00".into(),
-                format!("{:.2}", box_iou(&old.gss.target.bbox_px, &new.gss.target.bbox_px)),
+                format!(
+                    "{:.2}",
+                    box_iou(&old.gss.target.bbox_px, &new.gss.target.bbox_px)
+                ),
             );
             let deg = |q: &JointTarget| {
                 q.to_degrees()

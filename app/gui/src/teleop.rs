@@ -198,9 +198,8 @@ impl Teleop {
             next
         } else if jog.joint != 0.0 {
             let mut next = q;
-            next.0[self.selected] += jog.joint.clamp(-1.0, 1.0)
-                * self.joint_speed_deg_s.to_radians()
-                * TICK_S;
+            next.0[self.selected] +=
+                jog.joint.clamp(-1.0, 1.0) * self.joint_speed_deg_s.to_radians() * TICK_S;
             next
         } else if jog.cart != [0.0; 3] || jog.yaw != 0.0 {
             match self.cartesian(q, jog, robot) {
@@ -254,7 +253,8 @@ impl Teleop {
             jog.cart[2].clamp(-1.0, 1.0) * v,
         );
         let yaw = jog.yaw.clamp(-1.0, 1.0) * self.yaw_speed_deg_s.to_radians() * TICK_S;
-        let rot = k::nalgebra::UnitQuaternion::from_axis_angle(&k::nalgebra::Vector3::z_axis(), yaw);
+        let rot =
+            k::nalgebra::UnitQuaternion::from_axis_angle(&k::nalgebra::Vector3::z_axis(), yaw);
         target.rotation = rot * target.rotation;
         let opts = IkOptions {
             restarts: 0,

@@ -91,8 +91,7 @@ pub fn open(path: &Path) -> Result<Opened, String> {
         .extension()
         .is_some_and(|e| e.eq_ignore_ascii_case("mcap"));
     if is_mcap {
-        let episodes =
-            read_episodes(path, &EpisodeFilter::default()).map_err(|e| e.to_string())?;
+        let episodes = read_episodes(path, &EpisodeFilter::default()).map_err(|e| e.to_string())?;
         Ok(Opened::Recording {
             path: path.to_path_buf(),
             episodes,

@@ -51,7 +51,9 @@ impl Workers {
             });
         if let Err(e) = spawned {
             self.running.fetch_sub(1, Ordering::SeqCst);
-            let _ = self.tx.send(Action::Notice(format!("could not start a thread: {e}")));
+            let _ = self
+                .tx
+                .send(Action::Notice(format!("could not start a thread: {e}")));
         }
     }
 

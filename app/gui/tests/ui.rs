@@ -57,9 +57,12 @@ fn app_without_skills() -> Harness<'static, RgmpApp> {
         ..Default::default()
     };
     let mut h = harness(&opts).unwrap();
-    wait(&mut h, "the library to fail", Duration::from_secs(30), |a| {
-        !matches!(a.state.library, Library::Loading(_))
-    })
+    wait(
+        &mut h,
+        "the library to fail",
+        Duration::from_secs(30),
+        |a| !matches!(a.state.library, Library::Loading(_)),
+    )
     .unwrap();
     h
 }
@@ -83,7 +86,10 @@ fn typing_an_instruction_and_enter_yields_a_trace_in_the_panels() {
     assert_eq!(t.instruction, "I want Fanta");
     assert_eq!(t.gss.target.label, "fanta");
     assert_eq!(t.skill, rgmp::Skill::SideGrasp);
-    assert!(t.truth.is_some(), "the scene has the fanta: the trace is scored");
+    assert!(
+        t.truth.is_some(),
+        "the scene has the fanta: the trace is scored"
+    );
     // The panels show it.
     h.state_mut().state.apply(Action::Tab(Tab::Gss));
     h.run_steps(2);
@@ -140,9 +146,17 @@ fn a_jog_key_moves_that_joint_and_stops_at_its_limit() {
     h.key_up(Key::Plus);
     h.step();
     let t = &h.state().state.teleop;
-    assert!((t.joints.0[5] - upper).abs() < 1e-9, "{} vs {upper}", t.joints.0[5]);
+    assert!(
+        (t.joints.0[5] - upper).abs() < 1e-9,
+        "{} vs {upper}",
+        t.joints.0[5]
+    );
     assert_eq!(t.at_limit, Some(5));
-    assert!(t.message.as_deref().unwrap_or("").contains("limit"), "{:?}", t.message);
+    assert!(
+        t.message.as_deref().unwrap_or("").contains("limit"),
+        "{:?}",
+        t.message
+    );
 }
 
 #[test]
@@ -188,10 +202,23 @@ fn a_colliding_move_is_refused() {
     h.step();
     let s = &h.state().state;
     let t = &s.teleop;
-    assert!(t.refusals > 0, "driving the TCP down never hit anything: {:?}", t.message);
-    assert!(t.message.as_deref().unwrap().starts_with("refused: collision"), "{:?}", t.message);
+    assert!(
+        t.refusals > 0,
+        "driving the TCP down never hit anything: {:?}",
+        t.message
+    );
+    assert!(
+        t.message
+            .as_deref()
+            .unwrap()
+            .starts_with("refused: collision"),
+        "{:?}",
+        t.message
+    );
     // The arm stayed where it was free.
-    let hits = s.robot.collisions(&s.robot.fk(&t.joints, t.opening), &s.world, None);
+    let hits = s
+        .robot
+        .collisions(&s.robot.fk(&t.joints, t.opening), &s.world, None);
     assert!(hits.is_empty(), "{hits:?}");
 }
 
@@ -201,9 +228,9 @@ fn a_recorded_episode_reads_back_with_the_recording_reader() {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("teleop.mcap");
     h.state_mut().state.apply(Action::Tab(Tab::Record));
-    h.state_mut()
-        .state
-        .apply(Action::Record(RecordAction::Path(path.display().to_string())));
+    h.state_mut().state.apply(Action::Record(RecordAction::Path(
+        path.display().to_string(),
+    )));
     h.step();
     h.get_by_label("Start recording").click();
     h.step();
@@ -221,12 +248,24 @@ fn a_recorded_episode_reads_back_with_the_recording_reader() {
     h.run_steps(3);
     h.key_press(Key::Escape);
     wait(&mut h, "the file to finish", Duration::from_secs(60), |a| {
-        a.state.record.last_file.as_ref().is_some_and(|(_, n)| *n == 1)
-            && a.state.record.message.as_deref().is_some_and(|m| m.contains("finished"))
+        a.state
+            .record
+            .last_file
+            .as_ref()
+            .is_some_and(|(_, n)| *n == 1)
+            && a.state
+                .record
+                .message
+                .as_deref()
+                .is_some_and(|m| m.contains("finished"))
     })
     .unwrap();
     let eps = rgmp::record::read_episodes(&path, &Default::default()).unwrap();
-    assert_eq!(eps.len(), 1, "the second episode had no label and was dropped at Esc");
+    assert_eq!(
+        eps.len(),
+        1,
+        "the second episode had no label and was dropped at Esc"
+    );
     let e = &eps[0].episode;
     assert_eq!(e.label, label);
     assert_eq!(e.meta.object.as_deref(), Some("fanta"));
@@ -237,9 +276,17 @@ fn a_recorded_episode_reads_back_with_the_recording_reader() {
     let jhz = (e.joints.len() - 1) as f64 / secs;
     assert!((jhz - 100.0).abs() < 2.0, "{jhz} Hz");
     let fhz = e.frames.len() as f64 / secs;
-    assert!((fhz - 30.0).abs() < 2.0, "{fhz} Hz ({} frames)", e.frames.len());
+    assert!(
+        (fhz - 30.0).abs() < 2.0,
+        "{fhz} Hz ({} frames)",
+        e.frames.len()
+    );
     let info = rgmp::record::inspect(&path);
-    assert!(info.finished && info.problems.is_empty(), "{:?}", info.problems);
+    assert!(
+        info.finished && info.problems.is_empty(),
+        "{:?}",
+        info.problems
+    );
 }
 
 #[test]
@@ -353,7 +400,10 @@ fn kill_child_records_until_killed() {
     let mut saved = 0;
     for _ in 0..2 {
         for _ in 0..30 {
-            s.apply(Action::Tick { dt: 1.0 / 60.0, jog });
+            s.apply(Action::Tick {
+                dt: 1.0 / 60.0,
+                jog,
+            });
         }
         s.apply(Action::Teleop(TeleopAction::ToggleGripper));
         s.apply(Action::Record(RecordAction::Next));
@@ -370,7 +420,10 @@ fn kill_child_records_until_killed() {
     }
     println!("READY {saved}");
     loop {
-        s.apply(Action::Tick { dt: 1.0 / 60.0, jog });
+        s.apply(Action::Tick {
+            dt: 1.0 / 60.0,
+            jog,
+        });
         std::thread::sleep(Duration::from_millis(16));
     }
 }
@@ -380,7 +433,12 @@ fn sigkill_mid_episode_loses_at_most_that_episode() {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("killed.mcap");
     let mut child = std::process::Command::new(std::env::current_exe().unwrap())
-        .args(["--exact", "kill_child_records_until_killed", "--ignored", "--nocapture"])
+        .args([
+            "--exact",
+            "kill_child_records_until_killed",
+            "--ignored",
+            "--nocapture",
+        ])
         .env("RGMP_KILL_CHILD_MCAP", &path)
         .stdout(std::process::Stdio::piped())
         .spawn()
@@ -403,5 +461,7 @@ fn sigkill_mid_episode_loses_at_most_that_episode() {
     assert_eq!(report.kept, vec![0, 1]);
     let eps = rgmp::record::read_episodes(&out, &Default::default()).unwrap();
     assert_eq!(eps.len(), 2);
-    assert!(eps.iter().all(|e| !e.episode.joints.is_empty() && !e.episode.frames.is_empty()));
+    assert!(eps
+        .iter()
+        .all(|e| !e.episode.joints.is_empty() && !e.episode.frames.is_empty()));
 }

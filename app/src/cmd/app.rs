@@ -45,8 +45,9 @@ pub fn run(args: Args, no_window: bool) -> Result<()> {
     };
     match (no_window, args.screenshots) {
         (true, Some(dir)) => {
-            let shots = rgmp_gui::headless::run(&opts, &dir)
-                .with_context(|| format!("the scripted session (screenshots in {})", dir.display()))?;
+            let shots = rgmp_gui::headless::run(&opts, &dir).with_context(|| {
+                format!("the scripted session (screenshots in {})", dir.display())
+            })?;
             println!("wrote {} screenshots to {}", shots.len(), dir.display());
             Ok(())
         }

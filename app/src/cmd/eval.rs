@@ -73,7 +73,8 @@ pub fn run(args: Args) -> Result<()> {
         if let Some(e) = write_error {
             return Err(e).with_context(|| format!("writing {}", p.display()));
         }
-        w.flush().with_context(|| format!("writing {}", p.display()))?;
+        w.flush()
+            .with_context(|| format!("writing {}", p.display()))?;
     }
     if let Some(l) = logger {
         l.finish().context("writing the Rerun recording")?;

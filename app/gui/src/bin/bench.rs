@@ -37,7 +37,9 @@ fn input(t: f64) -> egui::RawInput {
 /// Builds and tessellates one frame; returns its CPU time.
 fn frame(ctx: &egui::Context, app: &mut RgmpApp, t: f64) -> Duration {
     let start = Instant::now();
-    let out = ctx.run_ui(input(t), |ui| app.frame(ui));
+    let mut out = ctx.run_ui(input(t), |ui| app.frame(ui));
+    // No renderer here: the texture uploads are dropped on purpose.
+    out.textures_delta.clear();
     let prims = ctx.tessellate(out.shapes, out.pixels_per_point);
     std::hint::black_box(prims);
     start.elapsed()
@@ -133,17 +135,21 @@ fn main() -> Result<()> {
         times.last().unwrap().as_secs_f64() * 1e3,
         times.len()
     );
-    wait(&mut app, "the last step", |a| a.state.step_running.is_none())?;
+    wait(&mut app, "the last step", |a| {
+        a.state.step_running.is_none()
+    })?;
 
     // 3. Teleop with recording, real time.
     let dir = tempfile::tempdir()?;
     let path = dir.path().join("bench.mcap");
     app.state.apply(Action::Tab(Tab::Record));
-    app.state
-        .apply(Action::Record(RecordAction::Path(path.display().to_string())));
+    app.state.apply(Action::Record(RecordAction::Path(
+        path.display().to_string(),
+    )));
     app.state.apply(Action::Record(RecordAction::Start));
     app.state.apply(Action::Teleop(TeleopAction::Select(0)));
-    app.state.apply(Action::Teleop(TeleopAction::JointSpeed(10.0)));
+    app.state
+        .apply(Action::Teleop(TeleopAction::JointSpeed(10.0)));
     let start = Instant::now();
     let mut last = Instant::now();
     let mut frame_times = Vec::new();
@@ -166,9 +172,10 @@ fn main() -> Result<()> {
         let f0 = Instant::now();
         t += dt;
         // The UI frame itself (the tick above is what `frame` would run).
-        let out = ctx.run_ui(input(t), |ui| {
+        let mut out = ctx.run_ui(input(t), |ui| {
             rgmp_gui::panels::record::show(&app.state, &mut app.cache, ui);
         });
+        out.textures_delta.clear();
         std::hint::black_box(ctx.tessellate(out.shapes, out.pixels_per_point));
         frame_times.push(f0.elapsed());
         std::thread::sleep(Duration::from_micros(16_667).saturating_sub(now.elapsed()));

@@ -20,10 +20,10 @@ pub fn show(state: &AppState, cache: &mut UiCache, ui: &mut Ui) -> Vec<Action> {
                 cfg.head,
                 if m.meta.target_channel { "on" } else { "off" },
                 m.argn.parameter_count(),
-                m.meta
-                    .val_mse
-                    .map_or("—".into(), |v| format!("{v:.3} (mean baseline {:.3})",
-                        m.meta.mean_baseline_val_mse.unwrap_or(f64::NAN)))
+                m.meta.val_mse.map_or("—".into(), |v| format!(
+                    "{v:.3} (mean baseline {:.3})",
+                    m.meta.mean_baseline_val_mse.unwrap_or(f64::NAN)
+                ))
             ));
         }
     }
@@ -34,7 +34,12 @@ pub fn show(state: &AppState, cache: &mut UiCache, ui: &mut Ui) -> Vec<Action> {
     ui.horizontal_wrapped(|ui| {
         for (k, m) in t.decay_maps.iter().enumerate() {
             ui.vertical(|ui| {
-                let names = ["argn-decay-1", "argn-decay-2", "argn-decay-3", "argn-decay-4"];
+                let names = [
+                    "argn-decay-1",
+                    "argn-decay-2",
+                    "argn-decay-3",
+                    "argn-decay-4",
+                ];
                 let tex = cache.texture(ui.ctx(), names[k.min(3)], state.trace_version, || {
                     rgb_image(&m.heat_image())
                 });
@@ -59,7 +64,10 @@ pub fn show(state: &AppState, cache: &mut UiCache, ui: &mut Ui) -> Vec<Action> {
                         Color32::from_rgb(c[0], c[1], c[2]),
                     );
                 }
-                ui.label(format!("stage {} ({}×{}) {lo:.3} … {hi:.3}", m.stage, m.width, m.height));
+                ui.label(format!(
+                    "stage {} ({}×{}) {lo:.3} … {hi:.3}",
+                    m.stage, m.width, m.height
+                ));
                 if let Some(h) = r.hover_pos() {
                     let u = (h.x - r.rect.min.x) / r.rect.width();
                     let v = (h.y - r.rect.min.y) / r.rect.height();
@@ -100,9 +108,17 @@ pub fn show(state: &AppState, cache: &mut UiCache, ui: &mut Ui) -> Vec<Action> {
     if let Some(truth) = &t.truth {
         ui.label(format!(
             "execution check of a*: {} (position error {:.1} mm); of a_in: {}",
-            if truth.check.success { "success" } else { "failure" },
+            if truth.check.success {
+                "success"
+            } else {
+                "failure"
+            },
             truth.check.position_error_m * 1e3,
-            if truth.check_a_in.success { "success" } else { "failure" },
+            if truth.check_a_in.success {
+                "success"
+            } else {
+                "failure"
+            },
         ));
         for r in &truth.check.reasons {
             ui.colored_label(super::BAD, r);

@@ -46,12 +46,15 @@ pub fn show(state: &AppState, cache: &mut UiCache, ui: &mut Ui) -> Vec<Action> {
     let tex = cache.texture(ui.ctx(), "camera", key, || rgb_image(img));
     let (iw, ih) = (img.width() as f32, img.height() as f32);
     let avail = ui.available_size();
-    let scale = (avail.x / iw).min((avail.y - 22.0).max(60.0) / ih).max(0.05);
+    let scale = (avail.x / iw)
+        .min((avail.y - 22.0).max(60.0) / ih)
+        .max(0.05);
     let size = Vec2::new(iw * scale, ih * scale);
     let response = ui.add(egui::Image::new((tex.id(), size)).sense(Sense::hover()));
     let rect = response.rect;
     let painter = ui.painter_at(rect);
-    let to_screen = |x: f64, y: f64| pos2(rect.min.x + x as f32 * scale, rect.min.y + y as f32 * scale);
+    let to_screen =
+        |x: f64, y: f64| pos2(rect.min.x + x as f32 * scale, rect.min.y + y as f32 * scale);
 
     if let Some(t) = trace {
         let gss = &t.gss;
@@ -137,11 +140,8 @@ pub fn show(state: &AppState, cache: &mut UiCache, ui: &mut Ui) -> Vec<Action> {
                     gss.target.label, gss.skill, gss.target.score
                 );
                 let at = to_screen(b[0], b[1]) - Vec2::new(0.0, 2.0);
-                let galley = painter.layout_no_wrap(
-                    text,
-                    egui::FontId::proportional(13.0),
-                    Color32::WHITE,
-                );
+                let galley =
+                    painter.layout_no_wrap(text, egui::FontId::proportional(13.0), Color32::WHITE);
                 let bg = Rect::from_min_size(at - Vec2::new(0.0, galley.size().y), galley.size())
                     .expand(2.0);
                 painter.rect_filled(bg, 2.0, Color32::from_rgba_unmultiplied(255, 60, 200, 200));
@@ -152,7 +152,11 @@ pub fn show(state: &AppState, cache: &mut UiCache, ui: &mut Ui) -> Vec<Action> {
             let cam = &t.camera;
             let mut pts = vec![
                 ("a_in", t.tcp_a_in, A_IN),
-                ("a*", t.poses.a_star.world_from_tcp.translation.vector.into(), A_STAR),
+                (
+                    "a*",
+                    t.poses.a_star.world_from_tcp.translation.vector.into(),
+                    A_STAR,
+                ),
             ];
             if let Some(p) = state.a_star_poses() {
                 pts[1].1 = p.world_from_tcp.translation.vector.into();

@@ -16,7 +16,13 @@ fn ellipse(c: [f64; 2], cov: [[f64; 2]; 2]) -> Vec<[f64; 2]> {
     let det = a * d - b * b;
     let disc = (tr * tr / 4.0 - det).max(0.0).sqrt();
     let (l1, l2) = (tr / 2.0 + disc, (tr / 2.0 - disc).max(0.0));
-    let angle = if b.abs() > 1e-15 { (l1 - a).atan2(b) } else if a >= d { 0.0 } else { std::f64::consts::FRAC_PI_2 };
+    let angle = if b.abs() > 1e-15 {
+        (l1 - a).atan2(b)
+    } else if a >= d {
+        0.0
+    } else {
+        std::f64::consts::FRAC_PI_2
+    };
     let (r1, r2) = (2.0 * l1.sqrt(), 2.0 * l2.sqrt());
     (0..=48)
         .map(|k| {
@@ -61,7 +67,8 @@ pub fn show(state: &AppState, _cache: &mut UiCache, ui: &mut Ui) -> Vec<Action> 
         r.component,
         r.most_responsible,
         r.moved,
-        r.radius.map_or(String::new(), |x| format!(" · radius {x:.2}"))
+        r.radius
+            .map_or(String::new(), |x| format!(" · radius {x:.2}"))
     ));
     let Some(view) = state.gmm_views.get(&t.skill) else {
         ui.label(format!("no mixture view for {}", t.skill));
@@ -79,7 +86,10 @@ pub fn show(state: &AppState, _cache: &mut UiCache, ui: &mut Ui) -> Vec<Action> 
     let h = ((ui.available_height() - 200.0) / 1.0).clamp(150.0, 320.0);
     let w = (ui.available_width() / 2.0 - 8.0).max(120.0);
     ui.horizontal(|ui| {
-        for (name, (i, j)) in [("XY (top view)", (0usize, 1usize)), ("XZ (side view)", (0, 2))] {
+        for (name, (i, j)) in [
+            ("XY (top view)", (0usize, 1usize)),
+            ("XZ (side view)", (0, 2)),
+        ] {
             ui.vertical(|ui| {
                 ui.label(format!("{name}, metres"));
                 Plot::new(format!("gmm-{name}"))
@@ -91,16 +101,26 @@ pub fn show(state: &AppState, _cache: &mut UiCache, ui: &mut Ui) -> Vec<Action> 
                     .y_axis_label(["x", "y", "z"][j])
                     .show(ui, |p| {
                         let pts: PlotPoints = view.points.iter().map(|q| [q[i], q[j]]).collect();
-                        p.points(Points::new("demonstrations", pts).radius(2.0).color(Color32::GRAY));
+                        p.points(
+                            Points::new("demonstrations", pts)
+                                .radius(2.0)
+                                .color(Color32::GRAY),
+                        );
                         for (k, c) in view.components.iter().enumerate() {
                             let cov = [
                                 [c.covariance[i][i], c.covariance[i][j]],
                                 [c.covariance[j][i], c.covariance[j][j]],
                             ];
                             let (colour, name) = if k == r.component {
-                                (Color32::from_rgb(240, 60, 200), format!("nearest: component {k} (2σ)"))
+                                (
+                                    Color32::from_rgb(240, 60, 200),
+                                    format!("nearest: component {k} (2σ)"),
+                                )
                             } else {
-                                (Color32::from_rgb(110, 110, 240), "components (2σ)".to_string())
+                                (
+                                    Color32::from_rgb(110, 110, 240),
+                                    "components (2σ)".to_string(),
+                                )
                             };
                             p.line(
                                 Line::new(
@@ -110,10 +130,22 @@ pub fn show(state: &AppState, _cache: &mut UiCache, ui: &mut Ui) -> Vec<Action> 
                                 .color(colour),
                             );
                         }
-                        p.points(Points::new("a_in", vec![[t.tcp_a_in[i], t.tcp_a_in[j]]]).radius(5.0).color(A_IN));
-                        p.points(Points::new("a*", vec![[a_star_tcp[i], a_star_tcp[j]]]).radius(5.0).color(A_STAR));
+                        p.points(
+                            Points::new("a_in", vec![[t.tcp_a_in[i], t.tcp_a_in[j]]])
+                                .radius(5.0)
+                                .color(A_IN),
+                        );
+                        p.points(
+                            Points::new("a*", vec![[a_star_tcp[i], a_star_tcp[j]]])
+                                .radius(5.0)
+                                .color(A_STAR),
+                        );
                         if let Some(e) = expert_tcp {
-                            p.points(Points::new("expert", vec![[e[i], e[j]]]).radius(5.0).color(EXPERT));
+                            p.points(
+                                Points::new("expert", vec![[e[i], e[j]]])
+                                    .radius(5.0)
+                                    .color(EXPERT),
+                            );
                         }
                     });
             });

@@ -43,14 +43,16 @@ pub fn show(state: &AppState, _cache: &mut UiCache, ui: &mut Ui) -> Vec<Action> 
             }
             let l = ui.label("instruction");
             let mut text = r.instruction.clone();
-            ui.add(egui::TextEdit::singleline(&mut text).desired_width(360.0)).labelled_by(l.id);
+            ui.add(egui::TextEdit::singleline(&mut text).desired_width(360.0))
+                .labelled_by(l.id);
             ui.end_row();
             if text != r.instruction {
                 actions.push(Action::Record(RecordAction::Instruction(text)));
             }
             let l = ui.label("file (MCAP)");
             let mut path = r.path.clone();
-            ui.add(egui::TextEdit::singleline(&mut path).desired_width(360.0)).labelled_by(l.id);
+            ui.add(egui::TextEdit::singleline(&mut path).desired_width(360.0))
+                .labelled_by(l.id);
             ui.end_row();
             if path != r.path {
                 actions.push(Action::Record(RecordAction::Path(path)));
@@ -58,56 +60,92 @@ pub fn show(state: &AppState, _cache: &mut UiCache, ui: &mut Ui) -> Vec<Action> 
         });
     });
     ui.horizontal(|ui| {
-        if ui.add_enabled(idle, egui::Button::new("Start recording")).clicked() {
+        if ui
+            .add_enabled(idle, egui::Button::new("Start recording"))
+            .clicked()
+        {
             actions.push(Action::Record(RecordAction::Start));
         }
-        if ui.add_enabled(!idle, egui::Button::new("-> save, next")).clicked() {
+        if ui
+            .add_enabled(!idle, egui::Button::new("-> save, next"))
+            .clicked()
+        {
             actions.push(Action::Record(RecordAction::Next));
         }
-        if ui.add_enabled(!idle, egui::Button::new("<- redo")).clicked() {
+        if ui
+            .add_enabled(!idle, egui::Button::new("<- redo"))
+            .clicked()
+        {
             actions.push(Action::Record(RecordAction::Redo));
         }
-        if ui.add_enabled(!idle, egui::Button::new("Esc stop")).clicked() {
+        if ui
+            .add_enabled(!idle, egui::Button::new("Esc stop"))
+            .clicked()
+        {
             actions.push(Action::Record(RecordAction::Stop));
         }
     });
     if let Some(s) = &r.session {
         let (jhz, fhz, dropped) = s.rates(&state.teleop);
-        egui::Grid::new("record-status").striped(true).show(ui, |ui| {
-            let mut row = |k: &str, v: String| {
-                ui.label(k);
-                ui.label(v);
-                ui.end_row();
-            };
-            row("file", s.handle.path.display().to_string());
-            row("episodes saved", format!("{} (discarded {})", s.saved, s.discarded));
-            row(
-                "episode",
-                if s.in_episode {
+        egui::Grid::new("record-status")
+            .striped(true)
+            .show(ui, |ui| {
+                let mut row = |k: &str, v: String| {
+                    ui.label(k);
+                    ui.label(v);
+                    ui.end_row();
+                };
+                row("file", s.handle.path.display().to_string());
+                row(
+                    "episodes saved",
+                    format!("{} (discarded {})", s.saved, s.discarded),
+                );
+                row(
+                    "episode",
+                    if s.in_episode {
+                        format!(
+                            "{} · {:.1} s · label {}",
+                            s.saved,
+                            state.teleop.sim_time - s.sim_t0,
+                            if s.label.is_some() {
+                                "taken"
+                            } else {
+                                "not yet (close the gripper)"
+                            }
+                        )
+                    } else {
+                        "—".into()
+                    },
+                );
+                row(
+                    "joint states",
                     format!(
-                        "{} · {:.1} s · label {}",
-                        s.saved,
-                        state.teleop.sim_time - s.sim_t0,
-                        if s.label.is_some() { "taken" } else { "not yet (close the gripper)" }
-                    )
-                } else {
-                    "—".into()
-                },
-            );
-            row("joint states", format!("{} · {jhz:.1} Hz (target {:.0})", s.joints_sent, 1.0 / TICK_S));
-            row("frames", format!("{} · {fhz:.1} Hz (target {FRAME_HZ:.0})", s.frames_sent));
-            row(
-                "dropped frames",
-                format!(
-                    "{dropped} · writer backlog {} (max {})",
-                    s.handle.backlog(),
-                    s.handle.max_backlog.load(std::sync::atomic::Ordering::SeqCst)
-                ),
-            );
-        });
+                        "{} · {jhz:.1} Hz (target {:.0})",
+                        s.joints_sent,
+                        1.0 / TICK_S
+                    ),
+                );
+                row(
+                    "frames",
+                    format!("{} · {fhz:.1} Hz (target {FRAME_HZ:.0})", s.frames_sent),
+                );
+                row(
+                    "dropped frames",
+                    format!(
+                        "{dropped} · writer backlog {} (max {})",
+                        s.handle.backlog(),
+                        s.handle
+                            .max_backlog
+                            .load(std::sync::atomic::Ordering::SeqCst)
+                    ),
+                );
+            });
     }
     if let Some(m) = &r.message {
-        if m.starts_with("not saved") || m.contains("error") || m.contains(": ") && m.contains("dropped") {
+        if m.starts_with("not saved")
+            || m.contains("error")
+            || m.contains(": ") && m.contains("dropped")
+        {
             ui.colored_label(BAD, m);
         } else {
             ui.label(m);

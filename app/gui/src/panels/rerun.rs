@@ -27,7 +27,8 @@ pub fn show(state: &AppState, _cache: &mut UiCache, ui: &mut Ui) -> Vec<Action> 
         ui.end_row();
         let l = ui.label(".rrd file");
         let mut rrd = r.rrd.clone();
-        ui.add(egui::TextEdit::singleline(&mut rrd).desired_width(360.0)).labelled_by(l.id);
+        ui.add(egui::TextEdit::singleline(&mut rrd).desired_width(360.0))
+            .labelled_by(l.id);
         if rrd != r.rrd {
             actions.push(Action::Rerun(RerunAction::RrdPath(rrd)));
         }
@@ -35,10 +36,16 @@ pub fn show(state: &AppState, _cache: &mut UiCache, ui: &mut Ui) -> Vec<Action> 
     });
     ui.horizontal(|ui| {
         let can = state.trace.is_some() && !r.busy;
-        if ui.add_enabled(can, egui::Button::new("Send to Rerun")).clicked() {
+        if ui
+            .add_enabled(can, egui::Button::new("Send to Rerun"))
+            .clicked()
+        {
             actions.push(Action::Rerun(RerunAction::Send));
         }
-        if ui.add_enabled(can, egui::Button::new("Save .rrd")).clicked() {
+        if ui
+            .add_enabled(can, egui::Button::new("Save .rrd"))
+            .clicked()
+        {
             actions.push(Action::Rerun(RerunAction::Save));
         }
         if r.busy {

@@ -13,11 +13,17 @@ pub const KEYS: [(&str, &str); 14] = [
     ("A / D", "TCP +y / −y"),
     ("R / F", "TCP up / down"),
     ("Q / E", "TCP yaw + / −"),
-    ("G", "gripper open / close (closing takes the episode's label)"),
+    (
+        "G",
+        "gripper open / close (closing takes the episode's label)",
+    ),
     ("H", "home"),
     ("Space", "e-stop (freezes every motion until reset)"),
     ("Enter", "step (in the instruction field)"),
-    ("Right arrow", "record: save the episode, next on a new scene"),
+    (
+        "Right arrow",
+        "record: save the episode, next on a new scene",
+    ),
     ("Left arrow", "record: discard the episode, record it again"),
     ("Esc", "record: stop (saves a labelled episode)"),
     ("drag / scroll", "3-D view: orbit, pan (right drag), zoom"),
@@ -27,8 +33,12 @@ pub fn show(state: &AppState, _cache: &mut UiCache, ui: &mut Ui) -> Vec<Action> 
     let mut actions = Vec::new();
     let t = &state.teleop;
     ui.horizontal(|ui| {
-        let estop = egui::Button::new(RichText::new("E-STOP (Space)").strong().color(Color32::WHITE))
-            .fill(BAD);
+        let estop = egui::Button::new(
+            RichText::new("E-STOP (Space)")
+                .strong()
+                .color(Color32::WHITE),
+        )
+        .fill(BAD);
         if ui.add(estop).clicked() {
             actions.push(Action::Teleop(TeleopAction::EStop));
         }
@@ -41,30 +51,43 @@ pub fn show(state: &AppState, _cache: &mut UiCache, ui: &mut Ui) -> Vec<Action> 
     });
     if let Some(m) = &t.message {
         let refused = m.starts_with("refused") || m.contains("E-STOP") || m.contains("limit");
-        ui.label(if refused { RichText::new(m).color(BAD) } else { RichText::new(m) });
+        ui.label(if refused {
+            RichText::new(m).color(BAD)
+        } else {
+            RichText::new(m)
+        });
     }
-    egui::Grid::new("teleop-joints").striped(true).show(ui, |ui| {
-        ui.strong("joint");
-        ui.strong("angle");
-        ui.strong("limits");
-        ui.strong("");
-        ui.end_row();
-        let names = state.robot.joint_names();
-        for i in 0..6 {
-            let l = state.robot.limits()[i];
-            let sel = i == t.selected;
-            if ui.selectable_label(sel, format!("{} {}", i + 1, names[i])).clicked() {
-                actions.push(Action::Teleop(TeleopAction::Select(i)));
-            }
-            let q = t.joints.0[i];
-            let at = t.at_limit == Some(i);
-            ui.label(if at { RichText::new(deg(q)).color(BAD) } else { RichText::new(deg(q)) });
-            ui.label(format!("{} … {}", deg(l.lower), deg(l.upper)));
-            let frac = ((q - l.lower) / (l.upper - l.lower)) as f32;
-            ui.add(egui::ProgressBar::new(frac.clamp(0.0, 1.0)).desired_width(120.0));
+    egui::Grid::new("teleop-joints")
+        .striped(true)
+        .show(ui, |ui| {
+            ui.strong("joint");
+            ui.strong("angle");
+            ui.strong("limits");
+            ui.strong("");
             ui.end_row();
-        }
-    });
+            let names = state.robot.joint_names();
+            for i in 0..6 {
+                let l = state.robot.limits()[i];
+                let sel = i == t.selected;
+                if ui
+                    .selectable_label(sel, format!("{} {}", i + 1, names[i]))
+                    .clicked()
+                {
+                    actions.push(Action::Teleop(TeleopAction::Select(i)));
+                }
+                let q = t.joints.0[i];
+                let at = t.at_limit == Some(i);
+                ui.label(if at {
+                    RichText::new(deg(q)).color(BAD)
+                } else {
+                    RichText::new(deg(q))
+                });
+                ui.label(format!("{} … {}", deg(l.lower), deg(l.upper)));
+                let frac = ((q - l.lower) / (l.upper - l.lower)) as f32;
+                ui.add(egui::ProgressBar::new(frac.clamp(0.0, 1.0)).desired_width(120.0));
+                ui.end_row();
+            }
+        });
     let tcp = state.robot.tcp(&t.joints).translation.vector;
     ui.label(format!(
         "TCP ({:.0}, {:.0}, {:.0}) mm · gripper {} · sim clock {:.2} s · refused {} · dropped {:.2} s",
@@ -77,15 +100,28 @@ pub fn show(state: &AppState, _cache: &mut UiCache, ui: &mut Ui) -> Vec<Action> 
         t.dropped_s
     ));
     let mut js = t.joint_speed_deg_s;
-    if ui.add(egui::Slider::new(&mut js, 1.0..=90.0).text("joint speed (deg/s)")).changed() {
+    if ui
+        .add(egui::Slider::new(&mut js, 1.0..=90.0).text("joint speed (deg/s)"))
+        .changed()
+    {
         actions.push(Action::Teleop(TeleopAction::JointSpeed(js)));
     }
     let mut cs = t.cart_speed_mm_s;
-    if ui.add(egui::Slider::new(&mut cs, 5.0..=250.0).text("TCP speed (mm/s)")).changed() {
+    if ui
+        .add(egui::Slider::new(&mut cs, 5.0..=250.0).text("TCP speed (mm/s)"))
+        .changed()
+    {
         actions.push(Action::Teleop(TeleopAction::CartSpeed(cs)));
     }
     ui.horizontal(|ui| {
-        if ui.button(if t.gripper_closed() { "Open gripper (G)" } else { "Close gripper (G)" }).clicked() {
+        if ui
+            .button(if t.gripper_closed() {
+                "Open gripper (G)"
+            } else {
+                "Close gripper (G)"
+            })
+            .clicked()
+        {
             actions.push(Action::Teleop(TeleopAction::ToggleGripper));
         }
         if ui.button("Home (H)").clicked() {
@@ -109,7 +145,9 @@ pub fn show(state: &AppState, _cache: &mut UiCache, ui: &mut Ui) -> Vec<Action> 
         }
     });
     if let Some(p) = &t.path {
-        ui.add(egui::ProgressBar::new((p.t / p.duration) as f32).text(format!("moving to {}", p.name)));
+        ui.add(
+            egui::ProgressBar::new((p.t / p.duration) as f32).text(format!("moving to {}", p.name)),
+        );
     }
     ui.separator();
     ui.strong("Keys");

@@ -24,8 +24,13 @@ pub fn show(state: &AppState, cache: &mut UiCache, ui: &mut Ui) -> Vec<Action> {
         if path != tl.path {
             actions.push(Action::Timeline(TimelineAction::Path(path.clone())));
         }
-        if ui.add_enabled(!tl.loading, egui::Button::new("Open")).clicked() {
-            actions.push(Action::Timeline(TimelineAction::Open(PathBuf::from(path.trim()))));
+        if ui
+            .add_enabled(!tl.loading, egui::Button::new("Open"))
+            .clicked()
+        {
+            actions.push(Action::Timeline(TimelineAction::Open(PathBuf::from(
+                path.trim(),
+            ))));
         }
         if tl.loading {
             ui.spinner();
@@ -64,7 +69,10 @@ pub fn show(state: &AppState, cache: &mut UiCache, ui: &mut Ui) -> Vec<Action> {
                 let ep = &e.episode;
                 let n = ep.frames.len();
                 ui.horizontal(|ui| {
-                    if ui.button(if tl.playing { "Pause" } else { "Play" }).clicked() {
+                    if ui
+                        .button(if tl.playing { "Pause" } else { "Play" })
+                        .clicked()
+                    {
                         actions.push(Action::Timeline(TimelineAction::Play(!tl.playing)));
                     }
                     let mut f = tl.frame.min(n.saturating_sub(1));
@@ -168,13 +176,20 @@ pub fn show(state: &AppState, cache: &mut UiCache, ui: &mut Ui) -> Vec<Action> {
                     t.object,
                     t.trial,
                     t.scene_seed,
-                    if t.distractors.is_empty() { "none".into() } else { t.distractors.join(", ") },
+                    if t.distractors.is_empty() {
+                        "none".into()
+                    } else {
+                        t.distractors.join(", ")
+                    },
                     t.expected_skill,
                     t.chosen_skill.map_or("—".into(), |s| s.to_string())
                 ));
                 if let Some(e) = t.position_error_m {
-                    ui.label(format!("position error {:.1} mm · IoU {}", e * 1e3,
-                        t.iou.map_or("—".into(), |v| format!("{v:.2}"))));
+                    ui.label(format!(
+                        "position error {:.1} mm · IoU {}",
+                        e * 1e3,
+                        t.iou.map_or("—".into(), |v| format!("{v:.2}"))
+                    ));
                 }
                 if let Some(f) = &t.failure {
                     ui.colored_label(BAD, format!("failure: {f}"));
@@ -193,18 +208,24 @@ pub fn show(state: &AppState, cache: &mut UiCache, ui: &mut Ui) -> Vec<Action> {
                     }
                 });
                 if let Some(c) = tl.comparison.as_ref().filter(|c| c.trial == tl.trial) {
-                    egui::Grid::new("timeline-compare").striped(true).show(ui, |ui| {
-                        ui.strong("");
-                        ui.strong("stored");
-                        ui.strong("re-run");
-                        ui.end_row();
-                        for (what, a, b, same) in &c.lines {
-                            ui.label(what);
-                            ui.label(a);
-                            ui.label(if *same { RichText::new(b) } else { RichText::new(b).color(BAD) });
+                    egui::Grid::new("timeline-compare")
+                        .striped(true)
+                        .show(ui, |ui| {
+                            ui.strong("");
+                            ui.strong("stored");
+                            ui.strong("re-run");
                             ui.end_row();
-                        }
-                    });
+                            for (what, a, b, same) in &c.lines {
+                                ui.label(what);
+                                ui.label(a);
+                                ui.label(if *same {
+                                    RichText::new(b)
+                                } else {
+                                    RichText::new(b).color(BAD)
+                                });
+                                ui.end_row();
+                            }
+                        });
                 }
             }
         }

@@ -14,7 +14,10 @@ pub fn show(state: &AppState, cache: &mut UiCache, ui: &mut Ui) -> Vec<Action> {
         ui.strong("3-D");
         ui.checkbox(&mut v.ghost_a_in, egui::RichText::new("a_in").color(A_IN));
         ui.checkbox(&mut v.ghost_a_star, egui::RichText::new("a*").color(A_STAR));
-        ui.checkbox(&mut v.ghost_expert, egui::RichText::new("expert").color(EXPERT));
+        ui.checkbox(
+            &mut v.ghost_expert,
+            egui::RichText::new("expert").color(EXPERT),
+        );
         ui.checkbox(&mut v.frames, "TCP frames");
         ui.checkbox(&mut v.frustum, "camera");
         ui.checkbox(&mut v.gmm, "GMM 2σ");
@@ -95,16 +98,22 @@ pub fn show(state: &AppState, cache: &mut UiCache, ui: &mut Ui) -> Vec<Action> {
             px[1] as f32 / gpu::TEX_H as f32,
         ),
     );
-    ui.painter()
-        .image(tex, rect, uv, egui::Color32::WHITE);
+    ui.painter().image(tex, rect, uv, egui::Color32::WHITE);
     actions
 }
 
 /// The toggles that change the geometry, as bits.
 fn view_key(v: &View3d) -> u64 {
-    [v.ghost_a_in, v.ghost_a_star, v.ghost_expert, v.frames, v.frustum, v.gmm]
-        .iter()
-        .enumerate()
-        .map(|(i, b)| (*b as u64) << i)
-        .sum()
+    [
+        v.ghost_a_in,
+        v.ghost_a_star,
+        v.ghost_expert,
+        v.frames,
+        v.frustum,
+        v.gmm,
+    ]
+    .iter()
+    .enumerate()
+    .map(|(i, b)| (*b as u64) << i)
+    .sum()
 }

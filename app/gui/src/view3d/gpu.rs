@@ -258,10 +258,11 @@ impl egui_wgpu::CallbackTrait for Draw {
         pass.set_scissor_rect(0, 0, w, h);
         pass.set_bind_group(0, &gpu.bind_group, &[]);
         if let Some((_, bufs, counts)) = &gpu.buffers {
-            for (pipeline, (buf, n)) in [&gpu.opaque, &gpu.lines, &gpu.ghost]
-                .into_iter()
-                .zip([(&bufs[0], counts[0]), (&bufs[2], counts[2]), (&bufs[1], counts[1])])
-            {
+            for (pipeline, (buf, n)) in [&gpu.opaque, &gpu.lines, &gpu.ghost].into_iter().zip([
+                (&bufs[0], counts[0]),
+                (&bufs[2], counts[2]),
+                (&bufs[1], counts[1]),
+            ]) {
                 if n > 0 {
                     pass.set_pipeline(pipeline);
                     pass.set_vertex_buffer(0, buf.slice(..));
