@@ -184,12 +184,17 @@ impl LineChart {
                 chart.draw_series(pts.iter().map(|&p| Circle::new(p, 3, colour.filled())))?;
             }
             if let Some(err) = &s.error {
-                chart.draw_series(s.points.iter().zip(err).filter_map(
-                    |(&(x, _), &(lo, hi))| {
-                        (x.is_finite() && lo.is_finite() && hi.is_finite())
-                            .then(|| ErrorBar::new_vertical(x, lo, (lo + hi) / 2.0, hi, colour, 8))
-                    },
-                ))?;
+                chart.draw_series(
+                    s.points
+                        .iter()
+                        .zip(err)
+                        .filter(|(&(x, _), &(lo, hi))| {
+                            x.is_finite() && lo.is_finite() && hi.is_finite()
+                        })
+                        .map(|(&(x, _), &(lo, hi))| {
+                            ErrorBar::new_vertical(x, lo, (lo + hi) / 2.0, hi, colour, 8)
+                        }),
+                )?;
             }
         }
         chart

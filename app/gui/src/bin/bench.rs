@@ -159,7 +159,11 @@ fn main() -> Result<()> {
         let dt = now.duration_since(last).as_secs_f64();
         last = now;
         // Sweep joint 1 back and forth.
-        let dir_sign = if (k / 180) % 2 == 0 { 1.0 } else { -1.0 };
+        let dir_sign = if (k / 180).is_multiple_of(2) {
+            1.0
+        } else {
+            -1.0
+        };
         k += 1;
         app.state.poll();
         app.state.apply(Action::Tick {

@@ -88,8 +88,8 @@ pub fn show(state: &AppState, cache: &mut UiCache, ui: &mut Ui) -> Vec<Action> {
         ui.strong("a_in − expert");
         ui.end_row();
         let names = state.robot.joint_names();
-        for i in 0..6 {
-            ui.label(format!("{} {}", i + 1, names[i]));
+        for (i, name) in names.iter().enumerate() {
+            ui.label(format!("{} {}", i + 1, name));
             ui.label(deg(t.a_in.0[i]));
             ui.label(deg(a_star.0[i]));
             match expert {

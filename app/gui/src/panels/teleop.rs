@@ -66,11 +66,11 @@ pub fn show(state: &AppState, _cache: &mut UiCache, ui: &mut Ui) -> Vec<Action> 
             ui.strong("");
             ui.end_row();
             let names = state.robot.joint_names();
-            for i in 0..6 {
+            for (i, name) in names.iter().enumerate() {
                 let l = state.robot.limits()[i];
                 let sel = i == t.selected;
                 if ui
-                    .selectable_label(sel, format!("{} {}", i + 1, names[i]))
+                    .selectable_label(sel, format!("{} {}", i + 1, name))
                     .clicked()
                 {
                     actions.push(Action::Teleop(TeleopAction::Select(i)));

@@ -85,7 +85,7 @@ pub fn show(state: &AppState, cache: &mut UiCache, ui: &mut Ui) -> Vec<Action> {
                     }
                 });
                 let (img, key) = match ep.frames.get(tl.frame) {
-                    Some(fr) => (&fr.rgb, (tl.episode as u64) << 32 | tl.frame as u64 + 1),
+                    Some(fr) => (&fr.rgb, ((tl.episode as u64) << 32) | (tl.frame as u64 + 1)),
                     None => (&ep.rgb, (tl.episode as u64) << 32),
                 };
                 let tex = cache.texture(ui.ctx(), "timeline-frame", key, || rgb_image(img));
