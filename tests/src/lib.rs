@@ -83,3 +83,24 @@ pub fn run_err(dir: &Path, args: &[&str]) -> String {
     );
     String::from_utf8_lossy(&out.stderr).into_owned()
 }
+
+/// Runs `rgmp scene --seed SEED --objects OBJECTS` in `dir` (writing `s.png` and `s.json`) and
+/// returns the scene's JSON (camera, objects with boxes and expert targets).
+pub fn scene_json(dir: &Path, seed: &str, objects: &str) -> serde_json::Value {
+    run_ok(
+        dir,
+        &[
+            "scene",
+            "--seed",
+            seed,
+            "--objects",
+            objects,
+            "--out",
+            "s.png",
+            "--json",
+            "s.json",
+        ],
+    );
+    let text = std::fs::read_to_string(dir.join("s.json")).expect("rgmp scene wrote s.json");
+    serde_json::from_str(&text).expect("rgmp scene wrote JSON")
+}

@@ -2,27 +2,12 @@
 //! objects on scenes the expert was never shown; the same targets perturbed fail; `--rrd`
 //! records the motion; bad input is refused naming the field.
 
-use rgmp_tests::{run_err, run_ok};
+use rgmp_tests::{run_err, run_ok, scene_json};
 use std::path::Path;
 
 /// The expert's target for object `index` of the scene (seed, objects), as `q1,..,q6`.
 fn expert_target(dir: &Path, seed: &str, objects: &str, index: usize) -> Vec<f64> {
-    run_ok(
-        dir,
-        &[
-            "scene",
-            "--seed",
-            seed,
-            "--objects",
-            objects,
-            "--out",
-            "s.png",
-            "--json",
-            "s.json",
-        ],
-    );
-    let v: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(dir.join("s.json")).unwrap()).unwrap();
+    let v = scene_json(dir, seed, objects);
     v["objects"][index]["expert_target"]
         .as_array()
         .unwrap()

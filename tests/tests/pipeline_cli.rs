@@ -2,7 +2,7 @@
 //! evaluate, report, Rerun recording), then `rgmp run` and `rgmp eval` on its skills, and the
 //! bad inputs they must refuse clearly.
 
-use rgmp_tests::{run_err, run_ok};
+use rgmp_tests::{run_err, run_ok, scene_json};
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
@@ -85,24 +85,6 @@ fn demo_writes_skills_report_and_a_recording_with_every_view() {
     }
 }
 
-fn scene(dir: &Path, seed: &str, objects: &str) -> serde_json::Value {
-    run_ok(
-        dir,
-        &[
-            "scene",
-            "--seed",
-            seed,
-            "--objects",
-            objects,
-            "--out",
-            "s.png",
-            "--json",
-            "s.json",
-        ],
-    );
-    serde_json::from_str(&std::fs::read_to_string(dir.join("s.json")).unwrap()).unwrap()
-}
-
 fn iou(a: &[f64], b: &[f64]) -> f64 {
     let ix = (a[2].min(b[2]) - a[0].max(b[0])).max(0.0);
     let iy = (a[3].min(b[3]) - a[1].max(b[1])).max(0.0);
@@ -132,7 +114,7 @@ fn run_finds_the_target_and_picks_its_skill() {
         ),
         ("23", "tissue,box", "hand me the tissue", "top_pinch"),
     ] {
-        let truth = scene(dir.path(), seed, objects);
+        let truth = scene_json(dir.path(), seed, objects);
         let out = run_ok(
             dir.path(),
             &[
@@ -331,7 +313,7 @@ fn bad_inputs_are_refused_clearly() {
     let skills = demo().join("skills");
     let dir = tempfile::tempdir().unwrap();
     let p = dir.path();
-    scene(p, "31", "fanta,cup");
+    scene_json(p, "31", "fanta,cup");
     let s = skills.to_str().unwrap();
     // A missing skill folder.
     let err = run_err(
