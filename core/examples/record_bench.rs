@@ -74,12 +74,37 @@ fn ms(d: Duration) -> f64 {
 }
 
 fn main() {
-    let out_dir = std::env::args()
-        .nth(1)
-        .map(std::path::PathBuf::from)
-        .unwrap_or_else(std::env::temp_dir);
+    // `record_bench [OUT_DIR] [--episodes N] [--frame-width W]`: with --episodes (phase 3 only)
+    // the per-episode cost over N episodes, on frames cropped to W pixels wide (4:3), so that
+    // 1,000 episodes fit a tmpfs folder.
+    let mut args = std::env::args().skip(1);
+    let (mut out_dir, mut episodes, mut crop) = (None, None, None);
+    while let Some(a) = args.next() {
+        let mut num = |name: &str| -> usize {
+            args.next()
+                .and_then(|v| v.parse().ok())
+                .unwrap_or_else(|| panic!("{name} takes a number"))
+        };
+        match a.as_str() {
+            "--episodes" => episodes = Some(num("--episodes")),
+            "--frame-width" => crop = Some(num("--frame-width") as u32),
+            _ => out_dir = Some(std::path::PathBuf::from(a)),
+        }
+    }
+    let out_dir = out_dir.unwrap_or_else(std::env::temp_dir);
     let frames: Vec<RgbImage> = (0..30).map(frame).collect();
     assert_eq!(ARM_JOINT_NAMES.len(), 6);
+    if let Some(n) = episodes {
+        let w = crop.unwrap_or(W).min(W);
+        let frames: Vec<RgbImage> = frames
+            .iter()
+            .map(|f| image::imageops::crop_imm(f, 0, 0, w, w * 3 / 4).to_image())
+            .collect();
+        for sync in [true, false] {
+            per_episode_cost(&out_dir, &frames, sync, n);
+        }
+        return;
+    }
 
     println!("== 1. PNG level for one 640x480 frame (mean of 20 encodes)");
     for (name, level) in [
@@ -161,26 +186,28 @@ fn main() {
     std::fs::remove_file(&path).unwrap();
 
     for sync in [true, false] {
-        per_episode_cost(&out_dir, &frames, sync);
+        per_episode_cost(&out_dir, &frames, sync, 200);
     }
 }
 
-/// Phase 3: 200 one-second episodes; prints episode 1 against episode 200.
-fn per_episode_cost(out_dir: &std::path::Path, frames: &[RgbImage], sync: bool) {
+/// Phase 3: `n` one-second episodes; prints the first episodes against the last.
+fn per_episode_cost(out_dir: &std::path::Path, frames: &[RgbImage], sync: bool, n: usize) {
+    assert!(n >= 20, "at least 20 episodes");
+    let (fw, fh) = frames[0].dimensions();
     println!(
-        "== 3. 200 episodes of 1 s (30 frames + 100 joint states) in one file, fsync per episode: {sync}"
+        "== 3. {n} episodes of 1 s (30 {fw}x{fh} frames + 100 joint states) in one file, fsync per episode: {sync}"
     );
-    let path = out_dir.join(format!("record_bench_200_{}.mcap", std::process::id()));
+    let path = out_dir.join(format!("record_bench_{n}_{}.mcap", std::process::id()));
     let _ = std::fs::remove_file(&path);
     let options = RecorderOptions {
         sync,
         ..RecorderOptions::default()
     };
     let mut rec = Recorder::create_with(&path, options).unwrap();
-    let (mut times, mut ends) = (Vec::with_capacity(200), Vec::with_capacity(200));
-    let mut cpu = Vec::with_capacity(201);
+    let (mut times, mut ends) = (Vec::with_capacity(n), Vec::with_capacity(n));
+    let mut cpu = Vec::with_capacity(n + 1);
     cpu.push(thread_cpu_secs());
-    for ep in 0..200 {
+    for ep in 0..n {
         let t0 = Timestamp::now();
         let start = Instant::now();
         rec.begin_episode(meta(), t0, &frames[ep % 30], None)
@@ -199,31 +226,64 @@ fn per_episode_cost(out_dir: &std::path::Path, frames: &[RgbImage], sync: bool) 
         times.push(start.elapsed());
         cpu.push(thread_cpu_secs());
     }
+    let f = Instant::now();
     rec.finish().unwrap();
+    let finish = f.elapsed();
     let median = |s: &[Duration]| {
         let mut v = s.to_vec();
         v.sort();
         ms(pct(&v, 0.5))
     };
-    let (first, last) = (times[0], times[199]);
+    let (first, last) = (times[0], times[n - 1]);
     println!(
-        "  episode 1: {:.1} ms, episode 200: {:.1} ms (ratio {:.3})",
+        "  episode 1: {:.1} ms, episode {n}: {:.1} ms (ratio {:.3})",
         ms(first),
         ms(last),
         last.as_secs_f64() / first.as_secs_f64(),
     );
     println!(
-        "  median of episodes 1-10: {:.1} ms (end_episode {:.1} ms), of 191-200: {:.1} ms (end_episode {:.1} ms): ratio {:.3}",
+        "  median of episodes 1-10: {:.1} ms (end_episode {:.1} ms), of {}-{n}: {:.1} ms (end_episode {:.1} ms): ratio {:.3}",
         median(&times[..10]),
         median(&ends[..10]),
-        median(&times[190..]),
-        median(&ends[190..]),
-        median(&times[190..]) / median(&times[..10])
+        n - 9,
+        median(&times[n - 10..]),
+        median(&ends[n - 10..]),
+        median(&times[n - 10..]) / median(&times[..10])
     );
-    if let (Some(a), Some(b), Some(c), Some(d)) = (cpu[0], cpu[10], cpu[190], cpu[200]) {
+    // Blocks of a tenth of the run: CPU time of this thread (immune to other load, 10 ms
+    // resolution) and the median wall time, each against the first block.
+    let block = n / 10;
+    let blocks: Vec<(Option<f64>, f64)> = (0..10)
+        .map(|b| {
+            let (a, z) = (b * block, (b + 1) * block);
+            let cpu = cpu[a].zip(cpu[z]).map(|(a, z)| z - a);
+            (cpu, median(&times[a..z]))
+        })
+        .collect();
+    let line = |pick: &dyn Fn(&(Option<f64>, f64)) -> Option<f64>| -> String {
+        let base = pick(&blocks[0]);
+        blocks
+            .iter()
+            .map(|b| match (pick(b), base) {
+                (Some(v), Some(b0)) if b0 > 0.0 => format!("{:.3}", v / b0),
+                _ => "-".into(),
+            })
+            .collect::<Vec<_>>()
+            .join(" ")
+    };
+    println!(
+        "  per block of {block} episodes, against the first block: CPU time of this thread {}",
+        line(&|b| b.0)
+    );
+    println!(
+        "  per block of {block} episodes, against the first block: median wall time {}",
+        line(&|b| Some(b.1))
+    );
+    if let (Some(a), Some(b), Some(c), Some(d)) = (cpu[0], cpu[block], cpu[n - block], cpu[n]) {
         println!(
-            "  CPU time of this thread (immune to other load): episodes 1-10 {:.2} s, 191-200 {:.2} s: ratio {:.3}",
+            "  CPU time of this thread: episodes 1-{block} {:.2} s, {}-{n} {:.2} s: ratio {:.3}",
             b - a,
+            n - block + 1,
             d - c,
             (d - c) / (b - a)
         );
@@ -231,10 +291,11 @@ fn per_episode_cost(out_dir: &std::path::Path, frames: &[RgbImage], sync: bool) 
     let mut sorted = times.clone();
     sorted.sort();
     println!(
-        "  all 200: median {:.1} ms, min {:.1} ms, max {:.1} ms; file {:.0} MiB",
+        "  all {n}: median {:.1} ms, min {:.1} ms, max {:.1} ms; finish {:.1} ms; file {:.0} MiB",
         ms(pct(&sorted, 0.5)),
         ms(sorted[0]),
-        ms(sorted[199]),
+        ms(sorted[n - 1]),
+        ms(finish),
         std::fs::metadata(&path).unwrap().len() as f64 / (1 << 20) as f64
     );
     std::fs::remove_file(&path).unwrap();

@@ -18,6 +18,7 @@ pub mod expert;
 pub mod geometry;
 pub mod gmm;
 pub mod gss;
+pub mod image_input;
 pub mod library;
 pub mod physics;
 pub mod pipeline;

@@ -28,6 +28,9 @@ pub struct LibraryBuild {
     pub head: Head,
     /// Show training progress bars on stderr.
     pub progress_bars: bool,
+    /// Keep what an interrupted build of the same settings in `out` finished (see
+    /// [`resume_state`]) instead of starting over.
+    pub resume: bool,
 }
 
 impl LibraryBuild {
@@ -41,6 +44,7 @@ impl LibraryBuild {
             preset: Preset::Tiny,
             head: Head::Keypoints,
             progress_bars: false,
+            resume: false,
         }
     }
 }
@@ -101,6 +105,124 @@ pub enum BuildError {
     Collect { skill: Skill, source: CollectError },
     #[error(transparent)]
     Skill(#[from] SkillError),
+    /// `resume` was asked for on a folder an earlier build with other settings wrote.
+    #[error("{}: {problem}", path.display())]
+    Resume { path: PathBuf, problem: String },
+}
+
+/// File in `out` naming the settings of the build that wrote the folder.
+pub const BUILD_STAMP_FILE: &str = "build.json";
+
+/// The settings a build's outputs depend on, written to `out/build.json` when a build starts.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+struct BuildStamp {
+    rgmp_version: String,
+    seed: u64,
+    demos_per_skill: usize,
+    epochs: usize,
+    preset: String,
+    head: String,
+}
+
+impl BuildStamp {
+    fn of(cfg: &LibraryBuild) -> Self {
+        BuildStamp {
+            rgmp_version: env!("CARGO_PKG_VERSION").to_string(),
+            seed: cfg.seed,
+            demos_per_skill: cfg.demos_per_skill,
+            epochs: cfg.epochs,
+            preset: cfg.preset.as_str().to_string(),
+            head: cfg.head.as_str().to_string(),
+        }
+    }
+}
+
+/// How far an earlier build got with one skill.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum SkillProgress {
+    /// Nothing usable: collect and train.
+    ToDo,
+    /// Its demonstrations are recorded (`out/demos/SKILL.mcap`, renamed into place when
+    /// finished): train only.
+    Recorded,
+    /// Its skill folder loads (`SKILL_ROOT/SKILL`, saved atomically when trained): nothing to do.
+    Trained,
+}
+
+/// What an interrupted build in `cfg.out` finished, per skill, in [`Skill::ALL`]'s order; the
+/// second value is false when the folder has no `build.json` (nothing to resume). Errors when
+/// `build.json` names other settings than `cfg`'s, naming the first that differs.
+pub fn resume_state(
+    cfg: &LibraryBuild,
+    skills_root: &Path,
+) -> Result<(Vec<(Skill, SkillProgress)>, bool), BuildError> {
+    let stamp_path = cfg.out.join(BUILD_STAMP_FILE);
+    let todo = || Skill::ALL.map(|s| (s, SkillProgress::ToDo)).to_vec();
+    let text = match std::fs::read_to_string(&stamp_path) {
+        Ok(t) => t,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok((todo(), false)),
+        Err(source) => {
+            return Err(BuildError::Io {
+                path: stamp_path,
+                source,
+            })
+        }
+    };
+    let bad = |problem: String| BuildError::Resume {
+        path: stamp_path.clone(),
+        problem,
+    };
+    let earlier: BuildStamp =
+        serde_json::from_str(&text).map_err(|e| bad(format!("not a build stamp: {e}")))?;
+    let now = BuildStamp::of(cfg);
+    let fields = [
+        ("rgmp version", earlier.rgmp_version.clone(), now.rgmp_version.clone()),
+        ("seed", earlier.seed.to_string(), now.seed.to_string()),
+        (
+            "demonstrations per skill",
+            earlier.demos_per_skill.to_string(),
+            now.demos_per_skill.to_string(),
+        ),
+        ("epochs", earlier.epochs.to_string(), now.epochs.to_string()),
+        ("preset", earlier.preset.clone(), now.preset.clone()),
+        ("head", earlier.head.clone(), now.head.clone()),
+    ];
+    if let Some((field, was, is)) = fields.iter().find(|(_, a, b)| a != b) {
+        return Err(bad(format!(
+            "the interrupted build used {field} {was}, this one asks for {is}; resume with the \
+             same settings, or start over without resuming"
+        )));
+    }
+    let demos_dir = cfg.out.join("demos");
+    let state = Skill::ALL
+        .into_iter()
+        .map(|skill| {
+            let progress = if SkillModel::load(&skills_root.join(skill.as_str()))
+                .is_ok_and(|m| m.skill() == skill)
+            {
+                SkillProgress::Trained
+            } else if demos_dir.join(format!("{skill}.mcap")).is_file() {
+                SkillProgress::Recorded
+            } else {
+                SkillProgress::ToDo
+            };
+            (skill, progress)
+        })
+        .collect();
+    Ok((state, true))
+}
+
+/// Writes `text` to `path` through a temporary sibling and a rename: a reader (or a process
+/// killed part-way) sees the old file or the new one, never half of one.
+pub fn write_atomically(path: &Path, text: &[u8]) -> Result<(), BuildError> {
+    let io = |source| BuildError::Io {
+        path: path.to_path_buf(),
+        source,
+    };
+    let name = path.file_name().unwrap_or_default().to_string_lossy();
+    let tmp = path.with_file_name(format!(".{name}.partial"));
+    std::fs::write(&tmp, text).map_err(io)?;
+    std::fs::rename(&tmp, path).map_err(io)
 }
 
 /// The demonstrations of each skill: the objects the expert grasps with it.
@@ -127,38 +249,26 @@ pub fn build_library(
         path: demos_dir.clone(),
         source,
     })?;
+    let state = if cfg.resume {
+        resume_state(cfg, skills_root)?.0
+    } else {
+        Skill::ALL.map(|s| (s, SkillProgress::ToDo)).to_vec()
+    };
+    let stamp = serde_json::to_string_pretty(&BuildStamp::of(cfg)).expect("a stamp serialises");
+    write_atomically(&cfg.out.join(BUILD_STAMP_FILE), (stamp + "\n").as_bytes())?;
     let mut times = BuildTimes::default();
     let mut models: Vec<SkillModel> = Vec::new();
-    for (i, skill) in Skill::ALL.into_iter().enumerate() {
+    for (i, (skill, done)) in state.into_iter().enumerate() {
+        let skill_dir = skills_root.join(skill.as_str());
+        if done == SkillProgress::Trained {
+            models.push(SkillModel::load(&skill_dir)?);
+            continue;
+        }
         let t = Instant::now();
         let path = demos_dir.join(format!("{skill}.mcap"));
-        if path.exists() {
-            std::fs::remove_file(&path).map_err(|source| BuildError::Io {
-                path: path.clone(),
-                source,
-            })?;
+        if done == SkillProgress::ToDo {
+            collect_demos(cfg, robot, skill, i, &path, &mut progress)?;
         }
-        let targets = skill_targets(skill);
-        let mut collect_cfg = CollectConfig::new(
-            skill,
-            &targets.iter().map(String::as_str).collect::<Vec<_>>(),
-            cfg.demos_per_skill,
-            cfg.seed * 100_000 + i as u64 * 10_000,
-        );
-        collect_cfg.distractors = Distractors::Random {
-            pool: OBJECT_NAMES.iter().map(|s| s.to_string()).collect(),
-            max: 2,
-        };
-        // Depth is recorded so that training masks come from the same GSS path, with the same
-        // depth use, as the evaluation's.
-        collect_cfg.depth = true;
-        let mut rec = Recorder::create(&path)?;
-        let collected = collect(robot, &collect_cfg, &mut rec, |done, total| {
-            progress(BuildProgress::Collecting { skill, done, total })
-        });
-        let finished = rec.finish();
-        collected.map_err(|source| BuildError::Collect { skill, source })?;
-        finished?;
         let episodes = read_episodes(&path, &EpisodeFilter::default().skill(skill))?;
         let data = demo_samples(&episodes, Some(gss));
         for s in &data.skipped {
@@ -201,7 +311,55 @@ pub fn build_library(
             &training,
         )?;
         times.train_s += t.elapsed().as_secs_f64();
+        // Saved as soon as trained (atomically), so an interrupted build keeps it.
+        model.save(&skill_dir)?;
         models.push(model);
     }
     Ok((SkillLibrary::from_models(skills_root, models), times))
+}
+
+/// Records `skill`'s scripted demonstrations to `path`: into a temporary sibling first,
+/// renamed into place once the recording is finished, so `path` exists only when complete.
+fn collect_demos(
+    cfg: &LibraryBuild,
+    robot: &Robot,
+    skill: Skill,
+    i: usize,
+    path: &Path,
+    progress: &mut impl FnMut(BuildProgress),
+) -> Result<(), BuildError> {
+    let partial = path.with_extension("partial.mcap");
+    for p in [path, partial.as_path()] {
+        if p.exists() {
+            std::fs::remove_file(p).map_err(|source| BuildError::Io {
+                path: p.to_path_buf(),
+                source,
+            })?;
+        }
+    }
+        let targets = skill_targets(skill);
+        let mut collect_cfg = CollectConfig::new(
+            skill,
+            &targets.iter().map(String::as_str).collect::<Vec<_>>(),
+            cfg.demos_per_skill,
+            cfg.seed * 100_000 + i as u64 * 10_000,
+        );
+        collect_cfg.distractors = Distractors::Random {
+            pool: OBJECT_NAMES.iter().map(|s| s.to_string()).collect(),
+            max: 2,
+        };
+        // Depth is recorded so that training masks come from the same GSS path, with the same
+        // depth use, as the evaluation's.
+        collect_cfg.depth = true;
+        let mut rec = Recorder::create(&partial)?;
+        let collected = collect(robot, &collect_cfg, &mut rec, |done, total| {
+            progress(BuildProgress::Collecting { skill, done, total })
+        });
+        let finished = rec.finish();
+        collected.map_err(|source| BuildError::Collect { skill, source })?;
+        finished?;
+        std::fs::rename(&partial, path).map_err(|source| BuildError::Io {
+            path: path.to_path_buf(),
+            source,
+        })
 }

@@ -114,6 +114,27 @@ pub struct SkillMeta {
     pub demo_targets: Vec<JointTarget>,
 }
 
+impl SkillMeta {
+    /// Parses the text of a `skill.json` and checks its format version; `path` names the file
+    /// in errors.
+    pub fn from_json_str(text: &str, path: &Path) -> Result<SkillMeta, SkillError> {
+        let meta: SkillMeta = serde_json::from_str(text).map_err(|source| SkillError::Json {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        if meta.format != FORMAT_VERSION {
+            return Err(SkillError::Invalid {
+                path: path.to_path_buf(),
+                problem: format!(
+                    "format {} is not supported (this rgmp reads {FORMAT_VERSION})",
+                    meta.format
+                ),
+            });
+        }
+        Ok(meta)
+    }
+}
+
 /// How to train a skill.
 #[derive(Debug, Clone, PartialEq)]
 pub struct SkillTraining {
@@ -214,19 +235,7 @@ impl SkillModel {
             path: meta_path.clone(),
             source,
         })?;
-        let meta: SkillMeta = serde_json::from_str(&text).map_err(|source| SkillError::Json {
-            path: meta_path.clone(),
-            source,
-        })?;
-        if meta.format != FORMAT_VERSION {
-            return Err(SkillError::Invalid {
-                path: meta_path,
-                problem: format!(
-                    "format {} is not supported (this rgmp reads {FORMAT_VERSION})",
-                    meta.format
-                ),
-            });
-        }
+        let meta = SkillMeta::from_json_str(&text, &meta_path)?;
         let argn = Argn::load(dir).map_err(|source| SkillError::Argn {
             path: dir.to_path_buf(),
             source,

@@ -75,6 +75,13 @@ fn corpus() -> &'static Path {
         w("empty.png", b"");
         let png = std::fs::read(d.join("good.png")).unwrap();
         w("cut.png", &png[..png.len() / 2]);
+        // A valid PNG whose header claims 100000 x 100000 pixels (CRC fixed up).
+        let mut huge = png.clone();
+        huge[16..20].copy_from_slice(&100_000u32.to_be_bytes());
+        huge[20..24].copy_from_slice(&100_000u32.to_be_bytes());
+        let crc = crc32fast::hash(&huge[12..29]);
+        huge[29..33].copy_from_slice(&crc.to_be_bytes());
+        w("huge.png", &huge);
         image::GrayImage::new(7, 5)
             .save(d.join("small_depth.png"))
             .unwrap();
@@ -244,6 +251,7 @@ fn every_malformed_input_is_refused_with_an_error_naming_it() {
         (gss(&["text.png"]), "text.png"),
         (gss(&["empty.png"]), "empty.png"),
         (gss(&["cut.png"]), "cut.png"),
+        (gss(&["huge.png"]), "huge.png"),
         (gss(&["missing.png"]), "missing.png"),
         (
             gss(&["good.png", "--depth", "small_depth.png"]),
@@ -319,6 +327,7 @@ fn every_malformed_input_is_refused_with_an_error_naming_it() {
         (run("lib_nan", "good.png"), "model.safetensors"),
         (run("no_such_lib", "good.png"), "no_such_lib"),
         (run("lib", "text.png"), "text.png"),
+        (run("lib", "huge.png"), "huge.png"),
         (
             vec![
                 "eval",

@@ -1,9 +1,11 @@
 //! Kill tests: SIGKILL a long job at spread-out points and check that nothing is lost but the
 //! piece in progress. A killed `rgmp train` leaves either no skill folder or one that loads
 //! (never a half-written one); a killed `rgmp collect` leaves a recording whose finished
-//! episodes `rgmp demos recover` keeps.
+//! episodes `rgmp demos recover` keeps; a killed `rgmp demo` resumes with `--resume` without
+//! redoing the skills it trained or the demonstrations it recorded. (`rgmp paper` does not
+//! exist yet, so it has no kill test.)
 
-use rgmp_tests::{rgmp, rgmp_bin, run_ok};
+use rgmp_tests::{rgmp, rgmp_bin, run_err, run_ok};
 use std::io::Read as _;
 use std::path::Path;
 use std::process::Stdio;
@@ -166,4 +168,102 @@ fn a_killed_collect_keeps_every_finished_episode() {
         killed >= 2,
         "only {killed} of 3 runs were killed before they ended"
     );
+}
+
+#[test]
+fn a_killed_demo_resumes_without_redoing_finished_work() {
+    let _ = rgmp_bin();
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let args = [
+        "demo",
+        "--no-window",
+        "--quick",
+        "--out",
+        "demo",
+        "--demos",
+        "8",
+        "--epochs",
+        "2",
+        "--trials",
+        "1",
+        "--objects",
+        "fanta,tissue,coke",
+    ];
+    let resume: Vec<&str> = args.iter().copied().chain(["--resume"]).collect();
+    let out = d.join("demo");
+    let skill_json = |s: &str| std::fs::read(out.join("skills").join(s).join("skill.json"));
+    let stderr = |o: &std::process::Output| String::from_utf8_lossy(&o.stderr).into_owned();
+
+    // Kill point 1: lift_up's training has started, so side_grasp is trained and lift_up's
+    // demonstrations are recorded.
+    assert!(kill_when(d, &args, |log| log.contains("[demo] training lift_up")));
+    let side = skill_json("side_grasp").expect("side_grasp was saved before lift_up started");
+    let lift_demos = std::fs::read(out.join("demos/lift_up.mcap")).unwrap();
+    assert!(skill_json("top_pinch").is_err(), "top_pinch trained before the kill");
+    assert!(!out.join("eval.json").exists());
+    // Other settings than the interrupted run's are refused, naming the field.
+    let refused = run_err(
+        d,
+        &[&resume[..], &["--epochs", "3"]].concat(),
+    );
+    assert!(
+        refused.contains("build.json") && refused.contains("epochs 2"),
+        "{refused}"
+    );
+    let log = stderr(&run_ok(d, &resume));
+    for kept in [
+        "side_grasp: kept the trained skill",
+        "lift_up: kept the recorded demonstrations",
+        "[demo] training lift_up",
+        "[demo] collecting top_pinch",
+        "[demo] training top_pinch",
+    ] {
+        assert!(log.contains(kept), "no {kept:?} in the resumed run:\n{log}");
+    }
+    for redone in [
+        "collecting side_grasp",
+        "training side_grasp",
+        "collecting lift_up",
+    ] {
+        assert!(!log.contains(redone), "the resumed run redid {redone:?}:\n{log}");
+    }
+    assert_eq!(skill_json("side_grasp").unwrap(), side, "side_grasp rewritten");
+    assert_eq!(std::fs::read(out.join("demos/lift_up.mcap")).unwrap(), lift_demos);
+    let complete = |when: &str| {
+        let lib = rgmp::skills::SkillLibrary::load(&out.join("skills"))
+            .unwrap_or_else(|e| panic!("{when}: the skills do not load: {e}"));
+        assert_eq!(lib.skills().count(), 3, "{when}");
+        let eval: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(out.join("eval.json")).unwrap()).unwrap();
+        assert!(eval.is_object(), "{when}: eval.json {eval}");
+        for f in ["report.md", "demo.rrd", "eval-traces.jsonl"] {
+            assert!(out.join(f).is_file(), "{when}: no {f}");
+        }
+        let traces = std::fs::read_to_string(out.join("eval-traces.jsonl")).unwrap();
+        assert_eq!(traces.lines().count(), 3, "{when}: one trace line per trial");
+    };
+    complete("after resuming from kill point 1");
+
+    // Kill point 2: during the evaluation of a fresh run (every skill trained). The resumed
+    // run trains and records nothing and only evaluates.
+    let eval_started = |log: &str| log.contains("[demo] fanta ");
+    if kill_when(d, &args, eval_started) {
+        assert!(!out.join("eval.json").exists(), "a fresh run kept the old eval.json");
+        let log = stderr(&run_ok(d, &resume));
+        assert!(log.contains("every skill kept"), "{log}");
+        assert!(!log.contains("collecting") && !log.contains("training"), "{log}");
+        complete("after resuming from kill point 2");
+    }
+
+    // A finished run resumed: nothing is redone or rewritten.
+    let eval = std::fs::read(out.join("eval.json")).unwrap();
+    let o = run_ok(d, &resume);
+    assert!(
+        String::from_utf8_lossy(&o.stdout).contains("nothing to resume"),
+        "{}",
+        String::from_utf8_lossy(&o.stdout)
+    );
+    assert!(!stderr(&o).contains("collecting") && !stderr(&o).contains("training"));
+    assert_eq!(std::fs::read(out.join("eval.json")).unwrap(), eval);
 }

@@ -9,7 +9,9 @@ use rgmp::argn::{Head, Preset};
 use rgmp::eval::{evaluate, Protocol};
 use rgmp::gmm::RefineMode;
 use rgmp::gss::Gss;
-use rgmp::library::{build_library, BuildProgress, LibraryBuild};
+use rgmp::library::{
+    build_library, resume_state, write_atomically, BuildProgress, LibraryBuild, SkillProgress,
+};
 use rgmp::pipeline::{Rgmp, Trace};
 use rgmp::robot::Robot;
 use rgmp::Skill;
@@ -53,6 +55,10 @@ pub struct Args {
         default_value = "fanta,coke,spray,hand,squashed_coke,tissue"
     )]
     pub objects: Vec<String>,
+    /// Continue an interrupted run in --out (same settings): keep the skills it trained and
+    /// the demonstrations it recorded, redo the rest. A finished run is left as it is.
+    #[arg(long)]
+    pub resume: bool,
     #[command(flatten)]
     pub images: super::common::RrdImageArgs,
 }
@@ -81,8 +87,48 @@ pub fn run(args: Args, no_window: bool) -> Result<()> {
         preset,
         head: args.head,
         progress_bars: true,
+        resume: args.resume,
     };
     let skills_dir = out.join("skills");
+    // `eval.json` is written last (atomically): when it is there, the run finished.
+    let json = out.join("eval.json");
+    let mut all_kept = false;
+    if args.resume {
+        let (state, stamped) = resume_state(&build, &skills_dir)
+            .with_context(|| format!("--resume: checking {}", out.display()))?;
+        if !stamped {
+            eprintln!(
+                "[demo] --resume: {} has no build.json from an earlier run; starting from the \
+                 beginning",
+                out.display()
+            );
+        }
+        for (skill, done) in &state {
+            match done {
+                SkillProgress::Trained => eprintln!(
+                    "[demo] {skill}: kept the trained skill {}",
+                    skills_dir.join(skill.as_str()).display()
+                ),
+                SkillProgress::Recorded => eprintln!(
+                    "[demo] {skill}: kept the recorded demonstrations {}",
+                    out.join("demos").join(format!("{skill}.mcap")).display()
+                ),
+                SkillProgress::ToDo => {}
+            }
+        }
+        all_kept = state.iter().all(|(_, d)| *d == SkillProgress::Trained);
+        if all_kept && json.is_file() {
+            println!(
+                "{} is complete (its {} is there); nothing to resume",
+                out.display(),
+                json.display()
+            );
+            return Ok(());
+        }
+    } else if json.exists() {
+        // A new run: the old evaluation no longer describes these skills.
+        std::fs::remove_file(&json).with_context(|| format!("removing {}", json.display()))?;
+    }
     let mut collecting: Option<(Skill, super::common::Progress)> = None;
     let (library, times) = build_library(&build, &robot, &gss, &skills_dir, |p| match p {
         BuildProgress::Collecting { skill, done, total } => {
@@ -103,9 +149,9 @@ pub fn run(args: Args, no_window: bool) -> Result<()> {
     })
     .context("building the skill library")?;
     let (collect_s, train_s) = (times.collect_s, times.train_s);
-    library
-        .save(&skills_dir)
-        .with_context(|| format!("saving the skills to {}", skills_dir.display()))?;
+    if all_kept {
+        eprintln!("[demo] every skill kept; evaluating");
+    }
 
     // 3. Evaluate, logging every trial to Rerun.
     let t = Instant::now();
@@ -175,8 +221,7 @@ pub fn run(args: Args, no_window: bool) -> Result<()> {
         &traces,
         shown.as_deref(),
     )?;
-    let json = out.join("eval.json");
-    std::fs::write(&json, serde_json::to_string_pretty(&report)?)
+    write_atomically(&json, serde_json::to_string_pretty(&report)?.as_bytes())
         .with_context(|| format!("writing {}", json.display()))?;
     print!("{}", report.table());
     println!(

@@ -93,9 +93,7 @@ fn vlm_client(args: &Args) -> Result<Option<VlmClient>> {
 }
 
 pub fn run(args: Args) -> Result<()> {
-    let image = image::open(&args.image)
-        .with_context(|| format!("reading image {}", args.image.display()))?
-        .into_rgb8();
+    let image = rgmp::image_input::read_image(&args.image).context("reading the image")?;
     let (camera, depth) = args.camera.load(image.width(), image.height())?;
     let client = vlm_client(&args)?;
     let mut gss = Gss::offline();

@@ -27,9 +27,7 @@ pub struct Args {
 
 pub fn run(args: Args) -> Result<()> {
     let rgmp = args.pipeline.build()?;
-    let rgb = image::open(&args.image)
-        .with_context(|| format!("reading image {}", args.image.display()))?
-        .into_rgb8();
+    let rgb = rgmp::image_input::read_image(&args.image).context("reading the image")?;
     let (camera, depth) = args.camera.load(rgb.width(), rgb.height())?;
     let obs = Observation { rgb, depth, camera };
     let trace = rgmp

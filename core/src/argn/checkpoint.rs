@@ -71,7 +71,19 @@ impl Argn {
             path: path.clone(),
             source,
         })?;
-        let st = safetensors::SafeTensors::deserialize(&bytes).map_err(|e| ArgnError::File {
+        Argn::from_safetensors(&config, norm, &bytes, &path)
+    }
+
+    /// The network of `config` with the weights of a `model.safetensors` file's bytes; every
+    /// tensor is checked (see [`Argn::load`]). `path` names the file in errors.
+    pub fn from_safetensors(
+        config: &ArgnConfig,
+        norm: Normalization,
+        bytes: &[u8],
+        path: &Path,
+    ) -> Result<Self, ArgnError> {
+        let path = path.to_path_buf();
+        let st = safetensors::SafeTensors::deserialize(bytes).map_err(|e| ArgnError::File {
             path: path.clone(),
             problem: format!("not a valid safetensors file: {e}"),
         })?;
@@ -100,7 +112,7 @@ impl Argn {
         }
         // The network adopts the dtype most tensors have; any other one is reported by name.
         let dtype = if f64s > f32s { DType::F64 } else { DType::F32 };
-        let net = Network::build(&config, Builder::load(&path, tensors, dtype))?;
+        let net = Network::build(config, Builder::load(&path, tensors, dtype))?;
         Ok(Argn { net, norm })
     }
 }

@@ -205,7 +205,12 @@ impl ArgnConfig {
             path: path.to_owned(),
             source,
         })?;
-        let cfg: ArgnConfig = serde_json::from_str(&text).map_err(|source| ArgnError::Json {
+        ArgnConfig::from_json_str(&text, path)
+    }
+
+    /// Parses and validates the text of a config file; `path` names it in errors.
+    pub fn from_json_str(text: &str, path: &Path) -> Result<Self, ArgnError> {
+        let cfg: ArgnConfig = serde_json::from_str(text).map_err(|source| ArgnError::Json {
             path: path.to_owned(),
             source,
         })?;

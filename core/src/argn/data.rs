@@ -134,7 +134,12 @@ impl Normalization {
             path: path.to_owned(),
             source,
         })?;
-        let n: Normalization = serde_json::from_str(&text).map_err(|source| ArgnError::Json {
+        Normalization::from_json_str(&text, path)
+    }
+
+    /// Parses and validates the text of a `normalization.json`; `path` names it in errors.
+    pub fn from_json_str(text: &str, path: &Path) -> Result<Self, ArgnError> {
+        let n: Normalization = serde_json::from_str(text).map_err(|source| ArgnError::Json {
             path: path.to_owned(),
             source,
         })?;

@@ -298,9 +298,16 @@ fn lex(src: &str) -> Result<Vec<Tok>, String> {
     Ok(out)
 }
 
+/// Most tokens a `when` condition may have: conditions are a line or two, and the parse tree
+/// (evaluated and dropped recursively) stays shallow.
+const MAX_CONDITION_TOKENS: usize = 1000;
+/// Most nested `not` / parentheses in a condition (the parser recurses on them).
+const MAX_CONDITION_NESTING: usize = 32;
+
 struct Parser {
     toks: Vec<Tok>,
     pos: usize,
+    depth: usize,
 }
 
 impl Parser {
@@ -332,10 +339,24 @@ impl Parser {
         Ok(e)
     }
 
+    /// Counts one more level of nesting; errors past [`MAX_CONDITION_NESTING`].
+    fn nest(&mut self) -> Result<(), String> {
+        self.depth += 1;
+        if self.depth > MAX_CONDITION_NESTING {
+            return Err(format!(
+                "more than {MAX_CONDITION_NESTING} nested `not`s or parentheses"
+            ));
+        }
+        Ok(())
+    }
+
     fn not(&mut self) -> Result<Expr, String> {
         if self.peek() == Some(&Tok::Not) {
             self.pos += 1;
-            return Ok(Expr::Not(Box::new(self.not()?)));
+            self.nest()?;
+            let e = self.not()?;
+            self.depth -= 1;
+            return Ok(Expr::Not(Box::new(e)));
         }
         self.atom()
     }
@@ -343,7 +364,9 @@ impl Parser {
     fn atom(&mut self) -> Result<Expr, String> {
         match self.next() {
             Some(Tok::LParen) => {
+                self.nest()?;
                 let e = self.or()?;
+                self.depth -= 1;
                 match self.next() {
                     Some(Tok::RParen) => Ok(e),
                     _ => Err("missing ')'".into()),
@@ -401,7 +424,17 @@ fn parse_condition(src: &str) -> Result<Expr, String> {
     if toks.is_empty() {
         return Err("empty condition".into());
     }
-    let mut p = Parser { toks, pos: 0 };
+    if toks.len() > MAX_CONDITION_TOKENS {
+        return Err(format!(
+            "{} tokens; a condition has at most {MAX_CONDITION_TOKENS}",
+            toks.len()
+        ));
+    }
+    let mut p = Parser {
+        toks,
+        pos: 0,
+        depth: 0,
+    };
     let e = p.or()?;
     if p.pos < p.toks.len() {
         return Err(format!(
@@ -870,6 +903,32 @@ reason = "r3"
             RuleSet::from_toml("", "f"),
             Err(RulesError::Empty { .. })
         ));
+    }
+
+    #[test]
+    fn deeply_nested_or_huge_conditions_are_errors_not_stack_overflows() {
+        let one = |when: &str| {
+            RuleSet::from_toml(
+                &format!("[[rule]]\nname = \"r\"\nwhen = {when:?}\nskill = \"lift_up\"\n"),
+                "deep.toml",
+            )
+            .map(|_| ())
+            .map_err(|e| e.to_string())
+        };
+        // The parser recursed once per `not` or parenthesis and the tree (evaluated and dropped
+        // recursively) was as deep as the condition was long: without the limits, 100 000
+        // `not`s overflowed the stack (an abort, no error line).
+        let e = one(&("not ".repeat(100_000) + "occluded")).unwrap_err();
+        assert!(e.contains("deep.toml") && e.contains("tokens"), "{e}");
+        let e = one(&("not ".repeat(400) + "occluded")).unwrap_err();
+        assert!(e.contains("deep.toml") && e.contains("nested"), "{e}");
+        let parens = "(".repeat(400) + "occluded" + &")".repeat(400);
+        assert!(one(&parens).unwrap_err().contains("nested"));
+        let ands = vec!["occluded"; 50_000].join(" and ");
+        assert!(one(&ands).unwrap_err().contains("tokens"));
+        // Within the limits, nesting still parses.
+        one(&("not ".repeat(30) + "occluded")).unwrap();
+        one(&("(".repeat(30) + "occluded" + &")".repeat(30))).unwrap();
     }
 
     #[test]
