@@ -225,6 +225,17 @@ impl Robot {
             link_colors.insert(l.name.clone(), c);
         }
 
+        // k turns every joint's limits into a range and panics when lower > upper (or NaN).
+        for j in &urdf.joints {
+            let (lo, hi) = (j.limit.lower, j.limit.upper);
+            if !(lo <= hi) {
+                return Err(RobotError::BadJoint {
+                    source_name: sn(),
+                    joint: j.name.clone(),
+                    problem: format!("has limit lower {lo} above upper {hi}"),
+                });
+            }
+        }
         let full: k::Chain<f64> = k::Chain::from(&urdf);
         let tcp_node =
             full.find_link(tool_link)

@@ -247,3 +247,30 @@ fn bad_urdfs_are_clear_errors() {
         "{err}"
     );
 }
+
+#[test]
+fn a_joint_whose_lower_limit_is_above_its_upper_is_an_error_not_a_panic() {
+    // Found by the `urdf` fuzz target: k panicked ("min must be less than or equal to max")
+    // on any joint, even a finger or a fixed one, whose lower limit was above its upper.
+    for (from, to) in [
+        (
+            r#"<limit lower="0.0" upper="0.05" velocity="0.1" effort="40"/>"#,
+            r#"<limit lower="5.0" upper="0.05" velocity="0.1" effort="40"/>"#,
+        ),
+        (
+            r#"<limit lower="0.0" upper="0.05" velocity="0.1" effort="40"/>"#,
+            r#"<limit lower="NaN" upper="0.05" velocity="0.1" effort="40"/>"#,
+        ),
+    ] {
+        let bad = ARM6_URDF.replacen(from, to, 1);
+        assert_ne!(bad, ARM6_URDF);
+        let err = Robot::from_urdf_str(&bad, "limits.urdf", "tcp").unwrap_err();
+        let msg = err.to_string();
+        assert!(
+            matches!(err, RobotError::BadJoint { .. })
+                && msg.contains("limits.urdf")
+                && msg.contains("above upper"),
+            "{msg}"
+        );
+    }
+}
