@@ -125,8 +125,9 @@ pub fn run(args: Args, no_window: bool) -> Result<()> {
             );
             return Ok(());
         }
-    } else if json.exists() {
-        // A new run: the old evaluation no longer describes these skills.
+    }
+    if !all_kept && json.exists() {
+        // Skills are (re)trained: the old evaluation no longer describes them.
         std::fs::remove_file(&json).with_context(|| format!("removing {}", json.display()))?;
     }
     let mut collecting: Option<(Skill, super::common::Progress)> = None;

@@ -228,7 +228,7 @@ impl Robot {
         // k turns every joint's limits into a range and panics when lower > upper (or NaN).
         for j in &urdf.joints {
             let (lo, hi) = (j.limit.lower, j.limit.upper);
-            if !(lo <= hi) {
+            if lo.is_nan() || hi.is_nan() || lo > hi {
                 return Err(RobotError::BadJoint {
                     source_name: sn(),
                     joint: j.name.clone(),
