@@ -176,7 +176,11 @@ pub fn resume_state(
         serde_json::from_str(&text).map_err(|e| bad(format!("not a build stamp: {e}")))?;
     let now = BuildStamp::of(cfg);
     let fields = [
-        ("rgmp version", earlier.rgmp_version.clone(), now.rgmp_version.clone()),
+        (
+            "rgmp version",
+            earlier.rgmp_version.clone(),
+            now.rgmp_version.clone(),
+        ),
         ("seed", earlier.seed.to_string(), now.seed.to_string()),
         (
             "demonstrations per skill",
@@ -337,29 +341,29 @@ fn collect_demos(
             })?;
         }
     }
-        let targets = skill_targets(skill);
-        let mut collect_cfg = CollectConfig::new(
-            skill,
-            &targets.iter().map(String::as_str).collect::<Vec<_>>(),
-            cfg.demos_per_skill,
-            cfg.seed * 100_000 + i as u64 * 10_000,
-        );
-        collect_cfg.distractors = Distractors::Random {
-            pool: OBJECT_NAMES.iter().map(|s| s.to_string()).collect(),
-            max: 2,
-        };
-        // Depth is recorded so that training masks come from the same GSS path, with the same
-        // depth use, as the evaluation's.
-        collect_cfg.depth = true;
-        let mut rec = Recorder::create(&partial)?;
-        let collected = collect(robot, &collect_cfg, &mut rec, |done, total| {
-            progress(BuildProgress::Collecting { skill, done, total })
-        });
-        let finished = rec.finish();
-        collected.map_err(|source| BuildError::Collect { skill, source })?;
-        finished?;
-        std::fs::rename(&partial, path).map_err(|source| BuildError::Io {
-            path: path.to_path_buf(),
-            source,
-        })
+    let targets = skill_targets(skill);
+    let mut collect_cfg = CollectConfig::new(
+        skill,
+        &targets.iter().map(String::as_str).collect::<Vec<_>>(),
+        cfg.demos_per_skill,
+        cfg.seed * 100_000 + i as u64 * 10_000,
+    );
+    collect_cfg.distractors = Distractors::Random {
+        pool: OBJECT_NAMES.iter().map(|s| s.to_string()).collect(),
+        max: 2,
+    };
+    // Depth is recorded so that training masks come from the same GSS path, with the same
+    // depth use, as the evaluation's.
+    collect_cfg.depth = true;
+    let mut rec = Recorder::create(&partial)?;
+    let collected = collect(robot, &collect_cfg, &mut rec, |done, total| {
+        progress(BuildProgress::Collecting { skill, done, total })
+    });
+    let finished = rec.finish();
+    collected.map_err(|source| BuildError::Collect { skill, source })?;
+    finished?;
+    std::fs::rename(&partial, path).map_err(|source| BuildError::Io {
+        path: path.to_path_buf(),
+        source,
+    })
 }

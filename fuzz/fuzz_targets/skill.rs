@@ -45,8 +45,7 @@ fn folder(parts: &[&[u8]]) {
         Ok(c) => c,
         Err(e) => return names(&e, "config"),
     };
-    let norm = match Normalization::from_json_str(&text(norm), &dir.join("normalization.json"))
-    {
+    let norm = match Normalization::from_json_str(&text(norm), &dir.join("normalization.json")) {
         Ok(n) => n,
         Err(e) => return names(&e, "normalization"),
     };
@@ -54,8 +53,7 @@ fn folder(parts: &[&[u8]]) {
         Ok(g) => g,
         Err(_) => return,
     };
-    let argn = match Argn::from_safetensors(&config, norm, model, &dir.join("model.safetensors"))
-    {
+    let argn = match Argn::from_safetensors(&config, norm, model, &dir.join("model.safetensors")) {
         Ok(a) => a,
         Err(e) => return names(&e, "model.safetensors"),
     };

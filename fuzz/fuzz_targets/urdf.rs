@@ -12,14 +12,21 @@ fuzz_target!(|data: &[u8]| {
         return;
     };
     let (tool, urdf) = text.split_once('\n').unwrap_or(("", text));
-    let tool = if tool.trim().is_empty() { "tcp" } else { tool.trim() };
+    let tool = if tool.trim().is_empty() {
+        "tcp"
+    } else {
+        tool.trim()
+    };
     match Robot::from_urdf_str(urdf, "fuzz.urdf", tool) {
         Ok(robot) => {
             let home = robot.home();
             let reach = robot.max_reach();
             assert!(reach.is_finite(), "max reach {reach}");
             let tcp = robot.tcp(&home);
-            assert!(tcp.translation.vector.iter().all(|v| v.is_finite()), "{tcp:?}");
+            assert!(
+                tcp.translation.vector.iter().all(|v| v.is_finite()),
+                "{tcp:?}"
+            );
             let _ = robot.fk(&home, robot.gripper_max_opening());
         }
         Err(e) => assert!(e.to_string().contains("fuzz.urdf"), "{e}"),

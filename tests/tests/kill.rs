@@ -200,13 +200,13 @@ fn a_killed_demo_resumes_without_redoing_finished_work() {
     assert!(kill_when(d, &args, |log| log.contains("[demo] training lift_up")));
     let side = skill_json("side_grasp").expect("side_grasp was saved before lift_up started");
     let lift_demos = std::fs::read(out.join("demos/lift_up.mcap")).unwrap();
-    assert!(skill_json("top_pinch").is_err(), "top_pinch trained before the kill");
+    assert!(
+        skill_json("top_pinch").is_err(),
+        "top_pinch trained before the kill"
+    );
     assert!(!out.join("eval.json").exists());
     // Other settings than the interrupted run's are refused, naming the field.
-    let refused = run_err(
-        d,
-        &[&resume[..], &["--epochs", "3"]].concat(),
-    );
+    let refused = run_err(d, &[&resume[..], &["--epochs", "3"]].concat());
     assert!(
         refused.contains("build.json") && refused.contains("epochs 2"),
         "{refused}"
@@ -226,10 +226,20 @@ fn a_killed_demo_resumes_without_redoing_finished_work() {
         "training side_grasp",
         "collecting lift_up",
     ] {
-        assert!(!log.contains(redone), "the resumed run redid {redone:?}:\n{log}");
+        assert!(
+            !log.contains(redone),
+            "the resumed run redid {redone:?}:\n{log}"
+        );
     }
-    assert_eq!(skill_json("side_grasp").unwrap(), side, "side_grasp rewritten");
-    assert_eq!(std::fs::read(out.join("demos/lift_up.mcap")).unwrap(), lift_demos);
+    assert_eq!(
+        skill_json("side_grasp").unwrap(),
+        side,
+        "side_grasp rewritten"
+    );
+    assert_eq!(
+        std::fs::read(out.join("demos/lift_up.mcap")).unwrap(),
+        lift_demos
+    );
     let complete = |when: &str| {
         let lib = rgmp::skills::SkillLibrary::load(&out.join("skills"))
             .unwrap_or_else(|e| panic!("{when}: the skills do not load: {e}"));
@@ -241,7 +251,11 @@ fn a_killed_demo_resumes_without_redoing_finished_work() {
             assert!(out.join(f).is_file(), "{when}: no {f}");
         }
         let traces = std::fs::read_to_string(out.join("eval-traces.jsonl")).unwrap();
-        assert_eq!(traces.lines().count(), 3, "{when}: one trace line per trial");
+        assert_eq!(
+            traces.lines().count(),
+            3,
+            "{when}: one trace line per trial"
+        );
     };
     complete("after resuming from kill point 1");
 
@@ -249,10 +263,16 @@ fn a_killed_demo_resumes_without_redoing_finished_work() {
     // run trains and records nothing and only evaluates.
     let eval_started = |log: &str| log.contains("[demo] fanta ");
     if kill_when(d, &args, eval_started) {
-        assert!(!out.join("eval.json").exists(), "a fresh run kept the old eval.json");
+        assert!(
+            !out.join("eval.json").exists(),
+            "a fresh run kept the old eval.json"
+        );
         let log = stderr(&run_ok(d, &resume));
         assert!(log.contains("every skill kept"), "{log}");
-        assert!(!log.contains("collecting") && !log.contains("training"), "{log}");
+        assert!(
+            !log.contains("collecting") && !log.contains("training"),
+            "{log}"
+        );
         complete("after resuming from kill point 2");
     }
 
