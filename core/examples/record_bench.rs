@@ -13,6 +13,10 @@
 //!    time of episode 200 against episode 1. Writing 2.6 GiB to a disk soon runs into the
 //!    kernel's dirty-page throttling, which has nothing to do with rgmp: pass a tmpfs folder
 //!    (`/dev/shm`) as OUT_DIR to see rgmp's own per-episode cost.
+//!
+//! `record_bench OUT_DIR --episodes N [--frame-width W]` runs phase 3 only, over N episodes of
+//! frames cropped to W×(3W/4) (RELIABILITY.md: 1,000 episodes at 160×120), and prints the
+//! thread's CPU time and the median wall time per tenth of the run against the first tenth.
 
 use image::codecs::png::CompressionType;
 use image::{ImageEncoder, Rgb, RgbImage};
