@@ -225,6 +225,40 @@ impl Robot {
             link_colors.insert(l.name.clone(), c);
         }
 
+        // A tree: no joint is its own child, no link has two parent joints, and every link is
+        // reached from the root (k would build reference cycles, and leak, otherwise).
+        let mut parent_of: std::collections::HashMap<&str, &str> = Default::default();
+        for j in &urdf.joints {
+            let (p, c) = (j.parent.link.as_str(), j.child.link.as_str());
+            let problem = if p == c {
+                Some(format!("has link {c:?} as both parent and child"))
+            } else if parent_of.insert(c, p).is_some() {
+                Some(format!("makes link {c:?} the child of a second joint"))
+            } else {
+                None
+            };
+            if let Some(problem) = problem {
+                return Err(RobotError::BadJoint {
+                    source_name: sn(),
+                    joint: j.name.clone(),
+                    problem,
+                });
+            }
+        }
+        for l in &urdf.links {
+            let (mut at, mut steps) = (l.name.as_str(), 0);
+            while let Some(p) = parent_of.get(at) {
+                at = p;
+                steps += 1;
+                if steps > urdf.links.len() {
+                    return Err(RobotError::BadJoint {
+                        source_name: sn(),
+                        joint: "(a cycle)".into(),
+                        problem: format!("link {:?} is in a loop of joints, not a tree", l.name),
+                    });
+                }
+            }
+        }
         // k turns every joint's limits into a range and panics when lower > upper (or NaN).
         for j in &urdf.joints {
             let (lo, hi) = (j.limit.lower, j.limit.upper);

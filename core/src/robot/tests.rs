@@ -274,3 +274,40 @@ fn a_joint_whose_lower_limit_is_above_its_upper_is_an_error_not_a_panic() {
         );
     }
 }
+
+#[test]
+fn a_joint_that_is_its_own_parent_or_a_second_parent_is_an_error() {
+    // Found by the `urdf` fuzz target: a joint with the same parent and child link passed the
+    // tree checks and k built a node holding itself (a leaked reference cycle).
+    let start = ARM6_URDF.find("<joint name=\"elbow\"").unwrap();
+    let joint = &ARM6_URDF[start..start + ARM6_URDF[start..].find("</joint>").unwrap() + 8];
+    let child = joint.split("<child link=\"").nth(1).unwrap();
+    let child = &child[..child.find('"').unwrap()];
+    let looped = joint.replacen(
+        &format!(
+            "<parent link=\"{}",
+            joint
+                .split("<parent link=\"")
+                .nth(1)
+                .unwrap()
+                .split('"')
+                .next()
+                .unwrap()
+        ),
+        &format!("<parent link=\"{child}"),
+        1,
+    );
+    let bad = ARM6_URDF.replacen(joint, &looped, 1);
+    let err = Robot::from_urdf_str(&bad, "loop.urdf", "tcp").unwrap_err();
+    assert!(err.to_string().contains("loop.urdf"), "{err}");
+    let twice = ARM6_URDF.replacen(
+        joint,
+        &format!(
+            "{joint}{}",
+            joint.replace("name=\"elbow\"", "name=\"elbow2\"")
+        ),
+        1,
+    );
+    let err = Robot::from_urdf_str(&twice, "twice.urdf", "tcp").unwrap_err();
+    assert!(err.to_string().contains("second joint"), "{err}");
+}
