@@ -30,6 +30,9 @@ use std::time::{Duration, Instant};
 const W: u32 = 640;
 const H: u32 = 480;
 
+/// One block of episodes: CPU time of the recording thread (when known) and median wall time.
+type Block = (Option<f64>, f64);
+
 /// A camera-like frame: a lit table, two objects that move with `t`, and sensor noise.
 fn frame(t: usize) -> RgbImage {
     let mut state = 0x9e37_79b9_7f4a_7c15u64 ^ (t as u64).wrapping_mul(0xbf58_476d_1ce4_e5b9);
@@ -257,14 +260,14 @@ fn per_episode_cost(out_dir: &std::path::Path, frames: &[RgbImage], sync: bool, 
     // Blocks of a tenth of the run: CPU time of this thread (immune to other load, 10 ms
     // resolution) and the median wall time, each against the first block.
     let block = n / 10;
-    let blocks: Vec<(Option<f64>, f64)> = (0..10)
+    let blocks: Vec<Block> = (0..10)
         .map(|b| {
             let (a, z) = (b * block, (b + 1) * block);
             let cpu = cpu[a].zip(cpu[z]).map(|(a, z)| z - a);
             (cpu, median(&times[a..z]))
         })
         .collect();
-    let line = |pick: &dyn Fn(&(Option<f64>, f64)) -> Option<f64>| -> String {
+    let line = |pick: &dyn Fn(&Block) -> Option<f64>| -> String {
         let base = pick(&blocks[0]);
         blocks
             .iter()
