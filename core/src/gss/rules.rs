@@ -909,7 +909,7 @@ reason = "r3"
     fn deeply_nested_or_huge_conditions_are_errors_not_stack_overflows() {
         let one = |when: &str| {
             RuleSet::from_toml(
-                &format!("[[rule]]\nname = \"r\"\nwhen = {when:?}\nskill = \"lift_up\"\n"),
+                &format!("[[rule]]\nname = \"r\"\nwhen = {when:?}\nskill = \"lift_up\"\nreason = \"r\"\n"),
                 "deep.toml",
             )
             .map(|_| ())
