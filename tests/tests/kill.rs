@@ -206,7 +206,11 @@ fn a_killed_demo_resumes_without_redoing_finished_work() {
     );
     assert!(!out.join("eval.json").exists());
     // Other settings than the interrupted run's are refused, naming the field.
-    let refused = run_err(d, &[&resume[..], &["--epochs", "3"]].concat());
+    let changed: Vec<&str> = resume
+        .iter()
+        .map(|&a| if a == "2" { "3" } else { a })
+        .collect();
+    let refused = run_err(d, &changed);
     assert!(
         refused.contains("build.json") && refused.contains("epochs 2"),
         "{refused}"
