@@ -103,6 +103,11 @@ impl RgmpApp {
             self.state.apply(a);
         }
         self.state.apply(Action::Tick { dt, jog });
+        self.draw(ui);
+    }
+
+    /// Draws the full layout and applies what the panels asked for (no keys, no tick).
+    pub fn draw(&mut self, ui: &mut Ui) {
         let state = &self.state;
         let cache = &mut self.cache;
         let mut out: Vec<Action> = Vec::new();

@@ -1,9 +1,9 @@
 //! `rgmp app --no-window --screenshots DIR`: a scripted session through the real UI code,
 //! offscreen (egui_kittest with its wgpu renderer). It loads (or builds) the skills, types an
 //! instruction and presses Enter, shows each panel, jogs the arm into a refusal, presses the
-//! e-stop, records a short episode to a temporary MCAP, opens it and a corrupt file in the
-//! timeline, runs a tiny evaluation and re-runs a trial, saves an `.rrd`, and writes one PNG
-//! per panel state into DIR.
+//! e-stop, records a short episode to a temporary MCAP, opens it in the timeline and re-runs
+//! the pipeline on its observation, opens a corrupt file, runs a tiny evaluation and re-runs a
+//! trial, saves an `.rrd`, and writes one PNG per panel state into DIR.
 
 use crate::app::{AppOptions, RgmpApp};
 use crate::state::{Action, CameraLayers, DecayLayer, Library, RecordAction, Tab};
@@ -247,6 +247,20 @@ pub fn run(opts: &AppOptions, dir: &Path) -> Result<Vec<PathBuf>> {
         |a| !a.state.timeline.loading,
     )?;
     apply(&mut h, Action::Timeline(TimelineAction::Frame(20)));
+    // Re-run the pipeline on the episode's observation and compare with its label.
+    h.get_by_label("Re-run on the observation").click();
+    wait(
+        &mut h,
+        "the re-run of the recorded observation",
+        Duration::from_secs(120),
+        |a| !a.state.timeline.comparing,
+    )?;
+    if h.state().state.timeline.comparison.is_none() {
+        bail!(
+            "the re-run of the recorded observation failed: {:?}",
+            h.state().state.timeline.error
+        );
+    }
     shots.take(&mut h, "13-timeline-recording")?;
     let bad = tmp.path().join("corrupt.mcap");
     let mut bytes = std::fs::read(&mcap).context("reading back the recording")?;

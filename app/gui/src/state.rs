@@ -217,6 +217,23 @@ pub enum TimelineAction {
     Trial(usize),
     /// Re-run the pipeline on the selected trial's scene and compare with the stored trace.
     Rerun,
+    /// Re-run the pipeline on the selected episode's observation (`None`) or one of its
+    /// motion frames, with the recorded instruction, and compare with what the episode stores
+    /// (its skill, object box and label).
+    RerunFrame(Option<usize>),
+}
+
+/// What a timeline re-run ran on.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum RerunOf {
+    /// An evaluation trial (its index in the file).
+    Trial(usize),
+    /// A recording's episode (its index in the file): the observation (`frame: None`) or one
+    /// of the motion frames.
+    Frame {
+        episode: usize,
+        frame: Option<usize>,
+    },
 }
 
 #[derive(Debug, Clone, PartialEq)]
@@ -229,10 +246,13 @@ pub enum RerunAction {
     Save,
 }
 
-/// A re-run's result: the new trace, on the scene it ran on.
+/// A re-run's result: the new trace, on the observation it ran on.
 pub struct Rerun {
+    pub of: RerunOf,
     pub trace: Trace,
-    pub scene: Arc<Scene>,
+    /// The regenerated scene (evaluation trials); `None` for a recorded image, which has no
+    /// scene to regenerate.
+    pub scene: Option<Arc<Scene>>,
     pub observation: Arc<Observation>,
 }
 
@@ -302,21 +322,26 @@ pub struct Session {
     pub joints_sent: usize,
     pub frames_sent: usize,
     pub dropped_s0: f64,
+    /// The recorder's count of frame requests dropped (queue full) when the episode began.
+    pub queue_dropped0: usize,
     pub scene_seed: u64,
     pub wall_t0: Instant,
 }
 
 impl Session {
-    /// Achieved joint and frame rates of the episode in progress, Hz (simulated clock), and
-    /// the frames dropped (simulated time lost to long UI frames, at 30 Hz).
+    /// Achieved joint and frame rates of the episode in progress against the time the
+    /// operator spent (simulated time plus the time long UI frames lost), Hz, and the frames
+    /// dropped: the 30 Hz frames of that lost time plus the requests the recorder had no room
+    /// for.
     pub fn rates(&self, teleop: &Teleop) -> (f64, f64, usize) {
         let t = (teleop.sim_time - self.sim_t0).max(1e-9);
         let lost = teleop.dropped_s - self.dropped_s0;
         let wall = t + lost;
+        let queue = self.handle.dropped().saturating_sub(self.queue_dropped0);
         (
             self.joints_sent as f64 / wall,
             self.frames_sent as f64 / wall,
-            (lost * FRAME_HZ).round() as usize,
+            (lost * FRAME_HZ).round() as usize + queue,
         )
     }
 }
@@ -331,12 +356,16 @@ pub struct RecordUi {
     pub last_file: Option<(PathBuf, usize)>,
 }
 
-/// A re-run compared with the stored trace, line by line.
+/// A re-run compared with what is stored, line by line: (what, stored, re-run, same).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Comparison {
-    pub trial: usize,
+    pub of: RerunOf,
     pub lines: Vec<(String, String, String, bool)>,
 }
+
+/// Joint targets closer than this (every joint, degrees) count as the same in a comparison
+/// with a recorded label.
+pub const LABEL_TOLERANCE_DEG: f64 = 2.0;
 
 pub struct TimelineUi {
     pub path: String,
@@ -371,6 +400,9 @@ pub struct AppState {
     pub scene: Arc<Scene>,
     pub world: CollisionWorld,
     pub observation: Arc<Observation>,
+    /// Where the observation came from when it is not the head camera's view of `scene`: a
+    /// recorded image the timeline re-ran the pipeline on. A step on it has no ground truth.
+    pub observation_from: Option<String>,
     pub scene_counter: u64,
     pub instruction: String,
     pub step_id: u64,
@@ -423,6 +455,7 @@ impl AppState {
             world,
             scene: Arc::new(scene),
             observation,
+            observation_from: None,
             robot,
             scene_counter: 0,
             instruction: "I want Fanta".into(),
@@ -539,6 +572,7 @@ impl AppState {
     fn set_scene(&mut self, scene: Scene) {
         self.world = scene.collision_world();
         self.observation = Arc::new(Observation::of_scene(&scene, &self.robot));
+        self.observation_from = None;
         self.scene = Arc::new(scene);
         self.scene_version += 1;
         self.scene_id += 1;
@@ -762,10 +796,13 @@ impl AppState {
         let instruction = self.instruction.clone();
         let scene = Arc::clone(&self.scene);
         let obs = Arc::clone(&self.observation);
+        // A recorded image is not a view of the app's scene: the world has no answer for it.
+        let scored = self.observation_from.is_none();
         self.workers.spawn("step", move || {
             // The world's answer for the object the instruction names, when it is on the table.
             let object = parse_instruction(&instruction)
                 .entry
+                .filter(|_| scored)
                 .and_then(|name| scene.find(name));
             let truth = object.map(|object| GroundTruth {
                 scene: &scene,
@@ -866,12 +903,17 @@ impl AppState {
             }));
             s.joints_sent += 1;
             while x.t - s.sim_t0 + 1e-9 >= s.next_frame {
-                s.handle.send(RecMsg::Frame {
+                // The arm at the frame's instant, between this tick and the one before.
+                let back = (x.t - s.sim_t0 - s.next_frame).clamp(0.0, crate::teleop::TICK_S);
+                let joints = JointTarget(std::array::from_fn(|i| {
+                    x.position.0[i] - x.velocity[i] * back
+                }));
+                let queued = s.handle.send(RecMsg::Frame {
                     stamp: s.stamp0.add_secs(s.next_frame),
-                    joints: x.position,
+                    joints,
                     opening: x.opening,
                 });
-                s.frames_sent += 1;
+                s.frames_sent += queued as usize;
                 s.next_frame += 1.0 / FRAME_HZ;
             }
         }
@@ -941,6 +983,7 @@ impl AppState {
         s.joints_sent = 0;
         s.frames_sent = 0;
         s.dropped_s0 = self.teleop.dropped_s;
+        s.queue_dropped0 = s.handle.dropped();
         s.wall_t0 = Instant::now();
         self.record.message = Some(format!(
             "recording episode {}: jog to the grasp, close the gripper (G), then -> to save",
@@ -984,6 +1027,7 @@ impl AppState {
                             joints_sent: 0,
                             frames_sent: 0,
                             dropped_s0: 0.0,
+                            queue_dropped0: 0,
                             scene_seed: 0,
                             wall_t0: Instant::now(),
                         });
@@ -1033,7 +1077,9 @@ impl AppState {
                             s.handle.send(RecMsg::End { label });
                             s.saved += 1;
                         }
-                        None => s.handle.send(RecMsg::Discard),
+                        None => {
+                            s.handle.send(RecMsg::Discard);
+                        }
                     }
                 }
                 s.handle.send(RecMsg::Finish);
@@ -1098,6 +1144,7 @@ impl AppState {
                 tl.comparison = None;
             }
             TimelineAction::Rerun => self.rerun_trial(),
+            TimelineAction::RerunFrame(frame) => self.rerun_frame(frame),
         }
     }
 
@@ -1109,7 +1156,8 @@ impl AppState {
         let Some(Opened::Eval { lines, .. }) = &self.timeline.opened else {
             return;
         };
-        let Some(line) = lines.get(self.timeline.trial).cloned() else {
+        let trial = self.timeline.trial;
+        let Some(line) = lines.get(trial).cloned() else {
             return;
         };
         self.timeline.comparing = true;
@@ -1132,8 +1180,9 @@ impl AppState {
             };
             match p.step_with_truth(&t.instruction, &obs, Some(truth)) {
                 Ok(trace) => Action::Compared(Ok(Box::new(Rerun {
+                    of: RerunOf::Trial(trial),
                     trace,
-                    scene: Arc::new(scene),
+                    scene: Some(Arc::new(scene)),
                     observation: Arc::new(obs),
                 }))),
                 Err(e) => Action::Compared(Err(format!("re-run of trial {}: {e}", t.trial))),
@@ -1141,62 +1190,93 @@ impl AppState {
         });
     }
 
+    /// Re-runs the pipeline on a recorded image of the selected episode (its observation, or
+    /// motion frame `frame`) with the recorded instruction, on a worker.
+    fn rerun_frame(&mut self, frame: Option<usize>) {
+        let Some(p) = self.pipeline.clone() else {
+            self.timeline.error = Some("load a skill library to re-run recorded frames".into());
+            return;
+        };
+        let Some(Opened::Recording { episodes, .. }) = &self.timeline.opened else {
+            return;
+        };
+        let episode = self.timeline.episode;
+        let Some(ep) = episodes.get(episode) else {
+            return;
+        };
+        let obs = match recorded_observation(&ep.episode, frame) {
+            Ok(o) => o,
+            Err(e) => {
+                self.timeline.error = Some(e);
+                return;
+            }
+        };
+        let instruction = ep.episode.meta.instruction.clone();
+        let index = ep.index;
+        self.timeline.comparing = true;
+        self.timeline.error = None;
+        self.workers
+            .spawn("rerun-frame", move || match p.step(&instruction, &obs) {
+                Ok(trace) => Action::Compared(Ok(Box::new(Rerun {
+                    of: RerunOf::Frame { episode, frame },
+                    trace,
+                    scene: None,
+                    observation: Arc::new(obs),
+                }))),
+                Err(e) => Action::Compared(Err(format!(
+                    "re-run of episode #{index} {}: {e}",
+                    frame.map_or("observation".to_string(), |f| format!("frame {f}"))
+                ))),
+            });
+    }
+
     fn compared(&mut self, run: Rerun) {
-        let Some(Opened::Eval { lines, .. }) = &self.timeline.opened else {
-            return;
+        let lines = match run.of {
+            RerunOf::Trial(trial) => {
+                let Some(Opened::Eval { lines, .. }) = &self.timeline.opened else {
+                    return;
+                };
+                let Some(line) = lines.get(trial) else {
+                    return;
+                };
+                compare_trial(line, &run.trace)
+            }
+            RerunOf::Frame { episode, frame } => {
+                let Some(Opened::Recording { episodes, .. }) = &self.timeline.opened else {
+                    return;
+                };
+                let Some(ep) = episodes.get(episode) else {
+                    return;
+                };
+                compare_episode(&ep.episode, frame, &run.trace, &self.robot)
+            }
         };
-        let Some(line) = lines.get(self.timeline.trial) else {
-            return;
-        };
-        let new = &run.trace;
-        let mut rows = Vec::new();
-        let mut row = |what: &str, a: String, b: String| {
-            let same = a == b;
-            rows.push((what.to_string(), a, b, same));
-        };
-        let ok = new
-            .truth
-            .as_ref()
-            .is_some_and(|t| t.execution.success && new.skill == line.trial.expected_skill);
-        row("success", line.ok().to_string(), ok.to_string());
-        if let Some(old) = &line.trace {
-            row("skill", old.skill.to_string(), new.skill.to_string());
-            row(
-                "target",
-                old.gss.target.label.clone(),
-                new.gss.target.label.clone(),
-            );
-            row(
-                "target box IoU (stored vs re-run)",
-                "1.00".into(),
-                format!(
-                    "{:.2}",
-                    box_iou(&old.gss.target.bbox_px, &new.gss.target.bbox_px)
-                ),
-            );
-            let deg = |q: &JointTarget| {
-                q.to_degrees()
-                    .iter()
-                    .map(|v| format!("{v:.1}"))
-                    .collect::<Vec<_>>()
-                    .join(" ")
-            };
-            row("a_in (deg)", deg(&old.a_in), deg(&new.a_in));
-            row("a* (deg)", deg(&old.a_star), deg(&new.a_star));
-            row(
-                "component",
-                old.refinement.component.to_string(),
-                new.refinement.component.to_string(),
-            );
-        } else {
-            row("trace", "none (the step failed)".into(), "present".into());
+        self.timeline.comparison = Some(Comparison { of: run.of, lines });
+        match run.scene {
+            Some(scene) => {
+                self.world = scene.collision_world();
+                self.scene = scene;
+                self.observation_from = None;
+            }
+            None => {
+                // A recorded image: it becomes what the camera shows (and what a step sees),
+                // the arm keeps teleoperating in the app's own scene.
+                let Opened::Recording { path, episodes } =
+                    self.timeline.opened.as_ref().expect("matched above")
+                else {
+                    unreachable!("a frame re-run compares with a recording")
+                };
+                let index = episodes.get(self.timeline.episode).map_or(0, |e| e.index);
+                self.observation_from = Some(format!(
+                    "{} episode #{index} {}",
+                    path.display(),
+                    match run.of {
+                        RerunOf::Frame { frame: Some(f), .. } => format!("frame {f}"),
+                        _ => "observation".into(),
+                    }
+                ));
+            }
         }
-        self.timeline.comparison = Some(Comparison {
-            trial: self.timeline.trial,
-            lines: rows,
-        });
-        self.world = run.scene.collision_world();
-        self.scene = run.scene;
         self.observation = run.observation;
         self.scene_id += 1;
         self.trace_scene_id = self.scene_id;
@@ -1286,4 +1366,156 @@ fn pipeline(
     let mut rgmp = Rgmp::new(gss, library, robot);
     rgmp.config.refine = RefineMode::PROJECT;
     Ok(Arc::new(rgmp))
+}
+
+fn deg_list(q: &JointTarget) -> String {
+    q.to_degrees()
+        .iter()
+        .map(|v| format!("{v:.1}"))
+        .collect::<Vec<_>>()
+        .join(" ")
+}
+
+/// An evaluation trial's stored outcome and trace against a re-run's.
+fn compare_trial(line: &timeline::EvalLine, new: &Trace) -> Vec<(String, String, String, bool)> {
+    let mut rows = Vec::new();
+    let mut row = |what: &str, a: String, b: String| {
+        let same = a == b;
+        rows.push((what.to_string(), a, b, same));
+    };
+    let ok = new
+        .truth
+        .as_ref()
+        .is_some_and(|t| t.execution.success && new.skill == line.trial.expected_skill);
+    row("success", line.ok().to_string(), ok.to_string());
+    if let Some(old) = &line.trace {
+        row("skill", old.skill.to_string(), new.skill.to_string());
+        row(
+            "target",
+            old.gss.target.label.clone(),
+            new.gss.target.label.clone(),
+        );
+        row(
+            "target box IoU (stored vs re-run)",
+            "1.00".into(),
+            format!(
+                "{:.2}",
+                box_iou(&old.gss.target.bbox_px, &new.gss.target.bbox_px)
+            ),
+        );
+        row("a_in (deg)", deg_list(&old.a_in), deg_list(&new.a_in));
+        row("a* (deg)", deg_list(&old.a_star), deg_list(&new.a_star));
+        row(
+            "component",
+            old.refinement.component.to_string(),
+            new.refinement.component.to_string(),
+        );
+    } else {
+        row("trace", "none (the step failed)".into(), "present".into());
+    }
+    rows
+}
+
+/// A recorded episode (skill, object, box, label = the joint target) against a re-run on one
+/// of its images. Joint rows count as the same within [`LABEL_TOLERANCE_DEG`] on every joint.
+pub fn compare_episode(
+    ep: &rgmp::record::Episode,
+    frame: Option<usize>,
+    new: &Trace,
+    robot: &Robot,
+) -> Vec<(String, String, String, bool)> {
+    let mut rows: Vec<(String, String, String, bool)> = Vec::new();
+    let exact = |what: &str, a: String, b: String| {
+        let same = a == b;
+        (what.to_string(), a, b, same)
+    };
+    let m = &ep.meta;
+    rows.push(exact(
+        "input",
+        "observation (before the motion)".into(),
+        match frame {
+            None => "observation".into(),
+            Some(f) => format!("motion frame {f}"),
+        },
+    ));
+    rows.push(exact("skill", m.skill.to_string(), new.skill.to_string()));
+    if let Some(o) = &m.object {
+        rows.push(exact("target", o.clone(), new.gss.target.label.clone()));
+    }
+    if let Some(b) = m.box_px {
+        // The stored box is in the observation's pixels; a motion frame may be smaller.
+        let (w, h) = new.image.dimensions();
+        let (sx, sy) = (
+            w as f64 / ep.rgb.width().max(1) as f64,
+            h as f64 / ep.rgb.height().max(1) as f64,
+        );
+        let scaled = [b[0] * sx, b[1] * sy, b[2] * sx, b[3] * sy];
+        let iou = box_iou(&scaled, &new.gss.target.bbox_px);
+        rows.push((
+            "target box IoU (stored vs re-run)".into(),
+            "1.00".into(),
+            format!("{iou:.2}"),
+            iou >= 0.5,
+        ));
+    }
+    let label = ep.label;
+    for (what, q) in [
+        ("label vs a_in (deg)", new.a_in),
+        ("label vs a* (deg)", new.a_star),
+    ] {
+        let err = label.max_abs_diff(&q).to_degrees();
+        rows.push((
+            what.into(),
+            deg_list(&label),
+            format!("{} (max |Δ| {err:.1}°)", deg_list(&q)),
+            err <= LABEL_TOLERANCE_DEG,
+        ));
+    }
+    let a: [f64; 3] = robot.tcp(&label).translation.vector.into();
+    let b = new.tcp_a_star;
+    let d = ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt();
+    rows.push((
+        "TCP at label vs at a* (mm)".into(),
+        "0.0".into(),
+        format!("{:.1}", d * 1e3),
+        d <= 0.01,
+    ));
+    rows
+}
+
+/// The observation a recorded episode stores (`frame: None`: the image taken before the
+/// motion, with its depth) or motion frame `frame` (no depth), with the recorded calibration
+/// (the nominal head camera when the file has none) at the image's size.
+pub fn recorded_observation(
+    ep: &rgmp::record::Episode,
+    frame: Option<usize>,
+) -> Result<Observation, String> {
+    let (rgb, depth) = match frame {
+        None => (
+            ep.rgb.clone(),
+            ep.depth.as_ref().map(|d| d.as_raw().clone()),
+        ),
+        Some(f) => {
+            let fr = ep.frames.get(f).ok_or_else(|| {
+                format!(
+                    "episode has {} motion frame(s), no frame {f}",
+                    ep.frames.len()
+                )
+            })?;
+            (fr.rgb.clone(), None)
+        }
+    };
+    let (w, h) = rgb.dimensions();
+    if w == 0 || h == 0 {
+        return Err("the recorded image is empty".into());
+    }
+    let mut camera = ep
+        .meta
+        .provenance
+        .camera
+        .unwrap_or_else(|| rgmp::scene::Camera::head(w, h));
+    if (camera.intrinsics.width, camera.intrinsics.height) != (w, h) {
+        camera.intrinsics = camera.intrinsics.resized(w, h);
+    }
+    Ok(Observation { rgb, depth, camera })
 }

@@ -6,7 +6,9 @@ use egui_kittest::kittest::Queryable;
 use egui_kittest::{Harness, SnapshotOptions, SnapshotResults};
 use rgmp::robot::Robot;
 use rgmp_gui::headless::{harness, type_instruction, wait};
-use rgmp_gui::state::{Action, Library, RecordAction, RecordEvent, Tab, TeleopAction};
+use rgmp_gui::state::{
+    Action, Library, RecordAction, RecordEvent, RerunOf, Tab, TeleopAction, LABEL_TOLERANCE_DEG,
+};
 use rgmp_gui::{AppOptions, RgmpApp};
 use std::io::BufRead;
 use std::path::{Path, PathBuf};
@@ -377,6 +379,259 @@ fn snapshots_of_the_main_panels() {
     results.extend_harness(&mut p);
     h.step();
     results.unwrap();
+}
+
+/// The ARGN and GMM panels draw what the trained network says. To snapshot them the same on
+/// any machine, the network's outputs are fixed: a_in is the expert's target plus a fixed
+/// offset, the decay maps are fixed patterns; everything else is computed from them by core
+/// (a* by the library's mixture, whose EM does not depend on the thread count; the physics
+/// runs of a* and a_in; the explanations; the poses).
+fn fixed_network_trace(app: &RgmpApp) -> rgmp::pipeline::Trace {
+    let s = &app.state;
+    let p = s.pipeline.as_ref().expect("a pipeline");
+    let robot = &s.robot;
+    let mut t = (**s.trace.as_ref().expect("a trace")).clone();
+    let skill = t.skill;
+    let expert = t
+        .truth
+        .as_ref()
+        .and_then(|x| x.expert)
+        .expect("the expert's target");
+    let offsets_deg = [3.0, -2.0, 1.5, -4.0, 2.5, -1.0];
+    t.a_in = robot.clamp(&rgmp::JointTarget(std::array::from_fn(|i| {
+        expert.0[i] + f64::to_radians(offsets_deg[i])
+    })));
+    t.refinement = p
+        .skills
+        .get(skill)
+        .unwrap()
+        .refine(&t.a_in, rgmp::gmm::RefineMode::PROJECT)
+        .unwrap();
+    t.a_star = rgmp::JointTarget(std::array::from_fn(|i| t.refinement.refined[i]));
+    t.tcp_a_in = robot.tcp(&t.a_in).translation.vector.into();
+    t.tcp_a_star = robot.tcp(&t.a_star).translation.vector.into();
+    let opening = rgmp::pipeline::skill_opening(robot, skill);
+    t.poses.a_in = robot.fk(&t.a_in, opening);
+    t.poses.a_star = robot.fk(&t.a_star, opening);
+    t.decay_maps = (1..=3)
+        .map(|stage| {
+            let n = 32 >> (stage - 1);
+            let mean = (0..n * n)
+                .map(|k| {
+                    let (x, y) = ((k % n) as f32 / n as f32, (k / n) as f32 / n as f32);
+                    0.1 * stage as f32 + 0.5 * x * y + 0.2 * (6.0 * x).sin().abs()
+                })
+                .collect();
+            rgmp::argn::DecayMap {
+                stage,
+                height: n,
+                width: n,
+                channels: 1,
+                mean,
+                per_channel: None,
+            }
+        })
+        .collect();
+    let scene = &s.scene;
+    let object = scene.find("fanta").expect("the fanta is on the table");
+    let truth = t.truth.as_mut().unwrap();
+    let run = |q: &rgmp::JointTarget| {
+        rgmp::physics::execute(scene, robot, object, skill, q, &p.config.physics).unwrap()
+    };
+    truth.execution = run(&t.a_star);
+    truth.execution_a_in = run(&t.a_in);
+    truth.explain = rgmp::eval::explain(scene, robot, object, skill, &t.a_star);
+    truth.explain_a_in = rgmp::eval::explain(scene, robot, object, skill, &t.a_in);
+    t
+}
+
+#[test]
+fn snapshots_of_the_argn_and_gmm_panels() {
+    let h = stepped();
+    let trace = fixed_network_trace(h.state());
+    let mut app = RgmpApp::headless(&AppOptions {
+        seed: 1,
+        ..Default::default()
+    })
+    .unwrap();
+    // No pipeline: the ARGN header (training figures) stays out of the picture.
+    app.state.gmm_views = h.state().state.gmm_views.clone();
+    app.state.trace = Some(std::sync::Arc::new(trace));
+    app.state.trace_scene_id = app.state.scene_id;
+    // The state the panels read is what the trace says.
+    assert_eq!(app.state.refinement().unwrap().mode.name(), "project");
+    assert!(app.state.expert().is_some());
+    let mut results = SnapshotResults::new();
+    let mut p = Harness::builder()
+        .with_size(egui::vec2(560.0, 620.0))
+        .wgpu()
+        .build_ui_state(
+            |ui, app: &mut RgmpApp| {
+                rgmp_gui::panels::argn::show(&app.state, &mut app.cache, ui);
+            },
+            app,
+        );
+    p.run_steps(2);
+    p.get_by_label("a_in (ARGN)");
+    p.get_by_label("stage 1 (32×32) 0.100 … 0.697");
+    p.snapshot_options("argn_panel", &snapshot_options());
+    results.extend_harness(&mut p);
+    let mut p = Harness::builder()
+        .with_size(egui::vec2(560.0, 620.0))
+        .wgpu()
+        .build_ui_state(
+            |ui, app: &mut RgmpApp| {
+                rgmp_gui::panels::gmm::show(&app.state, &mut app.cache, ui);
+            },
+            p.into_state(),
+        );
+    p.run_steps(2);
+    p.get_by_label("Mahalanobis distance of a_in to each component");
+    p.snapshot_options("gmm_panel", &snapshot_options());
+    results.extend_harness(&mut p);
+    results.unwrap();
+}
+
+#[test]
+fn a_recorded_frame_reruns_and_is_compared_with_the_stored_label() {
+    let mut h = app_with_skills();
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("teleop.mcap");
+    // Record one episode by keys: jog joint 2, close the gripper (the label), save, stop.
+    let s = &mut h.state_mut().state;
+    s.apply(Action::Tab(Tab::Record));
+    s.apply(Action::Record(RecordAction::Path(
+        path.display().to_string(),
+    )));
+    s.apply(Action::Record(RecordAction::Start));
+    h.key_press(Key::Num2);
+    h.step();
+    h.key_down(Key::Minus);
+    h.run_steps(30);
+    h.key_up(Key::Minus);
+    h.key_press(Key::G);
+    h.step();
+    let label = h.state().state.teleop.joints;
+    h.run_steps(3);
+    h.key_press(Key::ArrowRight);
+    h.step();
+    h.key_press(Key::Escape);
+    wait(&mut h, "the file to finish", Duration::from_secs(60), |a| {
+        a.state
+            .record
+            .message
+            .as_deref()
+            .is_some_and(|m| m.contains("finished"))
+    })
+    .unwrap();
+    // Open it in the timeline by its widgets.
+    h.state_mut().state.apply(Action::Tab(Tab::Timeline));
+    h.step();
+    h.get_by_label("file").click();
+    h.step();
+    h.get_by_label("file")
+        .type_text(&path.display().to_string());
+    h.step();
+    h.get_by_label("Open").click();
+    wait(&mut h, "the recording", Duration::from_secs(30), |a| {
+        !a.state.timeline.loading
+    })
+    .unwrap();
+    assert_eq!(h.state().state.timeline.error, None);
+    let ep = match &h.state().state.timeline.opened {
+        Some(rgmp_gui::timeline::Opened::Recording { episodes, .. }) => episodes[0].episode.clone(),
+        _ => panic!("not a recording"),
+    };
+    assert_eq!(ep.label, label);
+
+    // The observation: the recorded image, instruction and depth.
+    h.get_by_label("Re-run on the observation").click();
+    wait(&mut h, "the re-run", Duration::from_secs(120), |a| {
+        !a.state.timeline.comparing
+    })
+    .unwrap();
+    let s = &h.state().state;
+    assert_eq!(s.timeline.error, None);
+    let c = s.timeline.comparison.clone().expect("a comparison");
+    assert_eq!(
+        c.of,
+        RerunOf::Frame {
+            episode: 0,
+            frame: None
+        }
+    );
+    let t = s.trace.clone().expect("the re-run's trace");
+    assert_eq!(t.instruction, ep.meta.instruction);
+    assert_eq!(t.image, ep.rgb, "it ran on the recorded image");
+    assert!(s.observation.depth.is_some(), "with the recorded depth");
+    assert!(s.observation_from.is_some());
+    assert!(
+        t.truth.is_none(),
+        "a recorded image has no ground truth in the app"
+    );
+    let row = |what: &str| {
+        c.lines
+            .iter()
+            .find(|l| l.0 == what)
+            .unwrap_or_else(|| panic!("no {what} row in {:?}", c.lines))
+            .clone()
+    };
+    let deg = |q: &rgmp::JointTarget| {
+        q.to_degrees()
+            .iter()
+            .map(|v| format!("{v:.1}"))
+            .collect::<Vec<_>>()
+            .join(" ")
+    };
+    let (_, stored, rerun, same) = row("label vs a* (deg)");
+    assert_eq!(stored, deg(&label));
+    assert!(rerun.starts_with(&deg(&t.a_star)), "{rerun}");
+    assert_eq!(
+        same,
+        label.max_abs_diff(&t.a_star).to_degrees() <= LABEL_TOLERANCE_DEG
+    );
+    let (_, stored, rerun, same) = row("skill");
+    assert_eq!(stored, ep.meta.skill.to_string());
+    assert_eq!(rerun, t.skill.to_string());
+    assert_eq!(same, ep.meta.skill == t.skill);
+    // The comparison is on screen.
+    h.get_by_label("label vs a* (deg)");
+
+    // A motion frame (RGB only).
+    let n = ep.frames.len();
+    assert!(n > 10, "{n} frames");
+    h.state_mut()
+        .state
+        .apply(Action::Timeline(rgmp_gui::state::TimelineAction::Frame(10)));
+    h.step();
+    h.get_by_label("Re-run on frame 10").click();
+    wait(&mut h, "the re-run", Duration::from_secs(120), |a| {
+        !a.state.timeline.comparing
+    })
+    .unwrap();
+    let s = &h.state().state;
+    let c = s.timeline.comparison.clone().expect("a comparison");
+    assert_eq!(
+        c.of,
+        RerunOf::Frame {
+            episode: 0,
+            frame: Some(10)
+        }
+    );
+    assert_eq!(s.trace.as_ref().unwrap().image, ep.frames[10].rgb);
+    assert!(s.observation.depth.is_none());
+    // A step now runs on the recorded frame, unscored; a new scene returns to the live view.
+    h.state_mut().state.apply(Action::Step);
+    wait(&mut h, "the step", Duration::from_secs(120), |a| {
+        a.state.step_running.is_none()
+    })
+    .unwrap();
+    let s = &h.state().state;
+    assert_eq!(s.trace.as_ref().unwrap().image, ep.frames[10].rgb);
+    assert!(s.trace.as_ref().unwrap().truth.is_none());
+    h.state_mut().state.apply(Action::NewScene);
+    h.step();
+    assert!(h.state().state.observation_from.is_none());
 }
 
 /// The child of the SIGKILL test: records two finished episodes, then keeps a third open

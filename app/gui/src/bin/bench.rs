@@ -4,10 +4,14 @@
 //!    a trace loaded (goal ≤ 8 ms).
 //! 2. Frame time p99 while pipeline steps run in the background (goal ≤ 33 ms).
 //! 3. Teleop with recording for `--seconds` (default 60) of wall-clock time at 60 UI frames per
-//!    second: joint states at 100 Hz and frames at 30 Hz, none dropped, read back from the
-//!    file.
+//!    second, drawing the full layout: joint states at 100 Hz and frames at 30 Hz, none
+//!    dropped, read back from the file.
+//!
+//! First it profiles what a recorded frame costs (render at the scene's size, PNG encode), and
+//! during 3. where the UI frame goes (tick, build + tessellate).
 
 use anyhow::{bail, Context, Result};
+use image::ImageEncoder as _;
 use rgmp_gui::state::{Action, Library, RecordAction, Tab, TeleopAction};
 use rgmp_gui::teleop::Jog;
 use rgmp_gui::{AppOptions, RgmpApp};
@@ -91,6 +95,53 @@ fn main() -> Result<()> {
         frame(&ctx, &mut app, t);
     }
 
+    // 0. What one recorded frame costs, off the UI thread.
+    {
+        let st = &app.state;
+        let (w, h) = st.observation.rgb.dimensions();
+        let opts = rgmp::scene::RenderOptions::default();
+        let mut render2 = Vec::new();
+        for _ in 0..15 {
+            let t0 = Instant::now();
+            std::hint::black_box(st.scene.render(&st.robot, &opts));
+            render2.push(t0.elapsed());
+        }
+        let one = rayon::ThreadPoolBuilder::new().num_threads(1).build()?;
+        let mut render1 = Vec::new();
+        for _ in 0..15 {
+            let t0 = Instant::now();
+            std::hint::black_box(one.install(|| st.scene.render(&st.robot, &opts)));
+            render1.push(t0.elapsed());
+        }
+        let rgb = st.scene.render(&st.robot, &opts).rgb;
+        let mut encode = Vec::new();
+        let mut bytes = 0;
+        for _ in 0..15 {
+            let t0 = Instant::now();
+            let mut buf = Vec::new();
+            image::codecs::png::PngEncoder::new_with_quality(
+                &mut buf,
+                image::codecs::png::CompressionType::Fast,
+                image::codecs::png::FilterType::Adaptive,
+            )
+            .write_image(rgb.as_raw(), w, h, image::ExtendedColorType::Rgb8)?;
+            encode.push(t0.elapsed());
+            bytes = buf.len();
+        }
+        let (r2, r1, e) = (
+            percentile(&mut render2, 0.5).as_secs_f64() * 1e3,
+            percentile(&mut render1, 0.5).as_secs_f64() * 1e3,
+            percentile(&mut encode, 0.5).as_secs_f64() * 1e3,
+        );
+        println!(
+            "profile: one recorded frame at {w}x{h}: render median {r2:.1} ms on {} threads ({r1:.1} ms on one), PNG encode {e:.1} ms ({} kB); at 30 Hz the recorder needs {:.2} cores of {}",
+            rayon::current_num_threads(),
+            bytes / 1024,
+            (r1 + e) * 30.0 / 1e3,
+            std::thread::available_parallelism().map_or(1, |n| n.get())
+        );
+    }
+
     // 1. Full layout, trace loaded, each tab.
     let mut times = Vec::new();
     for tab in Tab::ALL {
@@ -153,6 +204,8 @@ fn main() -> Result<()> {
     let start = Instant::now();
     let mut last = Instant::now();
     let mut frame_times = Vec::new();
+    let mut tick_times = Vec::new();
+    let mut gaps = Vec::new();
     let mut k = 0u64;
     while start.elapsed().as_secs_f64() < seconds {
         let now = Instant::now();
@@ -165,6 +218,9 @@ fn main() -> Result<()> {
             -1.0
         };
         k += 1;
+        gaps.push(dt);
+        // What `RgmpApp::frame` does, with the jog given here rather than read from keys.
+        let k0 = Instant::now();
         app.state.poll();
         app.state.apply(Action::Tick {
             dt,
@@ -173,12 +229,11 @@ fn main() -> Result<()> {
                 ..Jog::default()
             },
         });
+        tick_times.push(k0.elapsed());
         let f0 = Instant::now();
         t += dt;
-        // The UI frame itself (the tick above is what `frame` would run).
-        let mut out = ctx.run_ui(input(t), |ui| {
-            rgmp_gui::panels::record::show(&app.state, &mut app.cache, ui);
-        });
+        // The full layout on the Record tab, as the operator sees it.
+        let mut out = ctx.run_ui(input(t), |ui| app.draw(ui));
         out.textures_delta.clear();
         std::hint::black_box(ctx.tessellate(out.shapes, out.pixels_per_point));
         frame_times.push(f0.elapsed());
@@ -210,14 +265,34 @@ fn main() -> Result<()> {
     let eps = rgmp::record::read_episodes(&path, &Default::default())?;
     let ep = &eps.first().context("no episode in the file")?.episode;
     println!(
-        "teleop + recording for {seconds:.0} s: sent {joints} joint states ({jhz:.1} Hz) and {frames} frames ({fhz:.1} Hz); dropped {dropped}; writer backlog max {backlog}; file has {} joint states and {} frames",
+        "teleop + recording for {seconds:.0} s: sent {joints} joint states ({jhz:.1} Hz) and {frames} frames ({fhz:.1} Hz); dropped {dropped}; recorder backlog max {backlog} of {}; file has {} joint states and {} frames",
+        rgmp_gui::record::FRAME_QUEUE,
         ep.joints.len(),
         ep.frames.len()
     );
+    let f = ep.frames.first().context("no frame in the episode")?;
+    println!(
+        "  frames recorded at {}x{} (the observation: {}x{})",
+        f.rgb.width(),
+        f.rgb.height(),
+        ep.rgb.width(),
+        ep.rgb.height()
+    );
+    let long = gaps
+        .iter()
+        .filter(|g| **g > rgmp_gui::teleop::MAX_FRAME_S)
+        .count();
+    let max_gap = gaps.iter().copied().fold(0.0, f64::max);
+    let tick99 = percentile(&mut tick_times, 0.99);
+    let p50 = percentile(&mut frame_times, 0.5);
     let p99 = percentile(&mut frame_times, 0.99);
     println!(
-        "  UI frame p99 during recording {:.2} ms; wall time {:.1} s",
+        "  UI frame during recording (full layout): tick p99 {:.2} ms, build+tessellate median {:.2} ms, p99 {:.2} ms; frame-to-frame max {:.1} ms, {long} over {:.0} ms; wall time {:.1} s",
+        tick99.as_secs_f64() * 1e3,
+        p50.as_secs_f64() * 1e3,
         p99.as_secs_f64() * 1e3,
+        max_gap * 1e3,
+        rgmp_gui::teleop::MAX_FRAME_S * 1e3,
         start.elapsed().as_secs_f64()
     );
     Ok(())

@@ -216,6 +216,10 @@ pub fn show(state: &AppState, cache: &mut UiCache, ui: &mut Ui) -> Vec<Action> {
         None => {
             if state.trace.is_some() && !current {
                 ui.colored_label(BAD, "the trace was made on another scene: step again");
+            } else if let Some(from) = &state.observation_from {
+                ui.weak(format!(
+                    "recorded image: {from} (New scene returns to the live view)"
+                ));
             } else {
                 ui.weak("hover the image for instance, depth and decay");
             }

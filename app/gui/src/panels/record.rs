@@ -2,7 +2,7 @@
 //! the episode count, achieved rates against target, dropped frames and the writer's backlog.
 
 use super::{UiCache, BAD};
-use crate::record::FRAME_HZ;
+use crate::record::{FRAME_HZ, FRAME_QUEUE};
 use crate::state::{Action, AppState, RecordAction};
 use crate::teleop::TICK_S;
 use egui::Ui;
@@ -132,7 +132,7 @@ pub fn show(state: &AppState, _cache: &mut UiCache, ui: &mut Ui) -> Vec<Action> 
                 row(
                     "dropped frames",
                     format!(
-                        "{dropped} · writer backlog {} (max {})",
+                        "{dropped} · recorder backlog {} of {FRAME_QUEUE} (max {})",
                         s.handle.backlog(),
                         s.handle
                             .max_backlog

@@ -3,7 +3,7 @@
 //! with its stored trace). A file that does not open shows its error here; the app carries on.
 
 use super::{rgb_image, UiCache, BAD};
-use crate::state::{Action, AppState, TimelineAction};
+use crate::state::{Action, AppState, Comparison, RerunOf, TimelineAction, LABEL_TOLERANCE_DEG};
 use crate::timeline::Opened;
 use egui::{Color32, RichText, Ui, Vec2};
 use egui_plot::{Legend, Line, Plot, PlotPoints, VLine};
@@ -129,6 +129,45 @@ pub fn show(state: &AppState, cache: &mut UiCache, ui: &mut Ui) -> Vec<Action> {
                         .collect::<Vec<_>>()
                         .join(", ")
                 ));
+                ui.horizontal(|ui| {
+                    let can = state.pipeline.is_some() && !tl.comparing;
+                    if ui
+                        .add_enabled(can, egui::Button::new("Re-run on the observation"))
+                        .on_hover_text(
+                            "steps the pipeline on the image taken before the motion (the \
+                             network's input) with the recorded instruction, and compares with \
+                             the recorded label",
+                        )
+                        .clicked()
+                    {
+                        actions.push(Action::Timeline(TimelineAction::RerunFrame(None)));
+                    }
+                    if n > 0 {
+                        let f = tl.frame.min(n - 1);
+                        if ui
+                            .add_enabled(can, egui::Button::new(format!("Re-run on frame {f}")))
+                            .on_hover_text(
+                                "steps the pipeline on this motion frame (no depth: the frames \
+                                 are RGB only)",
+                            )
+                            .clicked()
+                        {
+                            actions.push(Action::Timeline(TimelineAction::RerunFrame(Some(f))));
+                        }
+                    }
+                    if tl.comparing {
+                        ui.spinner();
+                    }
+                });
+                let this = |c: &&Comparison| matches!(c.of, RerunOf::Frame { episode, .. } if episode == tl.episode);
+                if let Some(c) = tl.comparison.as_ref().filter(this) {
+                    comparison(ui, c);
+                    ui.weak(format!(
+                        "red: differs (joint targets: by more than {LABEL_TOLERANCE_DEG}° on a \
+                         joint; box: IoU under 0.5). The camera and the panels show the \
+                         re-run; the 3-D view and teleop stay in the app's scene."
+                    ));
+                }
             }
         }
         Some(Opened::Eval { path, lines }) => {
@@ -207,28 +246,37 @@ pub fn show(state: &AppState, cache: &mut UiCache, ui: &mut Ui) -> Vec<Action> {
                         ui.spinner();
                     }
                 });
-                if let Some(c) = tl.comparison.as_ref().filter(|c| c.trial == tl.trial) {
-                    egui::Grid::new("timeline-compare")
-                        .striped(true)
-                        .show(ui, |ui| {
-                            ui.strong("");
-                            ui.strong("stored");
-                            ui.strong("re-run");
-                            ui.end_row();
-                            for (what, a, b, same) in &c.lines {
-                                ui.label(what);
-                                ui.label(a);
-                                ui.label(if *same {
-                                    RichText::new(b)
-                                } else {
-                                    RichText::new(b).color(BAD)
-                                });
-                                ui.end_row();
-                            }
-                        });
+                if let Some(c) = tl
+                    .comparison
+                    .as_ref()
+                    .filter(|c| c.of == RerunOf::Trial(tl.trial))
+                {
+                    comparison(ui, c);
                 }
             }
         }
     }
     actions
+}
+
+/// A re-run against what is stored, one row per quantity; differences in red.
+fn comparison(ui: &mut Ui, c: &Comparison) {
+    egui::Grid::new("timeline-compare")
+        .striped(true)
+        .show(ui, |ui| {
+            ui.strong("");
+            ui.strong("stored");
+            ui.strong("re-run");
+            ui.end_row();
+            for (what, a, b, same) in &c.lines {
+                ui.label(what);
+                ui.label(a);
+                ui.label(if *same {
+                    RichText::new(b)
+                } else {
+                    RichText::new(b).color(BAD)
+                });
+                ui.end_row();
+            }
+        });
 }
