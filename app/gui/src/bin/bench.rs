@@ -100,20 +100,21 @@ fn main() -> Result<()> {
         let st = &app.state;
         let (w, h) = st.observation.rgb.dimensions();
         let opts = rgmp::scene::RenderOptions::default();
+        let (scene, robot): (&rgmp::scene::Scene, &rgmp::robot::Robot) = (&st.scene, &st.robot);
         let mut render2 = Vec::new();
         for _ in 0..15 {
             let t0 = Instant::now();
-            std::hint::black_box(st.scene.render(&st.robot, &opts));
+            std::hint::black_box(scene.render(robot, &opts));
             render2.push(t0.elapsed());
         }
         let one = rayon::ThreadPoolBuilder::new().num_threads(1).build()?;
         let mut render1 = Vec::new();
         for _ in 0..15 {
             let t0 = Instant::now();
-            std::hint::black_box(one.install(|| st.scene.render(&st.robot, &opts)));
+            std::hint::black_box(one.install(|| scene.render(robot, &opts)));
             render1.push(t0.elapsed());
         }
-        let rgb = st.scene.render(&st.robot, &opts).rgb;
+        let rgb = scene.render(robot, &opts).rgb;
         let mut encode = Vec::new();
         let mut bytes = 0;
         for _ in 0..15 {
