@@ -27,7 +27,7 @@ pub struct Args {
     pub distractors: usize,
     #[command(flatten)]
     pub rerun: RerunArgs,
-    /// Print the report as JSON.
+    /// Print the report as JSON, with every trial (kept in memory until the end).
     #[arg(long)]
     pub json: bool,
     /// Do not print per-trial progress.
@@ -43,6 +43,9 @@ pub fn run(args: Args) -> Result<()> {
     let names: Vec<&str> = args.objects.iter().map(|s| s.trim()).collect();
     let mut protocol = Protocol::new(&names, args.trials, args.seed);
     protocol.max_distractors = args.distractors;
+    // Only the JSON report lists every trial; otherwise the trials are printed (and written to
+    // `--traces`) as they run and not kept, so a long evaluation's memory stays flat.
+    protocol.keep_trials = args.json;
     let logger = args.rerun.logger(&rgmp)?;
     let quiet = args.quiet || args.json;
     let mut n = 0usize;

@@ -26,6 +26,10 @@ pub struct Protocol {
     pub max_distractors: usize,
     pub width: u32,
     pub height: u32,
+    /// Keep every [`TrialResult`] in [`EvalReport::trials`] (the default). Off, the report
+    /// holds only the per-object scores, so memory stays flat however many trials run; the
+    /// `on_trial` callback of [`evaluate`] still sees every trial, e.g. to stream it to a file.
+    pub keep_trials: bool,
 }
 
 impl Protocol {
@@ -37,6 +41,7 @@ impl Protocol {
             max_distractors: 2,
             width: 640,
             height: 480,
+            keep_trials: true,
         }
     }
 }
@@ -174,6 +179,7 @@ pub struct ObjectScore {
 #[derive(Debug, Clone, Serialize)]
 pub struct EvalReport {
     pub objects: Vec<ObjectScore>,
+    /// Every trial, in order; empty when [`Protocol::keep_trials`] is off.
     pub trials: Vec<TrialResult>,
     /// Median wall time of a step, milliseconds.
     pub median_step_ms: f64,
@@ -241,8 +247,10 @@ pub fn evaluate(
         }
     }
     let mut trials = Vec::new();
-    let mut step_ms = Vec::new();
+    let mut tallies: Vec<Tally> = Vec::with_capacity(protocol.objects.len());
+    let mut step_ms = Vec::with_capacity(protocol.objects.len() * protocol.trials);
     for (index, object) in protocol.objects.iter().enumerate() {
+        let mut tally = Tally::default();
         let distractors = Distractors::Random {
             pool: OBJECT_NAMES.iter().map(|n| n.to_string()).collect(),
             max: protocol.max_distractors,
@@ -327,10 +335,19 @@ pub fn evaluate(
                 }
             }
             on_trial(&result, outcome.as_ref().ok());
-            trials.push(result);
+            tally.add(&result);
+            if protocol.keep_trials {
+                trials.push(result);
+            }
         }
+        tallies.push(tally);
     }
-    let objects = protocol.objects.iter().map(|o| score(o, &trials)).collect();
+    let objects = protocol
+        .objects
+        .iter()
+        .zip(&tallies)
+        .map(|(o, t)| t.score(o))
+        .collect();
     step_ms.sort_by(f64::total_cmp);
     let median_step_ms = step_ms.get(step_ms.len() / 2).copied().unwrap_or(f64::NAN);
     Ok(EvalReport {
@@ -340,33 +357,50 @@ pub fn evaluate(
     })
 }
 
-fn score(object: &str, trials: &[TrialResult]) -> ObjectScore {
-    let mine: Vec<&TrialResult> = trials.iter().filter(|t| t.object == object).collect();
-    let n = mine.len();
-    let right = mine.iter().filter(|t| t.skill_ok).count();
-    let executed = mine.iter().filter(|t| t.skill_ok && t.executed).count();
-    let executed_a_in = mine
-        .iter()
-        .filter(|t| t.skill_ok && t.executed_a_in)
-        .count();
-    let mut failure_counts = BTreeMap::new();
-    for t in &mine {
-        let mut kinds = t.failure_kinds.clone();
+/// One object's running counts: what [`ObjectScore`] is computed from, kept as the trials
+/// go so that the scores never need the trials themselves.
+#[derive(Debug, Default)]
+struct Tally {
+    trials: usize,
+    right_skill: usize,
+    executed: usize,
+    executed_a_in: usize,
+    failure_counts: BTreeMap<String, usize>,
+}
+
+impl Tally {
+    fn add(&mut self, t: &TrialResult) {
+        self.trials += 1;
+        if t.skill_ok {
+            self.right_skill += 1;
+            self.executed += usize::from(t.executed);
+            self.executed_a_in += usize::from(t.executed_a_in);
+        }
+        let mut kinds: Vec<&String> = t.failure_kinds.iter().collect();
         kinds.sort();
         kinds.dedup();
         for k in kinds {
-            *failure_counts.entry(k).or_insert(0) += 1;
+            match self.failure_counts.get_mut(k) {
+                Some(n) => *n += 1,
+                None => {
+                    self.failure_counts.insert(k.clone(), 1);
+                }
+            }
         }
     }
-    ObjectScore {
-        object: object.to_string(),
-        trials: n,
-        acc_s: Rate::new(right, n),
-        acc_t: (right > 0).then(|| Rate::new(executed, right)),
-        acc: Rate::new(executed, n),
-        acc_t_a_in: (right > 0).then(|| Rate::new(executed_a_in, right)),
-        acc_a_in: Rate::new(executed_a_in, n),
-        failure_counts,
+
+    fn score(&self, object: &str) -> ObjectScore {
+        let (n, right) = (self.trials, self.right_skill);
+        ObjectScore {
+            object: object.to_string(),
+            trials: n,
+            acc_s: Rate::new(right, n),
+            acc_t: (right > 0).then(|| Rate::new(self.executed, right)),
+            acc: Rate::new(self.executed, n),
+            acc_t_a_in: (right > 0).then(|| Rate::new(self.executed_a_in, right)),
+            acc_a_in: Rate::new(self.executed_a_in, n),
+            failure_counts: self.failure_counts.clone(),
+        }
     }
 }
 
@@ -395,5 +429,57 @@ impl EvalReport {
             );
         }
         s
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn trial(object: &str, skill_ok: bool, executed: bool, a_in: bool, kinds: &[&str]) -> TrialResult {
+        TrialResult {
+            object: object.into(),
+            trial: 0,
+            scene_seed: 0,
+            instruction: String::new(),
+            distractors: Vec::new(),
+            expected_skill: Skill::SideGrasp,
+            chosen_skill: Some(Skill::SideGrasp),
+            skill_ok,
+            iou: None,
+            executed,
+            executed_a_in: a_in,
+            physics: None,
+            physics_a_in: None,
+            explain: Vec::new(),
+            position_error_m: None,
+            failure: None,
+            failure_kinds: kinds.iter().map(|k| k.to_string()).collect(),
+        }
+    }
+
+    #[test]
+    fn the_running_tally_scores_what_the_trials_say() {
+        let mut t = Tally::default();
+        for r in [
+            trial("coke", true, true, false, &[]),
+            trial("coke", true, false, true, &["slipped", "slipped", "link_contact"]),
+            trial("coke", false, false, false, &["wrong_skill"]),
+            trial("coke", true, false, false, &["slipped"]),
+        ] {
+            t.add(&r);
+        }
+        let s = t.score("coke");
+        assert_eq!(s.trials, 4);
+        assert_eq!((s.acc_s.successes, s.acc_s.trials), (3, 4));
+        let acc_t = s.acc_t.expect("three trials chose the right skill");
+        assert_eq!((acc_t.successes, acc_t.trials), (1, 3));
+        assert_eq!((s.acc.successes, s.acc.trials), (1, 4));
+        assert_eq!(s.acc_a_in.successes, 1);
+        // A kind counts once per trial, however often the trial lists it.
+        assert_eq!(s.failure_counts["slipped"], 2);
+        assert_eq!(s.failure_counts["link_contact"], 1);
+        assert_eq!(s.failure_counts["wrong_skill"], 1);
+        assert!(Tally::default().score("x").acc_t.is_none());
     }
 }
