@@ -1,8 +1,10 @@
 //! The scripted expert: for a scene, a target object and a skill, the 6-DoF joint target that
 //! performs the skill. The grasp pose comes from the object's geometry (side approach at
 //! mid-height for `side_grasp`, overhead for `lift_up` and `top_pinch`); IK gives the joints,
-//! which must be within limits and collision-free against the table and the other objects.
+//! which must be within limits and collision-free against the table and the other objects,
+//! and preferably reachable along a clear route ([`crate::motion`]).
 
+use crate::motion;
 use crate::robot::{IkOptions, Robot};
 use crate::scene::{Approach, GraspSpec, Scene};
 use crate::types::{JointTarget, Skill};
@@ -219,6 +221,13 @@ pub fn plan(
     let spec = grasp_spec(scene, object, skill);
     let world = scene.collision_world();
     let mut last_reason = String::from("no candidate grasp pose");
+    let physics = crate::physics::PhysicsOptions::default();
+    let route_opts = motion::RouteOptions {
+        rate_hz: physics.rate_hz,
+        pre_grasp_m: physics.pre_grasp_m,
+        lift_m: physics.lift_m,
+    };
+    let mut fallback: Option<ExpertPlan> = None;
     for (tcp, yaw_offset_deg) in candidate_frames(scene, object, &spec) {
         let seed = seed_for(robot, &tcp);
         for attempt in 0..2u64 {
@@ -240,17 +249,31 @@ pub fn plan(
                 last_reason = c.to_string();
                 continue;
             }
-            return Ok(ExpertPlan {
+            let plan = ExpertPlan {
                 object,
                 skill,
                 joints: sol.joints,
                 world_from_tcp: poses.world_from_tcp,
                 opening: spec.opening,
                 yaw_offset_deg,
-            });
+            };
+            // A grasp the arm can get to without sweeping anything, as physics will move.
+            let route = motion::plan_route(
+                robot,
+                &world,
+                object,
+                &sol.joints,
+                crate::pipeline::skill_opening(robot, skill),
+                &route_opts,
+            );
+            if route.is_ok_and(|r| r.is_clear()) {
+                return Ok(plan);
+            }
+            fallback.get_or_insert(plan);
         }
     }
-    Err(ExpertError::Infeasible {
+    // No candidate has a clear route: the first collision-free grasp, for physics to judge.
+    fallback.ok_or_else(|| ExpertError::Infeasible {
         object: scene.objects[object].name.clone(),
         skill,
         reason: last_reason,

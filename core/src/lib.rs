@@ -20,6 +20,7 @@ pub mod gmm;
 pub mod gss;
 pub mod image_input;
 pub mod library;
+pub mod motion;
 pub mod physics;
 pub mod pipeline;
 pub mod record;

@@ -5,8 +5,9 @@
 //! forward kinematics along the motion, drives the two fingers with force-limited prismatic
 //! motors, and runs the skill:
 //!
-//! home → 15 cm above the pre-grasp → pre-grasp (8 cm back along the tool axis, or 6 or 4 where the arm cannot fold that far) → the joint
-//! target (minimum-jerk joint paths) → close → lift 5 cm → hold 1 s.
+//! home → over the clutter → the pre-grasp (8 cm back along the tool axis) → the joint target
+//! → close → lift 5 cm → hold 1 s, along the route [`crate::motion::plan_route`] plans (the
+//! first of a few candidate routes that the collision model finds clear).
 //!
 //! The trial succeeds when the target ends at least 3 cm above where it stood, held between
 //! both fingers; when nothing but the fingers touched it on the way, and they did not shove it
@@ -41,12 +42,12 @@ mod world;
 
 pub use world::{LINK_FRICTION, TABLE_FRICTION};
 
-use crate::expert;
 use crate::geometry::Shape;
-use crate::robot::{IkOptions, Robot};
+use crate::motion::{plan_route, RouteKind, RouteOptions};
+use crate::robot::Robot;
 use crate::scene::Scene;
 use crate::types::{JointTarget, Skill};
-use k::nalgebra::{Isometry3, Translation3};
+use k::nalgebra::Isometry3;
 use serde::Serialize;
 use std::collections::{BTreeMap, BTreeSet};
 use world::{Owner, TrialWorld};
@@ -320,6 +321,10 @@ pub struct Execution {
     /// Simulated time, seconds, and physics steps.
     pub sim_s: f64,
     pub steps: usize,
+    /// The route the motion took ([`crate::motion`]; `None` when none exists).
+    pub route: Option<RouteKind>,
+    /// The collision model's first collision along that route, when no route was clear.
+    pub route_blocked: Option<String>,
     #[serde(skip)]
     pub timeline: Timeline,
 }
@@ -341,9 +346,6 @@ pub enum PhysicsError {
     #[error("the robot has no gripper fingers to grasp with")]
     NoGripper,
 }
-
-/// Height of the approach's via point above the pre-grasp, metres.
-const VIA_HEIGHT_M: f64 = 0.15;
 
 /// A contact closer than this counts as touching, metres.
 const TOUCH_M: f32 = 1e-4;
@@ -400,6 +402,8 @@ pub fn execute(
         failures: Vec::new(),
         sim_s: 0.0,
         steps: 0,
+        route: None,
+        route_blocked: None,
         timeline: Timeline::default(),
     };
     let violations = robot.limit_violations(joints, 1e-9);
@@ -421,44 +425,33 @@ pub fn execute(
         return Ok(out);
     }
 
-    // Waypoints: the pre-grasp backs off along the tool axis, the lift raises the TCP.
+    // The route: home over the clutter to the pre-grasp, in to the target, and up.
     let opening = crate::pipeline::skill_opening(robot, skill);
-    let tcp = robot.tcp(joints);
-    let ik = IkOptions {
-        restarts: 4,
-        ..IkOptions::default()
+    let route_opts = RouteOptions {
+        rate_hz: opts.rate_hz,
+        pre_grasp_m: opts.pre_grasp_m,
+        lift_m: opts.lift_m,
     };
-    let lift_pose = Translation3::new(0.0, 0.0, opts.lift_m) * tcp;
-    // The pre-grasp backs off the full distance, or less where the arm cannot fold that far.
-    let mut pre = None;
-    let mut why = String::new();
-    for frac in [1.0, 0.75, 0.5] {
-        let pose = tcp * Translation3::new(0.0, 0.0, -opts.pre_grasp_m * frac);
-        match robot.ik(&pose, joints, &ik) {
-            Ok(s) => {
-                pre = Some((pose, s.joints));
-                break;
-            }
-            Err(e) => why = e.to_string(),
-        }
-    }
-    let Some((pre_pose, pre)) = pre else {
-        out.failures.push(Failure::Unreachable {
-            pose: "pre-grasp".into(),
-            why,
-        });
-        return Ok(out);
-    };
-    let lifted = match robot.ik(&lift_pose, joints, &ik) {
-        Ok(s) => s.joints,
+    let route = match plan_route(
+        robot,
+        &scene.collision_world(),
+        target,
+        joints,
+        opening,
+        &route_opts,
+    ) {
+        Ok(r) => r,
         Err(e) => {
             out.failures.push(Failure::Unreachable {
-                pose: "lift".into(),
-                why: e.to_string(),
+                pose: e.pose.into(),
+                why: e.why,
             });
             return Ok(out);
         }
     };
+    out.route = Some(route.kind);
+    out.route_blocked = route.blocked.clone();
+    let lifted = *route.lift.last().unwrap_or(joints);
 
     let surfaces: Vec<Surface> = scene.objects.iter().map(|o| surface(&o.name)).collect();
     let home = robot.home();
@@ -468,28 +461,13 @@ pub fn execute(
 
     // The motion as (phase, joint configuration) per step.
     let mut plan: Vec<(Phase, JointTarget)> = Vec::new();
-    let segment = |phase: Phase, from: &JointTarget, to: &JointTarget| {
-        expert::trajectory(robot, from, to, rate)
-            .into_iter()
-            .skip(1)
-            .map(move |p| (phase, p.position))
-    };
-    // Over the clutter: through a via point 15 cm above the pre-grasp when it is reachable.
-    let via_pose = Translation3::new(0.0, 0.0, VIA_HEIGHT_M) * pre_pose;
-    match robot.ik(&via_pose, &pre, &ik) {
-        Ok(via) => {
-            plan.extend(segment(Phase::Approach, &home, &via.joints));
-            plan.extend(segment(Phase::Approach, &via.joints, &pre));
-        }
-        Err(_) => plan.extend(segment(Phase::Approach, &home, &pre)),
-    }
-    plan.extend(segment(Phase::Reach, &pre, joints));
+    plan.extend(route.approach.iter().map(|&q| (Phase::Approach, q)));
+    plan.extend(route.reach.iter().map(|&q| (Phase::Reach, q)));
     let close_steps = (opts.close_s * rate).ceil() as usize;
     let close_start = plan.len();
     plan.extend(std::iter::repeat_n((Phase::Close, *joints), close_steps));
     let lift_start = plan.len();
-    let lift_motion: Vec<_> = segment(Phase::Lift, joints, &lifted).collect();
-    plan.extend(lift_motion);
+    plan.extend(route.lift.iter().map(|&q| (Phase::Lift, q)));
     let hold_steps = (opts.hold_s * rate).ceil() as usize;
     plan.extend(std::iter::repeat_n((Phase::Hold, lifted), hold_steps));
 

@@ -1,0 +1,339 @@
+//! The route a grasp is executed along, planned before the motion runs, as a motion planner
+//! does on a real arm.
+//!
+//! A policy predicts only the grasp (a joint target). [`plan_route`] finds how to get there
+//! and away: home → a via point above the pre-grasp → the pre-grasp (the target backed off
+//! along the tool axis) → the target; after the close, a lift straight up. Each leg is either a
+//! minimum-jerk joint path ([`crate::expert::trajectory`]) or a straight line of the TCP with
+//! the same timing, solved by IK from sample to sample. The candidate routes, in order:
+//!
+//! 1. the via 15 cm above the pre-grasp, joint legs;
+//! 2. the same via, then straight TCP lines down to the pre-grasp and in to the target;
+//! 3. a via 25 cm above the pre-grasp, straight lines;
+//! 4. home straight to the pre-grasp in joint space, then a straight line in;
+//!
+//! each with the pre-grasp 8, 6 and 4 cm back (where the arm cannot fold that far). A route is
+//! clear when the arm's collision model (the table and every object; only the fingers may
+//! touch the target) is clear at samples no more than [`CHECK_STEP_RAD`] apart in every joint.
+//! The first clear route is taken. When none is, the first that exists is, with the collision
+//! that blocked it ([`Route::blocked`]): physics ([`crate::physics::execute`]) then shows what
+//! happens. The expert ([`crate::expert::plan`]) prefers grasps whose route is clear.
+
+use crate::expert;
+use crate::robot::{CollisionWorld, IkOptions, Robot};
+use crate::types::JointTarget;
+use k::nalgebra::{Isometry3, Translation3};
+
+/// Largest joint motion between two collision checks along a route, radians (≈ 1 cm at the
+/// TCP for the tabletop arm).
+pub const CHECK_STEP_RAD: f64 = 0.02;
+
+/// What a route is planned for.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RouteOptions {
+    /// Control rate the legs are sampled at, Hz.
+    pub rate_hz: f64,
+    /// How far the pre-grasp backs off along the tool axis at most, metres.
+    pub pre_grasp_m: f64,
+    /// How far the TCP lifts after the close, metres.
+    pub lift_m: f64,
+}
+
+/// How a route gets from home to the pre-grasp and in.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum RouteKind {
+    /// Via 15 cm above the pre-grasp, minimum-jerk joint legs.
+    ViaJoint,
+    /// Via 15 cm above the pre-grasp, straight TCP lines down and in.
+    ViaLine,
+    /// Via 25 cm above the pre-grasp, straight TCP lines down and in.
+    HighViaLine,
+    /// Straight to the pre-grasp in joint space, a straight TCP line in.
+    Direct,
+}
+
+impl RouteKind {
+    const ALL: [RouteKind; 4] = [
+        RouteKind::ViaJoint,
+        RouteKind::ViaLine,
+        RouteKind::HighViaLine,
+        RouteKind::Direct,
+    ];
+
+    fn via_height(self) -> Option<f64> {
+        match self {
+            RouteKind::ViaJoint | RouteKind::ViaLine => Some(0.15),
+            RouteKind::HighViaLine => Some(0.25),
+            RouteKind::Direct => None,
+        }
+    }
+
+    fn straight_lines(self) -> bool {
+        !matches!(self, RouteKind::ViaJoint)
+    }
+
+    pub fn as_str(self) -> &'static str {
+        match self {
+            RouteKind::ViaJoint => "via 15 cm, joint legs",
+            RouteKind::ViaLine => "via 15 cm, straight lines",
+            RouteKind::HighViaLine => "via 25 cm, straight lines",
+            RouteKind::Direct => "direct, straight line in",
+        }
+    }
+}
+
+/// A planned route: one joint configuration per control step (each leg leaves out its first
+/// sample, which is the previous leg's last).
+#[derive(Debug, Clone)]
+pub struct Route {
+    pub kind: RouteKind,
+    /// How far back the pre-grasp is, metres.
+    pub pre_grasp_m: f64,
+    /// Home to the pre-grasp.
+    pub approach: Vec<JointTarget>,
+    /// The pre-grasp to the target.
+    pub reach: Vec<JointTarget>,
+    /// The target to the lifted pose.
+    pub lift: Vec<JointTarget>,
+    /// The first collision of the collision model along the approach and reach (`None`: clear).
+    pub blocked: Option<String>,
+}
+
+impl Route {
+    pub fn is_clear(&self) -> bool {
+        self.blocked.is_none()
+    }
+}
+
+/// No route exists: a waypoint has no IK solution.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("unreachable {pose}: {why}")]
+pub struct RouteError {
+    /// `pre-grasp` or `lift`.
+    pub pose: &'static str,
+    pub why: String,
+}
+
+fn ik_options() -> IkOptions {
+    IkOptions {
+        restarts: 4,
+        ..IkOptions::default()
+    }
+}
+
+/// Plans the route to `target` (the grasp's joints) for a gripper open by `opening`, around
+/// the obstacles of `world` (object number `grasped` may be touched by the fingers).
+///
+/// ```
+/// use rgmp::{expert, motion, robot::Robot, scene::{Scene, SceneConfig}, Skill};
+/// let robot = Robot::default_arm().unwrap();
+/// let scene = Scene::generate(&SceneConfig::new(5, &["coke"]), &robot).unwrap();
+/// let plan = expert::plan(&scene, &robot, 0, Skill::SideGrasp).unwrap();
+/// let opts = motion::RouteOptions { rate_hz: 100.0, pre_grasp_m: 0.08, lift_m: 0.05 };
+/// let route = motion::plan_route(&robot, &scene.collision_world(), 0, &plan.joints, plan.opening, &opts).unwrap();
+/// assert!(route.is_clear(), "{:?}", route.blocked);
+/// assert_eq!(route.reach.last(), Some(&plan.joints));
+/// ```
+pub fn plan_route(
+    robot: &Robot,
+    world: &CollisionWorld,
+    grasped: usize,
+    target: &JointTarget,
+    opening: f64,
+    opts: &RouteOptions,
+) -> Result<Route, RouteError> {
+    let ik = ik_options();
+    let tcp = robot.tcp(target);
+    let lift_pose = Translation3::new(0.0, 0.0, opts.lift_m) * tcp;
+    let lifted = robot
+        .ik(&lift_pose, target, &ik)
+        .map_err(|e| RouteError {
+            pose: "lift",
+            why: e.to_string(),
+        })?
+        .joints;
+    let lift = joint_leg(robot, target, &lifted, opts.rate_hz);
+    let home = robot.home();
+
+    let mut first: Option<Route> = None;
+    let mut why = String::new();
+    for frac in [1.0, 0.75, 0.5] {
+        let back = opts.pre_grasp_m * frac;
+        let pre_pose = tcp * Translation3::new(0.0, 0.0, -back);
+        let pre = match robot.ik(&pre_pose, target, &ik) {
+            Ok(s) => s.joints,
+            Err(e) => {
+                why = e.to_string();
+                continue;
+            }
+        };
+        for kind in RouteKind::ALL {
+            let Some((approach, reach)) =
+                legs(robot, kind, &home, &pre, &pre_pose, target, opts.rate_hz)
+            else {
+                continue;
+            };
+            let blocked = first_collision(
+                robot,
+                world,
+                grasped,
+                opening,
+                approach.iter().chain(&reach),
+            );
+            let route = Route {
+                kind,
+                pre_grasp_m: back,
+                approach,
+                reach,
+                lift: lift.clone(),
+                blocked,
+            };
+            if route.is_clear() {
+                return Ok(route);
+            }
+            if first.is_none() {
+                first = Some(route);
+            }
+        }
+    }
+    first.ok_or(RouteError {
+        pose: "pre-grasp",
+        why,
+    })
+}
+
+/// The approach and reach legs of one route kind, or `None` when a waypoint or a straight
+/// line has no IK solution within the joint speed limits.
+fn legs(
+    robot: &Robot,
+    kind: RouteKind,
+    home: &JointTarget,
+    pre: &JointTarget,
+    pre_pose: &Isometry3<f64>,
+    target: &JointTarget,
+    rate: f64,
+) -> Option<(Vec<JointTarget>, Vec<JointTarget>)> {
+    let line = kind.straight_lines();
+    let mut approach = Vec::new();
+    match kind.via_height() {
+        Some(h) => {
+            let via_pose = Translation3::new(0.0, 0.0, h) * pre_pose;
+            match robot.ik(&via_pose, pre, &ik_options()) {
+                Ok(via) => {
+                    approach.extend(joint_leg(robot, home, &via.joints, rate));
+                    if line {
+                        approach.extend(line_leg(robot, &via.joints, pre, rate)?);
+                    } else {
+                        approach.extend(joint_leg(robot, &via.joints, pre, rate));
+                    }
+                }
+                // The via is out of reach: only the plain joint route goes without it.
+                Err(_) if kind == RouteKind::ViaJoint => {
+                    approach.extend(joint_leg(robot, home, pre, rate))
+                }
+                Err(_) => return None,
+            }
+        }
+        None => approach.extend(joint_leg(robot, home, pre, rate)),
+    }
+    let reach = if line {
+        line_leg(robot, pre, target, rate)?
+    } else {
+        joint_leg(robot, pre, target, rate)
+    };
+    Some((approach, reach))
+}
+
+/// A minimum-jerk joint path, without its first sample.
+fn joint_leg(robot: &Robot, from: &JointTarget, to: &JointTarget, rate: f64) -> Vec<JointTarget> {
+    expert::trajectory(robot, from, to, rate)
+        .into_iter()
+        .skip(1)
+        .map(|p| p.position)
+        .collect()
+}
+
+/// A straight TCP line from `from`'s pose to `to`'s with the timing of the joint path between
+/// them, solved by IK from each sample to the next; it ends exactly at `to`. `None` when a
+/// sample does not converge or a joint would exceed its speed limit.
+fn line_leg(
+    robot: &Robot,
+    from: &JointTarget,
+    to: &JointTarget,
+    rate: f64,
+) -> Option<Vec<JointTarget>> {
+    let timing = expert::trajectory(robot, from, to, rate);
+    let n = timing.len().saturating_sub(1);
+    if n == 0 {
+        return Some(Vec::new());
+    }
+    let a = robot.tcp(from);
+    let b = robot.tcp(to);
+    let ik = IkOptions {
+        restarts: 0,
+        max_iterations: 30,
+        position_tolerance: 5e-4,
+        ..IkOptions::default()
+    };
+    let limits = robot.limits();
+    let dt = 1.0 / rate;
+    let duration = timing[n].t.max(dt);
+    let mut out = Vec::with_capacity(n);
+    let mut q = *from;
+    for k in 1..=n {
+        let next = if k == n {
+            *to
+        } else {
+            let s = timing[k].t / duration;
+            let s = 10.0 * s.powi(3) - 15.0 * s.powi(4) + 6.0 * s.powi(5);
+            let pose = Isometry3::from_parts(
+                a.translation.vector.lerp(&b.translation.vector, s).into(),
+                a.rotation
+                    .try_slerp(&b.rotation, s, 1e-9)
+                    .unwrap_or(b.rotation),
+            );
+            robot.ik(&pose, &q, &ik).ok()?.joints
+        };
+        for i in 0..6 {
+            if (next.0[i] - q.0[i]).abs() > limits[i].velocity * dt * 1.5 {
+                return None;
+            }
+        }
+        out.push(next);
+        q = next;
+    }
+    Some(out)
+}
+
+/// The first collision of the arm's collision model along `samples`, checked whenever some
+/// joint has moved [`CHECK_STEP_RAD`] since the last check, and at the last sample.
+pub fn first_collision<'a>(
+    robot: &Robot,
+    world: &CollisionWorld,
+    grasped: usize,
+    opening: f64,
+    samples: impl Iterator<Item = &'a JointTarget>,
+) -> Option<String> {
+    let mut last: Option<JointTarget> = None;
+    let mut pending: Option<JointTarget> = None;
+    let check = |q: &JointTarget| {
+        robot
+            .collisions(&robot.fk(q, opening), world, Some(grasped))
+            .first()
+            .map(|c| c.to_string())
+    };
+    for q in samples {
+        let due = last.is_none_or(|l| l.max_abs_diff(q) >= CHECK_STEP_RAD);
+        if due {
+            if let Some(c) = check(q) {
+                return Some(c);
+            }
+            last = Some(*q);
+            pending = None;
+        } else {
+            pending = Some(*q);
+        }
+    }
+    pending.and_then(|q| check(&q))
+}
