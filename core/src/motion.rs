@@ -13,8 +13,10 @@
 //! 4. home straight to the pre-grasp in joint space, then a straight line in;
 //!
 //! each with the pre-grasp 8, 6 and 4 cm back (where the arm cannot fold that far). A route is
-//! clear when the arm's collision model (the table and every object; only the fingers may
-//! touch the target) is clear at samples no more than [`CHECK_STEP_RAD`] apart in every joint.
+//! clear when the arm's collision model (the table and every object, the target included) is
+//! clear at samples no more than [`CHECK_STEP_RAD`] apart in every joint; only at the grasp
+//! itself, the route's last sample, may the open fingers touch the target. (Letting them
+//! touch it all along the way passed routes whose fingers swept through it.)
 //! The first clear route is taken. When none is, the first that exists is, with the collision
 //! that blocked it ([`Route::blocked`]): physics ([`crate::physics::execute`]) then shows what
 //! happens. The expert ([`crate::expert::plan`]) prefers grasps whose route is clear.
@@ -174,13 +176,14 @@ pub fn plan_route(
             else {
                 continue;
             };
-            let blocked = first_collision(
-                robot,
-                world,
-                grasped,
-                opening,
-                approach.iter().chain(&reach),
-            );
+            let n = approach.len() + reach.len();
+            let path = approach.iter().chain(&reach);
+            let grasp = reach.last().or(approach.last());
+            let blocked =
+                first_collision(robot, world, None, opening, path.take(n.saturating_sub(1)))
+                    .or_else(|| {
+                        first_collision(robot, world, Some(grasped), opening, grasp.into_iter())
+                    });
             let route = Route {
                 kind,
                 pre_grasp_m: back,
@@ -307,11 +310,12 @@ fn line_leg(
 }
 
 /// The first collision of the arm's collision model along `samples`, checked whenever some
-/// joint has moved [`CHECK_STEP_RAD`] since the last check, and at the last sample.
+/// joint has moved [`CHECK_STEP_RAD`] since the last check, and at the last sample. The
+/// fingers may touch object `grasped`.
 pub fn first_collision<'a>(
     robot: &Robot,
     world: &CollisionWorld,
-    grasped: usize,
+    grasped: Option<usize>,
     opening: f64,
     samples: impl Iterator<Item = &'a JointTarget>,
 ) -> Option<String> {
@@ -319,7 +323,7 @@ pub fn first_collision<'a>(
     let mut pending: Option<JointTarget> = None;
     let check = |q: &JointTarget| {
         robot
-            .collisions(&robot.fk(q, opening), world, Some(grasped))
+            .collisions(&robot.fk(q, opening), world, grasped)
             .first()
             .map(|c| c.to_string())
     };

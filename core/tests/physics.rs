@@ -12,9 +12,7 @@ use rgmp::scene::{Scene, SceneConfig};
 use rgmp::{JointTarget, Skill};
 
 const OBJECTS: [&str; 6] = ["fanta", "coke", "spray", "hand", "squashed_coke", "tissue"];
-/// Index of the tissue in [`OBJECTS`]: its pinch does not hold in physics yet (see the
-/// `physics` module docs), so the lifting and perturbation checks leave it out and
-/// `expert_pinch_lifts_the_tissue` records the open problem.
+/// Index of the tissue in [`OBJECTS`] (its perturbations are the pinch's own test).
 const TISSUE: usize = 5;
 const DISTRACTORS: [&str; 5] = ["cup", "box", "sprite", "tissue", "fanta"];
 
@@ -73,27 +71,19 @@ fn expert_lifts_in(objects: &[usize], scenes: u64, floor: f64) -> f64 {
     worst_rate
 }
 
-/// CI size: 15 new scenes per object. The expert plans only its final pose, collision-free; its
-/// joint-space approach can sweep a neighbour or, for the hand's low grasp, the table (real
-/// failures that physics finds and the old check could not): the floor is 9 of 15 per object
-/// (measured 10–14 of 15).
+/// CI size: 15 new scenes per object, the tissue included. The expert prefers grasps whose
+/// planned route ([`rgmp::motion`]) is clear; where none is (the hand's low grasp among
+/// neighbours), physics shows the sweep. Floor 9 of 15 per object.
 #[test]
 fn expert_targets_lift_their_objects() {
-    expert_lifts_in(&[0, 1, 2, 3, 4], 15, 9.0 / 15.0);
+    expert_lifts_in(&[0, 1, 2, 3, 4, TISSUE], 15, 9.0 / 15.0);
 }
 
 /// The full check: 200 new scenes per object (the measured rates are in the README).
 #[test]
 #[ignore]
 fn expert_targets_lift_their_objects_in_200_scenes_each() {
-    expert_lifts_in(&[0, 1, 2, 3, 4], 200, 0.6);
-}
-
-/// Open problem: the rigid tuft of the tissue model is pressed out under a 20 N pinch.
-#[test]
-#[ignore]
-fn expert_pinch_lifts_the_tissue() {
-    expert_lifts_in(&[TISSUE], 15, 0.9);
+    expert_lifts_in(&[0, 1, 2, 3, 4, TISSUE], 200, 0.6);
 }
 
 /// The expert's TCP moved by `f(tcp)`, solved by IK from the expert's joints.
@@ -173,6 +163,30 @@ fn tissue_pinch_too_deep_touches_the_table_and_too_high_is_explained() {
         why.reasons
     );
     assert!(eval::explain(&sc, &robot, 0, Skill::TopPinch, &plan.joints).looks_right);
+    // In physics: the expert's pinch lifts it; 1 cm above the tuft, or 2 cm beside it, the
+    // fingertips close on nothing.
+    let run = physics::execute(
+        &sc,
+        &robot,
+        0,
+        Skill::TopPinch,
+        &plan.joints,
+        &PhysicsOptions::default(),
+    )
+    .unwrap();
+    assert!(run.success, "{:?}", run.failures);
+    let q = moved(&robot, &plan, |t| Translation3::new(0.0, 0.0, 0.01) * t);
+    fails(&sc, &robot, Skill::TopPinch, &q, "pinch 1 cm too high");
+    let q = moved(&robot, &plan, |t| {
+        Translation3::from(t.rotation * Vector3::y() * 0.02) * t
+    });
+    fails(
+        &sc,
+        &robot,
+        Skill::TopPinch,
+        &q,
+        "pinch 2 cm beside the tuft",
+    );
 }
 
 #[test]

@@ -15,8 +15,14 @@
 //! no other object moved more than 1 cm.
 //!
 //! **Gripper values** ([`PhysicsOptions::default`]), as a real parallel gripper has them:
-//! - grip force 20 N per finger: the lowest force setting of a Robotiq 2F-85 (its range is
-//!   20–235 N); the Franka Hand holds 70 N continuous, so 20 N is the cautious end;
+//! - grip force 20 N per finger for the side grasp and the lift: the lowest force setting of a
+//!   Robotiq 2F-85 (its range is 20–235 N); the Franka Hand holds 70 N continuous, so 20 N is
+//!   the cautious end;
+//! - 5 N for the top pinch: a tissue is pinched gently, as a real program commands it (the
+//!   Franka Hand's grasp action takes the force per grasp). A lower force never makes a grasp
+//!   easier to hold; it keeps the 4 g tissue from being squeezed out between rigid fingertips,
+//!   which the solver does at 20 N (8 iterations at 240 Hz; 32 iterations or 1 kHz hold it at
+//!   20 N too, at 3–4× the cost);
 //! - closing speed 50 mm/s per finger (the 2F-85 closes at 20–150 mm/s);
 //! - pad friction: rubber/silicone pads; each object's [`Surface::friction`] is its coefficient
 //!   against such a pad, taken in the dry rubber-on-material ranges of friction tables (≈ 0.5
@@ -29,11 +35,9 @@
 //! lifts when both pads press on it, and nothing lifts that is touched by one finger only.
 //!
 //! **The tissue** is a 4 mm folded sheet with a soft tuft at its centre (18 mm across, up to
-//! 9 mm above the table; see the catalog), modelled as one rigid 4 g body: a top pinch should
-//! hold it when both fingertips close on the tuft. **Known limitation:** as modelled, the
-//! rigid 4 g tuft does not hold under a 20 N squeeze (it is pressed out under the fingertips),
-//! so the expert's own pinch fails in physics and the tissue's Acc_t is 0; a compliant tissue
-//! (rapier's soft bodies, or a jointed sheet) is the open fix.
+//! 9 mm above the table; see the catalog), modelled as one rigid 4 g body: a top pinch holds
+//! it when both fingertips close on the tuft's sides, and fails when they close beside it or
+//! above it.
 //!
 //! nalgebra (`k`'s) and glam (rapier's) meet in one place, the `convert` module.
 
@@ -94,8 +98,10 @@ pub struct PhysicsOptions {
     /// Solver substeps per step: 8 keeps a can squeezed by 20 N from squirting out of flat
     /// pads (4 let it slide 25 mm).
     pub solver_iterations: usize,
-    /// Force limit of each finger's motor, newtons.
+    /// Force limit of each finger's motor, newtons, for the side grasp and the lift.
     pub grip_force_n: f64,
+    /// The same for the top pinch (see the module docs).
+    pub pinch_force_n: f64,
     /// Closing speed of each finger, m/s.
     pub close_speed_m_s: f64,
     /// Friction of the finger pads.
@@ -122,6 +128,7 @@ impl Default for PhysicsOptions {
             rate_hz: 240.0,
             solver_iterations: 8,
             grip_force_n: 20.0,
+            pinch_force_n: 5.0,
             close_speed_m_s: 0.05,
             pad_friction: 1.0,
             finger_mass_kg: 0.05,
@@ -137,6 +144,14 @@ impl Default for PhysicsOptions {
 }
 
 impl PhysicsOptions {
+    /// The force each finger closes with for `skill`, newtons.
+    pub fn grip_force(&self, skill: Skill) -> f64 {
+        match skill {
+            Skill::TopPinch => self.pinch_force_n,
+            Skill::SideGrasp | Skill::LiftUp => self.grip_force_n,
+        }
+    }
+
     /// The defaults, recording a timeline at 30 Hz.
     pub fn with_timeline() -> Self {
         PhysicsOptions {
@@ -489,7 +504,7 @@ pub fn execute(
 
     for (step, &(phase, q)) in plan.iter().enumerate() {
         if step == close_start {
-            w.close_fingers(opts.close_speed_m_s, opts.grip_force_n);
+            w.close_fingers(opts.close_speed_m_s, opts.grip_force(skill));
         }
         if step == lift_start {
             grasp_in_palm = Some(w.pose(palm_body).inverse() * w.pose(w.objects[target]));

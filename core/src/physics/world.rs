@@ -140,6 +140,10 @@ fn attach(
     Some(world.insert_collider(b, Some(body)))
 }
 
+/// Objects lighter than this get [`LIGHT_EXTRA_ITERATIONS`] more solver iterations, kg.
+const LIGHT_KG: f64 = 0.05;
+const LIGHT_EXTRA_ITERATIONS: usize = 8;
+
 /// Builds the world with the arm at `q0` and the gripper open by `opening`.
 pub(super) fn build(
     scene: &Scene,
@@ -190,9 +194,18 @@ pub(super) fn build(
     // The objects: dynamic bodies at their object frames; mass shared by part volume.
     let mut objects = Vec::with_capacity(scene.objects.len());
     for (i, o) in scene.objects.iter().enumerate() {
+        // A body much lighter than the 50 g fingers squeezing it (the 4 g tissue, the 15 g
+        // squashed can) needs more solver iterations to stay between them: without them the
+        // rigid tuft squirts out of a pinch at some forces and not at others.
+        let extra = if surfaces[i].mass_kg < LIGHT_KG {
+            LIGHT_EXTRA_ITERATIONS
+        } else {
+            0
+        };
         let body = world.insert_body(
             RigidBodyBuilder::dynamic()
                 .pose(to_pose(&o.world_from_object))
+                .additional_solver_iterations(extra)
                 .can_sleep(false),
         );
         let total: f64 = o.parts.iter().map(|p| volume(&p.shape.kind)).sum();
