@@ -38,6 +38,7 @@ fn main() {
         }
         let sc = Scene::generate(&SceneConfig::new(seed0 + k, &names), &robot).expect("scene");
         let skill = sc.objects[0].skill;
+        let t_plan = std::time::Instant::now();
         let plan = match expert::plan(&sc, &robot, 0, skill) {
             Ok(p) => p,
             Err(e) => {
@@ -45,12 +46,13 @@ fn main() {
                 continue;
             }
         };
+        let plan_ms = t_plan.elapsed().as_secs_f64() * 1e3;
         let t = std::time::Instant::now();
         let run = physics::execute(&sc, &robot, 0, skill, &plan.joints, &opts).expect("run");
         let ms = t.elapsed().as_secs_f64() * 1e3;
         ok += usize::from(run.success);
         println!(
-            "seed {} {:?} ok={} lift={:.1}mm held={} slip={:?} route={:?} blocked={:?} {:.0}ms {}",
+            "seed {} {:?} ok={} lift={:.1}mm held={} slip={:?} route={:?} blocked={:?} plan {:.0}ms physics {:.0}ms {}",
             sc.seed,
             names,
             run.success,
@@ -59,6 +61,7 @@ fn main() {
             run.slip_m.map(|s| (s * 1e4).round() / 10.0),
             run.route,
             run.route_blocked,
+            plan_ms,
             ms,
             run.reasons().join("; ")
         );

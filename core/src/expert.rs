@@ -211,6 +211,35 @@ pub fn plan(
     object: usize,
     skill: Skill,
 ) -> Result<ExpertPlan, ExpertError> {
+    plan_with(scene, robot, object, skill, true)
+}
+
+/// The first collision-free grasp pose, without planning its route: what [`plan`] falls back
+/// to, and so `Ok` exactly when [`plan`] is, at a fraction of its cost (scene generation
+/// uses it to keep only graspable scenes).
+///
+/// ```
+/// use rgmp::{expert, robot::Robot, scene::{Scene, SceneConfig}, Skill};
+/// let robot = Robot::default_arm().unwrap();
+/// let scene = Scene::generate(&SceneConfig::new(3, &["fanta"]), &robot).unwrap();
+/// assert!(expert::plan_pose(&scene, &robot, 0, Skill::SideGrasp).is_ok());
+/// ```
+pub fn plan_pose(
+    scene: &Scene,
+    robot: &Robot,
+    object: usize,
+    skill: Skill,
+) -> Result<ExpertPlan, ExpertError> {
+    plan_with(scene, robot, object, skill, false)
+}
+
+fn plan_with(
+    scene: &Scene,
+    robot: &Robot,
+    object: usize,
+    skill: Skill,
+    routes: bool,
+) -> Result<ExpertPlan, ExpertError> {
     let count = scene.objects.len();
     if object >= count {
         return Err(ExpertError::NoSuchObject {
@@ -227,7 +256,8 @@ pub fn plan(
         pre_grasp_m: physics.pre_grasp_m,
         lift_m: physics.lift_m,
     };
-    let mut fallback: Option<ExpertPlan> = None;
+    let opening = crate::pipeline::skill_opening(robot, skill);
+    let mut candidates: Vec<ExpertPlan> = Vec::new();
     for (tcp, yaw_offset_deg) in candidate_frames(scene, object, &spec) {
         let seed = seed_for(robot, &tcp);
         for attempt in 0..2u64 {
@@ -257,21 +287,34 @@ pub fn plan(
                 opening: spec.opening,
                 yaw_offset_deg,
             };
-            // A grasp the arm can get to without sweeping anything, as physics will move.
-            let route = motion::plan_route(
+            if !routes {
+                return Ok(plan);
+            }
+            // A grasp the arm can get to without sweeping anything, as physics will move:
+            // first by the cheap joint-space route alone; the routes along straight lines
+            // (an IK solve per sample) only once no candidate has a clear joint route.
+            let route = motion::plan_route_among(
                 robot,
                 &world,
                 object,
                 &sol.joints,
-                crate::pipeline::skill_opening(robot, skill),
+                opening,
                 &route_opts,
+                &[motion::RouteKind::ViaJoint],
             );
             if route.is_ok_and(|r| r.is_clear()) {
                 return Ok(plan);
             }
-            fallback.get_or_insert(plan);
+            candidates.push(plan);
         }
     }
+    for plan in &candidates {
+        let route = motion::plan_route(robot, &world, object, &plan.joints, opening, &route_opts);
+        if route.is_ok_and(|r| r.is_clear()) {
+            return Ok(plan.clone());
+        }
+    }
+    let fallback = candidates.into_iter().next();
     // No candidate has a clear route: the first collision-free grasp, for physics to judge.
     fallback.ok_or_else(|| ExpertError::Infeasible {
         object: scene.objects[object].name.clone(),

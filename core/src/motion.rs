@@ -56,7 +56,8 @@ pub enum RouteKind {
 }
 
 impl RouteKind {
-    const ALL: [RouteKind; 4] = [
+    /// Every kind, in the order [`plan_route`] tries them.
+    pub const ALL: [RouteKind; 4] = [
         RouteKind::ViaJoint,
         RouteKind::ViaLine,
         RouteKind::HighViaLine,
@@ -145,6 +146,28 @@ pub fn plan_route(
     opening: f64,
     opts: &RouteOptions,
 ) -> Result<Route, RouteError> {
+    plan_route_among(
+        robot,
+        world,
+        grasped,
+        target,
+        opening,
+        opts,
+        &RouteKind::ALL,
+    )
+}
+
+/// [`plan_route`] trying only the route kinds in `kinds`, in that order (e.g. the cheap
+/// [`RouteKind::ViaJoint`] alone, whose legs need no IK per sample).
+pub fn plan_route_among(
+    robot: &Robot,
+    world: &CollisionWorld,
+    grasped: usize,
+    target: &JointTarget,
+    opening: f64,
+    opts: &RouteOptions,
+    kinds: &[RouteKind],
+) -> Result<Route, RouteError> {
     let ik = ik_options();
     let tcp = robot.tcp(target);
     let lift_pose = Translation3::new(0.0, 0.0, opts.lift_m) * tcp;
@@ -170,7 +193,7 @@ pub fn plan_route(
                 continue;
             }
         };
-        for kind in RouteKind::ALL {
+        for &kind in kinds {
             let Some((approach, reach)) =
                 legs(robot, kind, &home, &pre, &pre_pose, target, opts.rate_hz)
             else {
@@ -284,11 +307,11 @@ fn line_leg(
     let duration = timing[n].t.max(dt);
     let mut out = Vec::with_capacity(n);
     let mut q = *from;
-    for k in 1..=n {
+    for (k, sample) in timing.iter().enumerate().take(n + 1).skip(1) {
         let next = if k == n {
             *to
         } else {
-            let s = timing[k].t / duration;
+            let s = sample.t / duration;
             let s = 10.0 * s.powi(3) - 15.0 * s.powi(4) + 6.0 * s.powi(5);
             let pose = Isometry3::from_parts(
                 a.translation.vector.lerp(&b.translation.vector, s).into(),
@@ -298,10 +321,11 @@ fn line_leg(
             );
             robot.ik(&pose, &q, &ik).ok()?.joints
         };
-        for i in 0..6 {
-            if (next.0[i] - q.0[i]).abs() > limits[i].velocity * dt * 1.5 {
-                return None;
-            }
+        let too_fast = (next.0.iter().zip(&q.0))
+            .zip(limits.iter())
+            .any(|((a, b), l)| (a - b).abs() > l.velocity * dt * 1.5);
+        if too_fast {
+            return None;
         }
         out.push(next);
         q = next;

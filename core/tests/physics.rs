@@ -71,12 +71,13 @@ fn expert_lifts_in(objects: &[usize], scenes: u64, floor: f64) -> f64 {
     worst_rate
 }
 
-/// CI size: 15 new scenes per object, the tissue included. The expert prefers grasps whose
-/// planned route ([`rgmp::motion`]) is clear; where none is (the hand's low grasp among
-/// neighbours), physics shows the sweep. Floor 9 of 15 per object.
+/// CI size: 10 new scenes per object, the tissue included (planning the routes makes a scene
+/// cost about 2.5 s). The expert prefers grasps whose planned route ([`rgmp::motion`]) is
+/// clear; where none is (the hand's low grasp among neighbours), physics shows the sweep.
+/// Floor 6 of 10 per object.
 #[test]
 fn expert_targets_lift_their_objects() {
-    expert_lifts_in(&[0, 1, 2, 3, 4, TISSUE], 15, 9.0 / 15.0);
+    expert_lifts_in(&[0, 1, 2, 3, 4, TISSUE], 10, 0.6);
 }
 
 /// The full check: 200 new scenes per object (the measured rates are in the README).

@@ -436,7 +436,13 @@ impl EvalReport {
 mod tests {
     use super::*;
 
-    fn trial(object: &str, skill_ok: bool, executed: bool, a_in: bool, kinds: &[&str]) -> TrialResult {
+    fn trial(
+        object: &str,
+        skill_ok: bool,
+        executed: bool,
+        a_in: bool,
+        kinds: &[&str],
+    ) -> TrialResult {
         TrialResult {
             object: object.into(),
             trial: 0,
@@ -463,7 +469,13 @@ mod tests {
         let mut t = Tally::default();
         for r in [
             trial("coke", true, true, false, &[]),
-            trial("coke", true, false, true, &["slipped", "slipped", "link_contact"]),
+            trial(
+                "coke",
+                true,
+                false,
+                true,
+                &["slipped", "slipped", "link_contact"],
+            ),
             trial("coke", false, false, false, &["wrong_skill"]),
             trial("coke", true, false, false, &["slipped"]),
         ] {

@@ -52,7 +52,18 @@ pub enum RobotError {
         "URDF {source_name}: link {link:?} uses a mesh; rgmp's collision model needs primitives"
     )]
     MeshGeometry { source_name: String, link: String },
+    #[error("URDF {source_name}: link {link:?} collision geometry {problem}")]
+    BadGeometry {
+        source_name: String,
+        link: String,
+        problem: String,
+    },
 }
+
+/// Largest size of a link's collision primitive, metres: the collision model samples each
+/// surface every 8 mm, so a mistyped size (5.07 m for 0.07 m, found by fuzzing) would
+/// otherwise cost seconds to load and to check.
+pub const MAX_PRIMITIVE_SIZE_M: f64 = 2.0;
 
 /// Limits of one arm joint.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -394,6 +405,36 @@ impl Robot {
                         })
                     }
                 };
+                let dims: &[(&str, f64)] = match c.geometry {
+                    k::link::Geometry::Box {
+                        depth,
+                        width,
+                        height,
+                    } => &[
+                        ("box size x", depth),
+                        ("box size y", width),
+                        ("box size z", height),
+                    ],
+                    k::link::Geometry::Cylinder { radius, length }
+                    | k::link::Geometry::Capsule { radius, length } => {
+                        &[("radius", radius), ("length", length)]
+                    }
+                    k::link::Geometry::Sphere { radius } => &[("radius", radius)],
+                    k::link::Geometry::Mesh { .. } => &[],
+                };
+                if let Some((what, v)) = dims
+                    .iter()
+                    .find(|(_, v)| !v.is_finite() || *v < 0.0 || *v > MAX_PRIMITIVE_SIZE_M)
+                {
+                    return Err(RobotError::BadGeometry {
+                        source_name: sn(),
+                        link: link.name.clone(),
+                        problem: format!(
+                            "has {what} {v}: sizes must be finite, at least 0 and at most \
+                             {MAX_PRIMITIVE_SIZE_M} m"
+                        ),
+                    });
+                }
                 shapes.push(Shape::new(kind, *c.origin()));
             }
             if shapes.is_empty() {

@@ -249,6 +249,27 @@ fn bad_urdfs_are_clear_errors() {
 }
 
 #[test]
+fn a_huge_or_nan_collision_primitive_is_an_error_not_a_slow_load() {
+    // Found by the `urdf` fuzz target (slow units of 50 s under ASan): a cylinder radius of
+    // 5.07 m instead of 0.07 m made the collision model sample 5 m surfaces every 8 mm.
+    let from = r#"<cylinder radius="0.07" length="0.08"/>"#;
+    assert!(ARM6_URDF.contains(from), "the fixture has the cylinder");
+    for to in [
+        r#"<cylinder radius="5.07" length="0.08"/>"#,
+        r#"<cylinder radius="NaN" length="0.08"/>"#,
+        r#"<cylinder radius="0.07" length="-1"/>"#,
+    ] {
+        let bad = ARM6_URDF.replace(from, to);
+        let err = Robot::from_urdf_str(&bad, "big.urdf", "tcp").unwrap_err();
+        let msg = err.to_string();
+        assert!(
+            matches!(err, RobotError::BadGeometry { .. }) && msg.contains("big.urdf"),
+            "{msg}"
+        );
+    }
+}
+
+#[test]
 fn a_joint_whose_lower_limit_is_above_its_upper_is_an_error_not_a_panic() {
     // Found by the `urdf` fuzz target: k panicked ("min must be less than or equal to max")
     // on any joint, even a finger or a fixed one, whose lower limit was above its upper.

@@ -342,7 +342,7 @@ impl Scene {
             if cfg.require_graspable
                 && !(0..scene.objects.len()).all(|i| {
                     let skill = scene.objects[i].skill;
-                    expert::plan(&scene, robot, i, skill).is_ok()
+                    expert::plan_pose(&scene, robot, i, skill).is_ok()
                 })
             {
                 continue;
