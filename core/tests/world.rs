@@ -143,7 +143,8 @@ fn expert_targets_pass_moved_targets_fail() {
             }
             let scene = Scene::generate(&SceneConfig::new(seed, &names), &r).unwrap();
             let skill = scene.objects[0].skill;
-            let plan = expert::plan(&scene, &r, 0, skill).unwrap();
+            // The grasp pose alone: routes are physics' concern (`tests/physics.rs`).
+            let plan = expert::plan_pose(&scene, &r, 0, skill).unwrap();
             let chk = eval::explain(&scene, &r, 0, skill, &plan.joints);
             assert!(chk.looks_right, "{target} seed {seed}: {:?}", chk.reasons);
             // 5 cm away in a horizontal direction: must fail.
