@@ -14,8 +14,9 @@
 //!
 //! each with the pre-grasp 8, 6 and 4 cm back (where the arm cannot fold that far). A route is
 //! clear when the arm's collision model (the table and every object, the target included) is
-//! clear at samples no more than [`CHECK_STEP_RAD`] apart in every joint; only at the grasp
-//! itself, the route's last sample, may the open fingers touch the target. (Letting them
+//! clear at samples no more than [`CHECK_STEP_RAD`] apart in every joint, with a margin of
+//! [`APPROACH_CLEARANCE_M`] on the way to the pre-grasp; only at the grasp itself, the
+//! route's last sample, may the open fingers touch the target. (Letting them
 //! touch it all along the way passed routes whose fingers swept through it.)
 //! The first clear route is taken. When none is, the first that exists is, with the collision
 //! that blocked it ([`Route::blocked`]): physics ([`crate::physics::execute`]) then shows what
@@ -29,6 +30,10 @@ use k::nalgebra::{Isometry3, Translation3};
 /// Largest joint motion between two collision checks along a route, radians (≈ 1 cm at the
 /// TCP for the tabletop arm).
 pub const CHECK_STEP_RAD: f64 = 0.02;
+
+/// Clearance the approach (home to the pre-grasp) keeps from the table and every object,
+/// metres; the reach in to the grasp may come as close as the collision model allows.
+pub const APPROACH_CLEARANCE_M: f64 = 0.01;
 
 /// What a route is planned for.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -181,6 +186,12 @@ pub fn plan_route_among(
     let lift = joint_leg(robot, target, &lifted, opts.rate_hz);
     let home = robot.home();
 
+    // The approach keeps a margin from everything: a sweep that grazes an object in the
+    // collision model nudges it in physics.
+    let clear_of = CollisionWorld {
+        contact_tolerance: -APPROACH_CLEARANCE_M,
+        ..world.clone()
+    };
     let mut first: Option<Route> = None;
     let mut why = String::new();
     for frac in [1.0, 0.75, 0.5] {
@@ -199,14 +210,15 @@ pub fn plan_route_among(
             else {
                 continue;
             };
-            let n = approach.len() + reach.len();
-            let path = approach.iter().chain(&reach);
             let grasp = reach.last().or(approach.last());
-            let blocked =
-                first_collision(robot, world, None, opening, path.take(n.saturating_sub(1)))
-                    .or_else(|| {
-                        first_collision(robot, world, Some(grasped), opening, grasp.into_iter())
-                    });
+            let blocked = first_collision(robot, &clear_of, None, opening, approach.iter())
+                .or_else(|| {
+                    let before_grasp = reach.len().saturating_sub(1);
+                    first_collision(robot, world, None, opening, reach.iter().take(before_grasp))
+                })
+                .or_else(|| {
+                    first_collision(robot, world, Some(grasped), opening, grasp.into_iter())
+                });
             let route = Route {
                 kind,
                 pre_grasp_m: back,
@@ -271,13 +283,17 @@ fn legs(
     Some((approach, reach))
 }
 
-/// A minimum-jerk joint path, without its first sample.
+/// A minimum-jerk joint path, without its first sample; it ends exactly at `to`.
 fn joint_leg(robot: &Robot, from: &JointTarget, to: &JointTarget, rate: f64) -> Vec<JointTarget> {
-    expert::trajectory(robot, from, to, rate)
+    let mut leg: Vec<JointTarget> = expert::trajectory(robot, from, to, rate)
         .into_iter()
         .skip(1)
         .map(|p| p.position)
-        .collect()
+        .collect();
+    if let Some(last) = leg.last_mut() {
+        *last = *to;
+    }
+    leg
 }
 
 /// A straight TCP line from `from`'s pose to `to`'s with the timing of the joint path between
