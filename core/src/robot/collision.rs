@@ -153,6 +153,12 @@ impl Robot {
             }
         }
 
+        // A point farther than this from a shape's bounding sphere cannot be `tol` deep in it,
+        // so only the points near the other body's sphere are tested against its SDF.
+        let margin = (-tol).max(0.0) + 1e-9;
+        let near =
+            |(c, r): (Point3<f64>, f64)| move |p: &&Point3<f64>| (*p - c).norm() <= r + margin;
+
         // Objects.
         for ob in &world.obstacles {
             let ob_sphere = bounding_sphere(&ob.shapes);
@@ -160,16 +166,18 @@ impl Robot {
                 if l.is_finger && grasped == Some(ob.object) {
                     continue;
                 }
-                if (spheres[i].0 - ob_sphere.0).norm() > spheres[i].1 + ob_sphere.1 {
+                if (spheres[i].0 - ob_sphere.0).norm() > spheres[i].1 + ob_sphere.1 + margin {
                     continue;
                 }
                 let d1 = samples[i]
                     .iter()
+                    .filter(near(ob_sphere))
                     .map(|p| -ob.sdf(p))
                     .fold(f64::NEG_INFINITY, f64::max);
                 let d2 = ob
                     .samples
                     .iter()
+                    .filter(near(spheres[i]))
                     .map(|p| -link_sdf(i, p))
                     .fold(f64::NEG_INFINITY, f64::max);
                 let depth = d1.max(d2);
@@ -186,15 +194,17 @@ impl Robot {
 
         // Self: pairs at least three links apart in the tree.
         for (a, b) in self.self_collision_pairs() {
-            if (spheres[a].0 - spheres[b].0).norm() > spheres[a].1 + spheres[b].1 {
+            if (spheres[a].0 - spheres[b].0).norm() > spheres[a].1 + spheres[b].1 + margin {
                 continue;
             }
             let d1 = samples[a]
                 .iter()
+                .filter(near(spheres[b]))
                 .map(|p| -link_sdf(b, p))
                 .fold(f64::NEG_INFINITY, f64::max);
             let d2 = samples[b]
                 .iter()
+                .filter(near(spheres[a]))
                 .map(|p| -link_sdf(a, p))
                 .fold(f64::NEG_INFINITY, f64::max);
             let depth = d1.max(d2);
