@@ -250,12 +250,7 @@ fn plan_with(
     let spec = grasp_spec(scene, object, skill);
     let world = scene.collision_world();
     let mut last_reason = String::from("no candidate grasp pose");
-    let physics = crate::physics::PhysicsOptions::default();
-    let route_opts = motion::RouteOptions {
-        rate_hz: physics.rate_hz,
-        pre_grasp_m: physics.pre_grasp_m,
-        lift_m: physics.lift_m,
-    };
+    let route_opts = crate::physics::PhysicsOptions::default().route_options();
     let opening = crate::pipeline::skill_opening(robot, skill);
     let mut candidates: Vec<ExpertPlan> = Vec::new();
     for (tcp, yaw_offset_deg) in candidate_frames(scene, object, &spec) {
@@ -308,8 +303,18 @@ fn plan_with(
             candidates.push(plan);
         }
     }
+    // The joint route is known blocked for every candidate: only the straight-line kinds.
+    use motion::RouteKind::{Direct, HighViaLine, ViaLine};
     for plan in &candidates {
-        let route = motion::plan_route(robot, &world, object, &plan.joints, opening, &route_opts);
+        let route = motion::plan_route_among(
+            robot,
+            &world,
+            object,
+            &plan.joints,
+            opening,
+            &route_opts,
+            &[ViaLine, HighViaLine, Direct],
+        );
         if route.is_ok_and(|r| r.is_clear()) {
             return Ok(plan.clone());
         }

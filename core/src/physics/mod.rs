@@ -144,6 +144,16 @@ impl Default for PhysicsOptions {
 }
 
 impl PhysicsOptions {
+    /// The route the motion follows is sampled at the simulation rate, with this pre-grasp
+    /// and lift.
+    pub fn route_options(&self) -> RouteOptions {
+        RouteOptions {
+            rate_hz: self.rate_hz,
+            pre_grasp_m: self.pre_grasp_m,
+            lift_m: self.lift_m,
+        }
+    }
+
     /// The force each finger closes with for `skill`, newtons.
     pub fn grip_force(&self, skill: Skill) -> f64 {
         match skill {
@@ -442,11 +452,7 @@ pub fn execute(
 
     // The route: home over the clutter to the pre-grasp, in to the target, and up.
     let opening = crate::pipeline::skill_opening(robot, skill);
-    let route_opts = RouteOptions {
-        rate_hz: opts.rate_hz,
-        pre_grasp_m: opts.pre_grasp_m,
-        lift_m: opts.lift_m,
-    };
+    let route_opts = opts.route_options();
     let route = match plan_route(
         robot,
         &scene.collision_world(),
