@@ -8,7 +8,7 @@ use image::RgbImage;
 use rgmp::argn::EpochStats;
 use rgmp::eval::EvalReport;
 use rgmp::pipeline::Trace;
-use rgmp::skills::SkillLibrary;
+use rgmp::skills::{readout_summary, Method, SkillLibrary};
 use rgmp::Skill;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
@@ -29,6 +29,16 @@ pub struct DemoSettings {
     pub total_s: f64,
 }
 
+/// A baseline evaluated beside ARGN on the same protocol (the same scenes).
+pub struct BaselineRun<'a> {
+    pub method: Method,
+    pub skills: &'a SkillLibrary,
+    pub eval: &'a EvalReport,
+    /// Training and evaluation, seconds.
+    pub train_s: f64,
+    pub eval_s: f64,
+}
+
 fn median(mut v: Vec<f64>) -> f64 {
     if v.is_empty() {
         return f64::NAN;
@@ -45,6 +55,7 @@ pub fn write_demo_report(
     eval: &EvalReport,
     traces: &[std::sync::Arc<Trace>],
     shown: Option<&Trace>,
+    baselines: &[BaselineRun],
 ) -> Result<PathBuf> {
     let mut md = String::new();
     let _ = writeln!(md, "# rgmp demo\n");
@@ -71,7 +82,22 @@ pub fn write_demo_report(
          network's target before GMM refinement, executed the same way. Failures: trials per \
          reason.\n"
     );
+    let _ = writeln!(md, "Method: `{}`.\n", skills.method()?);
     md.push_str(&eval.table());
+    if !baselines.is_empty() {
+        let _ = writeln!(md, "\n### Beside the baselines\n");
+        let _ = writeln!(
+            md,
+            "The same scenes, GSS decisions, GMM refinement and physics; only a_in's predictor \
+             differs. `mask-poly`: a ridge-fitted cubic in the GSS mask's centroid with its size \
+             and spread, no network.\n"
+        );
+        md.push_str(&method_comparison(eval, baselines));
+        for b in baselines {
+            let _ = writeln!(md, "\n`{}` in full:\n", b.method);
+            md.push_str(&b.eval.table());
+        }
+    }
     let _ = writeln!(md, "\n### Trials\n");
     let _ = writeln!(
         md,
@@ -116,22 +142,27 @@ pub fn write_demo_report(
     let _ = writeln!(md, "\n## Training\n");
     let _ = writeln!(
         md,
-        "| skill | demos | objects | epochs (best) | val MSE | mean predictor | train s |\n|---|---|---|---|---|---|---|"
+        "| skill | method | demos | objects | epochs (best) | val MSE | mean predictor | readout | train s |\n|---|---|---|---|---|---|---|---|---|"
     );
-    for skill in skills.skills() {
-        let m = &skills.get(skill)?.meta;
-        let _ = writeln!(
-            md,
-            "| {skill} | {} | {} | {} ({}) | {} | {} | {:.0} |",
-            m.demos,
-            m.objects.join(", "),
-            m.epochs,
-            m.best_epoch,
-            m.val_mse.map_or("-".into(), |v| format!("{v:.3}")),
-            m.mean_baseline_val_mse
-                .map_or("-".into(), |v| format!("{v:.3}")),
-            m.train_seconds
-        );
+    let libraries = std::iter::once(skills).chain(baselines.iter().map(|b| b.skills));
+    for library in libraries {
+        for skill in library.skills() {
+            let m = &library.get(skill)?.meta;
+            let _ = writeln!(
+                md,
+                "| {skill} | {} | {} | {} | {} ({}) | {} | {} | {} | {:.0} |",
+                m.method,
+                m.demos,
+                m.objects.join(", "),
+                m.epochs,
+                m.best_epoch,
+                m.val_mse.map_or("-".into(), |v| format!("{v:.3}")),
+                m.mean_baseline_val_mse
+                    .map_or("-".into(), |v| format!("{v:.3}")),
+                readout_summary(m.readout.as_ref()),
+                m.train_seconds
+            );
+        }
     }
     md.push('\n');
     for skill in skills.skills() {
@@ -148,8 +179,18 @@ pub fn write_demo_report(
     let _ = writeln!(md, "## Timings\n");
     let _ = writeln!(
         md,
-        "Collecting {:.0} s, training {:.0} s, evaluating {:.0} s, total {:.0} s.\n",
-        s.collect_s, s.train_s, s.eval_s, s.total_s
+        "Collecting {:.0} s, training {:.0} s, evaluating {:.0} s{}, total {:.0} s.\n",
+        s.collect_s,
+        s.train_s,
+        s.eval_s,
+        baselines
+            .iter()
+            .map(|b| format!(
+                ", `{}` training {:.0} s and evaluating {:.0} s",
+                b.method, b.train_s, b.eval_s
+            ))
+            .collect::<String>(),
+        s.total_s
     );
     let _ = writeln!(
         md,
@@ -184,6 +225,42 @@ pub fn write_demo_report(
     let path = dir.join("report.md");
     std::fs::write(&path, md).with_context(|| format!("writing {}", path.display()))?;
     Ok(path)
+}
+
+/// Acc and Acc (a_in) per object, ARGN beside each baseline.
+pub fn method_comparison(argn: &EvalReport, baselines: &[BaselineRun]) -> String {
+    let mut s = String::from("| object | argn Acc |");
+    for b in baselines {
+        let _ = write!(s, " {} Acc |", b.method);
+    }
+    s.push_str(" argn Acc (a_in) |");
+    for b in baselines {
+        let _ = write!(s, " {} Acc (a_in) |", b.method);
+    }
+    s.push('\n');
+    s.push_str(&"|---".repeat(2 + 2 * baselines.len()));
+    s.push_str("|\n");
+    for o in &argn.objects {
+        let find = |r: &EvalReport| r.objects.iter().find(|x| x.object == o.object).cloned();
+        let _ = write!(s, "| {} | {} |", o.object, o.acc);
+        for b in baselines {
+            let _ = write!(
+                s,
+                " {} |",
+                find(b.eval).map_or("–".into(), |x| x.acc.to_string())
+            );
+        }
+        let _ = write!(s, " {} |", o.acc_a_in);
+        for b in baselines {
+            let _ = write!(
+                s,
+                " {} |",
+                find(b.eval).map_or("–".into(), |x| x.acc_a_in.to_string())
+            );
+        }
+        s.push('\n');
+    }
+    s
 }
 
 /// The three stages' overlays side by side, each at the image's size.

@@ -133,6 +133,13 @@ pub fn candidate_frames(
                 Some(axis) => {
                     let a = o.world_from_object.rotation * axis;
                     let c = Vector3::z().cross(&a).normalize();
+                    // The object looks the same turned by π (a lying can), so its two closing
+                    // directions are one to the camera: try first the one nearer the tool's
+                    // unrolled closing axis (-sin b, cos b, 0) at this bearing, the wrist roll
+                    // in [-90°, 90°]. The label is then a function of what the camera sees.
+                    let b = p.y.atan2(p.x);
+                    let unrolled = Vector3::new(-b.sin(), b.cos(), 0.0);
+                    let c = if c.dot(&unrolled) < 0.0 { -c } else { c };
                     vec![(c, 0.0), (-c, 0.0)]
                 }
                 None => {

@@ -10,7 +10,8 @@ use crate::record::{read_episodes, EpisodeFilter, RecordError, Recorder};
 use crate::robot::Robot;
 use crate::scene::OBJECT_NAMES;
 use crate::skills::{
-    demo_samples, train_skill, SkillError, SkillLibrary, SkillModel, SkillTraining,
+    demo_samples, train_skill, DemoSamples, Method, SkillError, SkillLibrary, SkillModel,
+    SkillTraining,
 };
 use crate::types::Skill;
 use std::path::{Path, PathBuf};
@@ -42,6 +43,48 @@ impl LibraryBuild {
             demos_per_skill: 20,
             epochs: 20,
             preset: Preset::Tiny,
+            head: Head::Keypoints,
+            progress_bars: false,
+            resume: false,
+        }
+    }
+}
+
+impl LibraryBuild {
+    /// How the build trains each skill by `method`: the preset's ARGN with the GSS target mask
+    /// channel and the build's head, its epochs (patience half of them), batches of 8, the
+    /// default augmentation, GMM K = 6.
+    pub fn training(&self, method: Method) -> SkillTraining {
+        let mut argn = ArgnConfig::preset(self.preset);
+        argn.target_channel = true;
+        argn.head = self.head;
+        let epochs = self.epochs;
+        SkillTraining {
+            method,
+            argn,
+            train: TrainConfig {
+                epochs,
+                batch_size: 8,
+                seed: self.seed,
+                patience: epochs.max(10) / 2,
+                warmup_epochs: 2.min(epochs.saturating_sub(1)),
+                progress: self.progress_bars,
+                augment: Augment::default(),
+                ..Default::default()
+            },
+            gmm_k: 6,
+            gmm_seed: self.seed,
+        }
+    }
+
+    /// `rgmp demo`'s default sizes: 40 demonstrations, 40 epochs, the small network.
+    pub fn default_demo(out: impl Into<PathBuf>, seed: u64) -> Self {
+        LibraryBuild {
+            out: out.into(),
+            seed,
+            demos_per_skill: 40,
+            epochs: 40,
+            preset: Preset::Small,
             head: Head::Keypoints,
             progress_bars: false,
             resume: false,
@@ -273,14 +316,7 @@ pub fn build_library(
         if done == SkillProgress::ToDo {
             collect_demos(cfg, robot, skill, i, &path, &mut progress)?;
         }
-        let episodes = read_episodes(&path, &EpisodeFilter::default().skill(skill))?;
-        let data = demo_samples(&episodes, Some(gss));
-        for s in &data.skipped {
-            progress(BuildProgress::Skipped {
-                skill,
-                what: s.to_string(),
-            });
-        }
+        let data = read_demos(&path, skill, gss, &mut progress)?;
         times.collect_s += t.elapsed().as_secs_f64();
 
         let t = Instant::now();
@@ -288,38 +324,75 @@ pub fn build_library(
             skill,
             demos: data.samples.len(),
         });
-        let mut argn = ArgnConfig::preset(cfg.preset);
-        argn.target_channel = true;
-        argn.head = cfg.head;
-        let epochs = cfg.epochs;
-        let training = SkillTraining {
-            argn,
-            train: TrainConfig {
-                epochs,
-                batch_size: 8,
-                seed: cfg.seed,
-                patience: epochs.max(10) / 2,
-                warmup_epochs: 2.min(epochs.saturating_sub(1)),
-                progress: cfg.progress_bars,
-                augment: Augment::default(),
-                ..Default::default()
-            },
-            gmm_k: 6,
-            gmm_seed: cfg.seed,
-        };
-        let model = train_skill(
-            skill,
-            &data.samples,
-            &data.objects,
-            &[path.display().to_string()],
-            &training,
-        )?;
+        let model = train_one(cfg, skill, &data, &path, Method::Argn)?;
         times.train_s += t.elapsed().as_secs_f64();
         // Saved as soon as trained (atomically), so an interrupted build keeps it.
         model.save(&skill_dir)?;
         models.push(model);
     }
     Ok((SkillLibrary::from_models(skills_root, models), times))
+}
+
+/// Trains `method` on the demonstrations a finished build recorded in `cfg.out/demos/` (the
+/// same samples, masks and settings ARGN was trained with): how `rgmp demo` puts a baseline
+/// beside ARGN. Returns the library (in memory, rooted at `skills_root`) and the seconds spent.
+pub fn train_from_recorded(
+    cfg: &LibraryBuild,
+    gss: &Gss,
+    skills_root: &Path,
+    method: Method,
+    mut progress: impl FnMut(BuildProgress),
+) -> Result<(SkillLibrary, f64), BuildError> {
+    let t = Instant::now();
+    let mut models = Vec::new();
+    for skill in Skill::ALL {
+        let path = cfg.out.join("demos").join(format!("{skill}.mcap"));
+        let data = read_demos(&path, skill, gss, &mut progress)?;
+        progress(BuildProgress::Training {
+            skill,
+            demos: data.samples.len(),
+        });
+        models.push(train_one(cfg, skill, &data, &path, method)?);
+    }
+    Ok((
+        SkillLibrary::from_models(skills_root, models),
+        t.elapsed().as_secs_f64(),
+    ))
+}
+
+/// The training samples of `skill`'s recording (GSS masks, as at run time).
+fn read_demos(
+    path: &Path,
+    skill: Skill,
+    gss: &Gss,
+    progress: &mut impl FnMut(BuildProgress),
+) -> Result<DemoSamples, BuildError> {
+    let episodes = read_episodes(path, &EpisodeFilter::default().skill(skill))?;
+    let data = demo_samples(&episodes, Some(gss));
+    for s in &data.skipped {
+        progress(BuildProgress::Skipped {
+            skill,
+            what: s.to_string(),
+        });
+    }
+    Ok(data)
+}
+
+/// Trains one skill of the build by `method`.
+fn train_one(
+    cfg: &LibraryBuild,
+    skill: Skill,
+    data: &DemoSamples,
+    path: &Path,
+    method: Method,
+) -> Result<SkillModel, BuildError> {
+    Ok(train_skill(
+        skill,
+        &data.samples,
+        &data.objects,
+        &[path.display().to_string()],
+        &cfg.training(method),
+    )?)
 }
 
 /// Records `skill`'s scripted demonstrations to `path`: into a temporary sibling first,

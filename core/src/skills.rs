@@ -5,7 +5,7 @@
 //!
 //! ```
 //! use rgmp::argn::{ArgnConfig, Preset, Sample, TrainConfig};
-//! use rgmp::skills::{train_skill, SkillLibrary, SkillTraining};
+//! use rgmp::skills::{train_skill, Method, SkillLibrary, SkillTraining};
 //! use rgmp::{JointTarget, Skill};
 //! let mut argn = ArgnConfig::preset(Preset::Tiny);
 //! argn.input_size = 32;
@@ -17,6 +17,7 @@
 //!     })
 //!     .collect();
 //! let training = SkillTraining {
+//!     method: Method::Argn,
 //!     argn,
 //!     train: TrainConfig { epochs: 1, batch_size: 4, progress: false, ..Default::default() },
 //!     gmm_k: 2,
@@ -30,7 +31,9 @@
 //! assert!(library.get(Skill::SideGrasp).is_err());
 //! ```
 
-use crate::argn::{self, Argn, ArgnConfig, ArgnError, EpochStats, Sample, TrainConfig};
+use crate::argn::{
+    self, Argn, ArgnConfig, ArgnError, EpochStats, ReadoutFit, ReadoutMode, Sample, TrainConfig,
+};
 use crate::gmm::{Data, Dims, FitParams, Gmm, GmmError, RefineMode, Refinement, Refiner};
 use crate::gss::Gss;
 use crate::robot::Robot;
@@ -112,6 +115,93 @@ pub struct SkillMeta {
     pub history: Vec<EpochStats>,
     /// The demonstrations' joint targets (the GMM's data), radians.
     pub demo_targets: Vec<JointTarget>,
+    /// How a_in is predicted: by ARGN, or by a named baseline. Older files: ARGN.
+    #[serde(default)]
+    pub method: Method,
+    /// The keypoint head's closed-form readout (the features it reads and its validation
+    /// error), when it was fitted.
+    #[serde(default)]
+    pub readout: Option<ReadoutFit>,
+}
+
+/// A short description of a readout fit for tables and logs: the features it reads, its
+/// ridge strength and validation MSE (standardised units), or "gradient-trained".
+///
+/// ```
+/// assert_eq!(rgmp::skills::readout_summary(None), "gradient-trained");
+/// ```
+pub fn readout_summary(fit: Option<&ReadoutFit>) -> String {
+    match fit {
+        None => "gradient-trained".into(),
+        Some(f) => format!(
+            "ridge on {} features (λ {:.0e}, val MSE {:.3}{})",
+            match f.inputs {
+                argn::ReadoutInputs::All => "all",
+                argn::ReadoutInputs::Keypoints => "keypoint",
+                argn::ReadoutInputs::Target => "mask-only",
+            },
+            f.lambda,
+            f.val_mse,
+            f.val_mse_before
+                .map_or(String::new(), |b| format!(", {b:.3} before"))
+        ),
+    }
+}
+
+/// How a skill predicts its joint target a_in from the image.
+///
+/// ```
+/// use rgmp::skills::Method;
+/// assert_eq!("mask-poly".parse::<Method>().unwrap(), Method::MaskPoly);
+/// assert_eq!(Method::default().as_str(), "argn");
+/// assert!("resnet".parse::<Method>().is_err());
+/// ```
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Hash, Serialize, Deserialize)]
+pub enum Method {
+    /// The method: ARGN's features carry the prediction (the GSS mask's features may join
+    /// them in the readout).
+    #[default]
+    #[serde(rename = "argn")]
+    Argn,
+    /// A baseline: a cubic in the GSS target mask's centroid plus its size and spread, fitted by
+    /// ridge regression. No network; it cannot see shape beyond the mask's extent.
+    #[serde(rename = "mask-poly")]
+    MaskPoly,
+}
+
+impl Method {
+    pub const ALL: [Method; 2] = [Method::Argn, Method::MaskPoly];
+
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Method::Argn => "argn",
+            Method::MaskPoly => "mask-poly",
+        }
+    }
+
+    /// The readout training fits for this method.
+    pub fn readout_mode(self) -> ReadoutMode {
+        match self {
+            Method::Argn => ReadoutMode::Network,
+            Method::MaskPoly => ReadoutMode::MaskPoly,
+        }
+    }
+}
+
+impl std::fmt::Display for Method {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
+impl std::str::FromStr for Method {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        Method::ALL
+            .into_iter()
+            .find(|m| m.as_str() == s)
+            .ok_or_else(|| format!("unknown method {s:?} (argn, mask-poly)"))
+    }
 }
 
 impl SkillMeta {
@@ -138,6 +228,8 @@ impl SkillMeta {
 /// How to train a skill.
 #[derive(Debug, Clone, PartialEq)]
 pub struct SkillTraining {
+    /// ARGN or a baseline; it sets `train.readout`.
+    pub method: Method,
     pub argn: ArgnConfig,
     pub train: TrainConfig,
     /// Mixture components (the paper's K = 6); lowered to the number of demonstrations when
@@ -149,6 +241,7 @@ pub struct SkillTraining {
 impl Default for SkillTraining {
     fn default() -> Self {
         SkillTraining {
+            method: Method::Argn,
             argn: ArgnConfig::default(),
             train: TrainConfig::default(),
             gmm_k: 6,
@@ -416,8 +509,12 @@ pub fn train_skill(
         )));
     }
     let started = std::time::Instant::now();
-    let (argn, report) =
-        argn::train(&cfg.argn, &cfg.train, samples).map_err(|e| training(format!("ARGN: {e}")))?;
+    let train_cfg = TrainConfig {
+        readout: cfg.method.readout_mode(),
+        ..cfg.train.clone()
+    };
+    let (argn, report) = argn::train(&cfg.argn, &train_cfg, samples)
+        .map_err(|e| training(format!("{}: {e}", cfg.method)))?;
     let train_seconds = started.elapsed().as_secs_f64();
     let targets: Vec<JointTarget> = samples.iter().map(|s| s.target).collect();
     let data = Data::from_joint_targets(&targets).map_err(|e| training(format!("GMM: {e}")))?;
@@ -451,6 +548,8 @@ pub fn train_skill(
         train_seconds,
         history: report.history,
         demo_targets: targets,
+        method: cfg.method,
+        readout: report.readout,
     };
     SkillModel::new(meta, argn, gmm)
 }
@@ -589,6 +688,26 @@ impl SkillLibrary {
         self.models.keys().copied()
     }
 
+    /// How the library's skills predict a_in: the method they share, or an error naming the
+    /// first skill trained by another.
+    pub fn method(&self) -> Result<Method, SkillError> {
+        let mut models = self.models.iter();
+        let Some((_, first)) = models.next() else {
+            return Ok(Method::default());
+        };
+        let method = first.meta.method;
+        match models.find(|(_, m)| m.meta.method != method) {
+            None => Ok(method),
+            Some((skill, m)) => Err(SkillError::Invalid {
+                path: self.root.join(skill.as_str()).join(META_FILE),
+                problem: format!(
+                    "trained by {}, but {} is trained by {method}: a library has one method",
+                    m.meta.method, first.meta.skill
+                ),
+            }),
+        }
+    }
+
     /// The model of `skill`, or an error naming the library and what it has.
     pub fn get(&self, skill: Skill) -> Result<&SkillModel, SkillError> {
         self.models.get(&skill).ok_or_else(|| SkillError::Missing {
@@ -623,6 +742,7 @@ mod save_tests {
             })
             .collect();
         let training = SkillTraining {
+            method: Method::Argn,
             argn,
             train: TrainConfig {
                 epochs: 1,

@@ -40,6 +40,52 @@ fn same_seed_same_bytes_different_seed_different_image() {
     assert_eq!(single.rgb.as_raw(), fa.rgb.as_raw());
 }
 
+/// The teleop recorder's layered render (the arm-free layer once, then only the tiles the arm
+/// reaches) gives the same frame as a full render, wherever the arm is and whatever is hidden.
+#[test]
+fn layered_render_is_identical_to_the_full_render() {
+    use rgmp::scene::render::Background;
+    use std::sync::Arc;
+    let r = robot();
+    let scene = Arc::new(
+        Scene::generate(&SceneConfig::new(31, &["fanta", "tissue", "spray"]), &r).unwrap(),
+    );
+    let home = r.home();
+    let mut poses = vec![(home, 0.06)];
+    for k in 1..4 {
+        let mut q = home;
+        q.0[0] += 0.25 * k as f64;
+        q.0[1] -= 0.1 * k as f64;
+        q.0[4] += 0.2;
+        poses.push((q, 0.01 * k as f64));
+    }
+    for hidden in [vec![], vec![1]] {
+        let bg = Background::new(Arc::clone(&scene), &r, hidden.clone());
+        for (q, opening) in &poses {
+            let fast = bg.render(&r, *q, *opening);
+            let full = scene.render(
+                &r,
+                &RenderOptions {
+                    joints: Some(*q),
+                    gripper_opening: *opening,
+                    hidden: hidden.clone(),
+                    ..RenderOptions::default()
+                },
+            );
+            assert!(
+                fast.rgb == full.rgb,
+                "rgb differs at {q:?}, hidden {hidden:?}"
+            );
+            assert_eq!(fast.ids, full.ids);
+            assert!(fast
+                .depth
+                .iter()
+                .zip(&full.depth)
+                .all(|(a, b)| a == b || (a.is_infinite() && b.is_infinite())));
+        }
+    }
+}
+
 #[test]
 fn jitter_changes_appearance_not_placement() {
     let r = robot();

@@ -4,7 +4,7 @@
 //! `cargo +nightly fuzz build make_skill_seeds && target/x86_64-unknown-linux-gnu/release/make_skill_seeds`.
 
 use rgmp::argn::{ArgnConfig, Preset, Sample, TrainConfig};
-use rgmp::skills::{train_skill, SkillTraining};
+use rgmp::skills::{train_skill, Method, SkillTraining};
 use rgmp::{JointTarget, Skill};
 use std::path::Path;
 
@@ -21,6 +21,7 @@ fn main() {
         })
         .collect();
     let training = SkillTraining {
+        method: Method::Argn,
         argn,
         train: TrainConfig {
             epochs: 1,

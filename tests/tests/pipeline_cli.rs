@@ -85,6 +85,75 @@ fn demo_writes_skills_report_and_a_recording_with_every_view() {
     }
 }
 
+/// The demo trains the mask-poly baseline on the same demonstrations and reports it beside
+/// ARGN; each library records its method and readout, and `rgmp eval --method` checks it.
+#[test]
+fn demo_reports_the_mask_poly_baseline_beside_argn() {
+    let d = demo();
+    let meta = |root: &Path, skill: &str| -> serde_json::Value {
+        let text = std::fs::read_to_string(root.join(skill).join("skill.json")).unwrap();
+        serde_json::from_str(&text).unwrap()
+    };
+    let baseline = d.join("baselines").join("mask-poly");
+    for skill in ["side_grasp", "lift_up", "top_pinch"] {
+        let argn = meta(&d.join("skills"), skill);
+        assert_eq!(argn["method"], "argn", "{argn}");
+        // ARGN's readout, when refit, reads the network's features, never the mask alone.
+        if !argn["readout"].is_null() {
+            assert_ne!(
+                argn["readout"]["inputs"], "target",
+                "{skill}: {}",
+                argn["readout"]
+            );
+        }
+        let poly = meta(&baseline, skill);
+        assert_eq!(poly["method"], "mask-poly", "{poly}");
+        assert_eq!(poly["readout"]["inputs"], "target", "{poly}");
+        assert_eq!(poly["epochs"], 0, "the baseline trains no network");
+    }
+    let report = std::fs::read_to_string(d.join("report.md")).unwrap();
+    assert!(report.contains("Beside the baselines"), "{report}");
+    assert!(
+        report.contains("| object | argn Acc | mask-poly Acc |"),
+        "{report}"
+    );
+    let r: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(d.join("eval-mask-poly.json")).unwrap())
+            .unwrap();
+    check_scores(&r);
+    assert_eq!(r["objects"].as_array().unwrap().len(), 6);
+
+    let dir = tempfile::tempdir().unwrap();
+    let wrong = run_err(
+        dir.path(),
+        &[
+            "eval",
+            "--skills",
+            d.join("skills").to_str().unwrap(),
+            "--method",
+            "mask-poly",
+        ],
+    );
+    assert!(wrong.contains("trained by argn, not mask-poly"), "{wrong}");
+    let out = run_ok(
+        dir.path(),
+        &[
+            "eval",
+            "--skills",
+            baseline.to_str().unwrap(),
+            "--method",
+            "mask-poly",
+            "--objects",
+            "fanta",
+            "--trials",
+            "1",
+            "--quiet",
+        ],
+    );
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(stdout.contains("method: mask-poly"), "{stdout}");
+}
+
 fn iou(a: &[f64], b: &[f64]) -> f64 {
     let ix = (a[2].min(b[2]) - a[0].max(b[0])).max(0.0);
     let iy = (a[3].min(b[3]) - a[1].max(b[1])).max(0.0);

@@ -14,7 +14,7 @@
 use crate::state::{Action, RecordEvent};
 use rgmp::record::{DepthImage, EpisodeMeta, JointSample, Recorder, Timestamp};
 use rgmp::robot::Robot;
-use rgmp::scene::{RenderOptions, Scene};
+use rgmp::scene::{render::Background, Scene};
 use rgmp::JointTarget;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicUsize, Ordering};
@@ -169,20 +169,11 @@ impl RecorderHandle {
     }
 }
 
-fn render(scene: &Scene, robot: &Robot, joints: JointTarget, opening: f64) -> rgmp::scene::Frame {
-    scene.render(
-        robot,
-        &RenderOptions {
-            joints: Some(joints),
-            gripper_opening: opening,
-            ..RenderOptions::default()
-        },
-    )
-}
-
-/// Renders what needs rendering, in order; ends when the UI finishes or goes away.
+/// Renders what needs rendering, in order; ends when the UI finishes or goes away. An
+/// episode's scene is rendered once without the arm; its frames re-render only the tiles the
+/// arm reaches (the same pixels as a full render, a fraction of the work).
 fn frames_stage(rx: Receiver<RecMsg>, tx: SyncSender<Rendered>, robot: &Robot) {
-    let mut scene: Option<Arc<Scene>> = None;
+    let mut background: Option<Background> = None;
     for msg in rx {
         let out = match msg {
             RecMsg::Begin {
@@ -192,9 +183,10 @@ fn frames_stage(rx: Receiver<RecMsg>, tx: SyncSender<Rendered>, robot: &Robot) {
                 joints,
                 opening,
             } => {
-                let frame = render(&s, robot, joints, opening);
+                let bg = Background::new(s, robot, Vec::new());
+                let frame = bg.render(robot, joints, opening);
                 let depth = DepthImage::from_raw(frame.width(), frame.height(), frame.depth);
-                scene = Some(s);
+                background = Some(bg);
                 Rendered::Begin {
                     meta,
                     stamp,
@@ -207,19 +199,19 @@ fn frames_stage(rx: Receiver<RecMsg>, tx: SyncSender<Rendered>, robot: &Robot) {
                 stamp,
                 joints,
                 opening,
-            } => match &scene {
-                Some(s) => Rendered::Frame {
+            } => match &background {
+                Some(bg) => Rendered::Frame {
                     stamp,
-                    rgb: render(s, robot, joints, opening).rgb,
+                    rgb: bg.render(robot, joints, opening).rgb,
                 },
                 None => Rendered::Skipped,
             },
             RecMsg::End { label } => {
-                scene = None;
+                background = None;
                 Rendered::End { label }
             }
             RecMsg::Discard => {
-                scene = None;
+                background = None;
                 Rendered::Discard
             }
             RecMsg::Finish => break,

@@ -5,15 +5,17 @@
 
 use crate::report;
 use anyhow::{Context, Result};
-use rgmp::argn::{Head, Preset};
+use rgmp::argn::Head;
 use rgmp::eval::{evaluate, Protocol};
 use rgmp::gmm::RefineMode;
 use rgmp::gss::Gss;
 use rgmp::library::{
-    build_library, resume_state, write_atomically, BuildProgress, LibraryBuild, SkillProgress,
+    build_library, resume_state, train_from_recorded, write_atomically, BuildProgress,
+    LibraryBuild, SkillProgress,
 };
 use rgmp::pipeline::{Rgmp, Trace};
 use rgmp::robot::Robot;
+use rgmp::skills::Method;
 use rgmp::Skill;
 use std::path::PathBuf;
 use std::sync::Arc;
@@ -30,7 +32,8 @@ pub struct Args {
     /// Seed of the demonstrations, training and evaluation.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
-    /// Demonstrations per skill (default 40, quick 20).
+    /// Demonstrations per skill (default 40, quick 20: `LibraryBuild::default_demo` and
+    /// `LibraryBuild::quick`).
     #[arg(long)]
     pub demos: Option<usize>,
     /// Maximum training epochs per skill (default 40, quick 20).
@@ -65,30 +68,32 @@ pub struct Args {
 
 pub fn run(args: Args, no_window: bool) -> Result<()> {
     let started = Instant::now();
-    let demos = args.demos.unwrap_or(if args.quick { 20 } else { 40 });
-    let epochs = args.epochs.unwrap_or(if args.quick { 20 } else { 40 });
-    let trials = args.trials.unwrap_or(if args.quick { 3 } else { 10 });
-    let preset = match &args.preset {
-        Some(p) => super::train::parse_preset(p)?,
-        None if args.quick => Preset::Tiny,
-        None => Preset::Small,
+    // The sizes: `LibraryBuild`'s quick or default demo, then what the flags change.
+    let mut build = if args.quick {
+        LibraryBuild::quick(args.out.clone(), args.seed)
+    } else {
+        LibraryBuild::default_demo(args.out.clone(), args.seed)
     };
+    if let Some(n) = args.demos {
+        build.demos_per_skill = n;
+    }
+    if let Some(n) = args.epochs {
+        build.epochs = n;
+    }
+    if let Some(p) = &args.preset {
+        build.preset = super::train::parse_preset(p)?;
+    }
+    build.head = args.head;
+    build.progress_bars = true;
+    build.resume = args.resume;
+    let (demos, epochs, preset) = (build.demos_per_skill, build.epochs, build.preset);
+    let trials = args.trials.unwrap_or(if args.quick { 3 } else { 10 });
     let out = &args.out;
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     let robot = Robot::default_arm().context("loading the embedded robot")?;
     let gss = Gss::offline();
 
     // 1-2. Demonstrations recorded and read back, then ARGN + GMM per skill.
-    let build = LibraryBuild {
-        out: out.clone(),
-        seed: args.seed,
-        demos_per_skill: demos,
-        epochs,
-        preset,
-        head: args.head,
-        progress_bars: true,
-        resume: args.resume,
-    };
     let skills_dir = out.join("skills");
     // `eval.json` is written last (atomically): when it is there, the run finished.
     let json = out.join("eval.json");
@@ -199,7 +204,53 @@ pub fn run(args: Args, no_window: bool) -> Result<()> {
     std::fs::write(&traces_path, trace_lines.join("\n") + "\n")
         .with_context(|| format!("writing {}", traces_path.display()))?;
 
-    // 4. The report.
+    // 4. The mask-poly baseline, on the same demonstrations and the same scenes (not logged
+    //    to Rerun: the recording shows the method).
+    let t = Instant::now();
+    let baseline_dir = out.join("baselines").join(Method::MaskPoly.as_str());
+    let (baseline_skills, baseline_train_s) =
+        train_from_recorded(&build, &rgmp.gss, &baseline_dir, Method::MaskPoly, |p| {
+            if let BuildProgress::Training { skill, demos } = p {
+                eprintln!(
+                    "[demo] training the mask-poly baseline for {skill}: {demos} demonstrations"
+                )
+            }
+        })
+        .context("training the mask-poly baseline")?;
+    baseline_skills
+        .save(&baseline_dir)
+        .with_context(|| format!("saving {}", baseline_dir.display()))?;
+    let baseline = Rgmp {
+        skills: baseline_skills,
+        gss: Gss::offline(),
+        robot: rgmp.robot.clone(),
+        config: rgmp.config,
+    };
+    let t_eval = Instant::now();
+    let baseline_report = evaluate(&baseline, &protocol, |trial, _| {
+        eprintln!("[demo] mask-poly {}", super::eval::trial_line(trial));
+    })
+    .context("evaluating the mask-poly baseline")?;
+    let baseline_eval_s = t_eval.elapsed().as_secs_f64();
+    write_atomically(
+        &out.join("eval-mask-poly.json"),
+        serde_json::to_string_pretty(&baseline_report)?.as_bytes(),
+    )
+    .context("writing eval-mask-poly.json")?;
+    eprintln!(
+        "[demo] mask-poly baseline: {:.0} s",
+        t.elapsed().as_secs_f64()
+    );
+
+    let baselines = [report::BaselineRun {
+        method: Method::MaskPoly,
+        skills: &baseline.skills,
+        eval: &baseline_report,
+        train_s: baseline_train_s,
+        eval_s: baseline_eval_s,
+    }];
+
+    // 5. The report.
     let shown = shown.or_else(|| traces.first().cloned());
     let settings = report::DemoSettings {
         quick: args.quick,
@@ -221,10 +272,13 @@ pub fn run(args: Args, no_window: bool) -> Result<()> {
         &report,
         &traces,
         shown.as_deref(),
+        &baselines,
     )?;
     write_atomically(&json, serde_json::to_string_pretty(&report)?.as_bytes())
         .with_context(|| format!("writing {}", json.display()))?;
     print!("{}", report.table());
+    println!("beside the mask-poly baseline (Acc, then Acc of a_in):");
+    print!("{}", report::method_comparison(&report, &baselines));
     println!(
         "wrote {}, {}, {} and {} in {:.0} s",
         md.display(),

@@ -4,8 +4,9 @@
 //! Rerun.
 
 use super::common::{PipelineArgs, RerunArgs};
-use anyhow::{Context, Result};
+use anyhow::{bail, Context, Result};
 use rgmp::eval::{evaluate, EvalReport, Protocol};
+use rgmp::skills::Method;
 use std::io::Write as _;
 use std::path::PathBuf;
 use std::sync::Arc;
@@ -14,6 +15,11 @@ use std::sync::Arc;
 pub struct Args {
     #[command(flatten)]
     pub pipeline: PipelineArgs,
+    /// The method the skill library must have been trained by (`rgmp train --method`):
+    /// argn or mask-poly. Checked against every skill's `skill.json`; without it, whichever
+    /// the library has (printed with the report).
+    #[arg(long)]
+    pub method: Option<Method>,
     /// Target objects (comma-separated).
     #[arg(long, value_delimiter = ',', default_value = "fanta,coke,spray,hand")]
     pub objects: Vec<String>,
@@ -40,6 +46,14 @@ pub struct Args {
 
 pub fn run(args: Args) -> Result<()> {
     let rgmp = args.pipeline.build()?;
+    let method = rgmp.skills.method().context("loading the skill library")?;
+    if let Some(want) = args.method.filter(|w| *w != method) {
+        bail!(
+            "{}: its skills were trained by {method}, not {want} (train them with `rgmp train \
+             --method {want}`)",
+            args.pipeline.skills.display()
+        );
+    }
     let names: Vec<&str> = args.objects.iter().map(|s| s.trim()).collect();
     let mut protocol = Protocol::new(&names, args.trials, args.seed);
     protocol.max_distractors = args.distractors;
@@ -87,6 +101,7 @@ pub fn run(args: Args) -> Result<()> {
     if args.json {
         println!("{}", serde_json::to_string_pretty(&report)?);
     } else {
+        println!("method: {method}");
         print_report(&report);
     }
     Ok(())

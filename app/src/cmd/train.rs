@@ -4,7 +4,7 @@ use anyhow::{bail, Context, Result};
 use rgmp::argn::{ArgnConfig, Augment, Head, Preset, TrainConfig};
 use rgmp::gss::Gss;
 use rgmp::record::{read_episodes, EpisodeFilter};
-use rgmp::skills::{demo_samples, train_skill, SkillTraining};
+use rgmp::skills::{demo_samples, train_skill, Method, SkillTraining};
 use rgmp::Skill;
 use std::path::PathBuf;
 
@@ -19,6 +19,11 @@ pub struct Args {
     /// Skill library folder; the skill is written to OUT/<skill>/.
     #[arg(long)]
     pub out: PathBuf,
+    /// How a_in is predicted: argn (the method) or mask-poly (a baseline: a ridge-fitted cubic
+    /// in the GSS target mask's centroid, size and spread; no network, implies
+    /// --target-channel).
+    #[arg(long, default_value = "argn")]
+    pub method: Method,
     /// Network size: paper (64/128/256), small (32/64/128) or tiny.
     #[arg(long, default_value = "paper")]
     pub preset: String,
@@ -65,7 +70,9 @@ pub fn run(args: Args) -> Result<()> {
     if let Some(s) = args.size {
         argn.input_size = s;
     }
-    argn.target_channel = args.target_channel;
+    // The baseline reads only the mask.
+    let target_channel = args.target_channel || args.method == Method::MaskPoly;
+    argn.target_channel = target_channel;
     argn.head = args.head;
     argn.validate().context("--size / --preset")?;
     let mut episodes = Vec::new();
@@ -90,11 +97,12 @@ pub fn run(args: Args) -> Result<()> {
         );
     }
     let gss = Gss::offline();
-    let data = demo_samples(&episodes, args.target_channel.then_some(&gss));
+    let data = demo_samples(&episodes, target_channel.then_some(&gss));
     for s in &data.skipped {
         eprintln!("warning: skipped {s}");
     }
     let training = SkillTraining {
+        method: args.method,
         argn,
         train: TrainConfig {
             epochs: args.epochs,
@@ -124,9 +132,10 @@ pub fn run(args: Args) -> Result<()> {
         .with_context(|| format!("saving the skill to {}", dir.display()))?;
     let m = &model.meta;
     println!(
-        "trained {} on {} demonstrations ({} train / {} validation), {} epochs (best {}), \
-         validation MSE {} (predicting the mean: {}), GMM K = {}; wrote {}",
+        "trained {} ({}) on {} demonstrations ({} train / {} validation), {} epochs (best {}), \
+         validation MSE {} (predicting the mean: {}), readout {}, GMM K = {}; wrote {}",
         args.skill,
+        args.method,
         m.demos,
         m.train_samples,
         m.val_samples,
@@ -135,6 +144,7 @@ pub fn run(args: Args) -> Result<()> {
         m.val_mse.map_or("-".into(), |v| format!("{v:.4}")),
         m.mean_baseline_val_mse
             .map_or("-".into(), |v| format!("{v:.4}")),
+        rgmp::skills::readout_summary(m.readout.as_ref()),
         model.gmm.k(),
         dir.display()
     );

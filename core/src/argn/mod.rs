@@ -8,8 +8,8 @@
 //!   normalisations, RoPE).
 //! - the network itself (stem, stages of ARGN blocks, fusion, head) behind [`Argn`];
 //! - [`train()`](train::train): AdamW ([`optim`]), warm-up + cosine, photometric augmentation
-//!   (and an optional view shift), early stopping, the keypoint readout's leave-one-out ridge
-//!   refit;
+//!   (and an optional view shift), early stopping, the keypoint readout's ridge refit scored
+//!   on the validation split, and the `mask-poly` baseline ([`ReadoutMode`]);
 //! - [`checkpoint`]: `model.safetensors` + `config.json` + `normalization.json`.
 //!
 //! ```
@@ -46,7 +46,9 @@ pub use view::{colormap, stages_overlay};
 pub use config::{ArgnConfig, Head, Preset};
 pub use data::{Augment, Normalization, Sample};
 pub use predict::{Argn, DecayMap, PredictOptions, Prediction, Timings};
-pub use train::{train, EpochStats, ReadoutFit, ReadoutInputs, TrainConfig, TrainReport};
+pub use train::{
+    train, EpochStats, ReadoutFit, ReadoutInputs, ReadoutMode, TrainConfig, TrainReport,
+};
 
 use std::path::PathBuf;
 

@@ -47,6 +47,26 @@ pub struct TrainConfig {
     pub progress: bool,
     /// Write one CSV line per epoch here.
     pub csv: Option<PathBuf>,
+    /// What the keypoint head's closed-form readout may use: the network's features (ARGN),
+    /// or only the GSS mask's (the `mask-poly` baseline).
+    #[serde(default)]
+    pub readout: ReadoutMode,
+}
+
+/// What the keypoint head's joint readout is fitted on.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ReadoutMode {
+    /// ARGN: the network is trained and its readout refit over its own features (the hidden
+    /// layer and the keypoints, with the target mask's features beside them). A refit that
+    /// uses only the mask's features is never considered.
+    #[default]
+    Network,
+    /// The `mask-poly` baseline: no gradient training; a ridge fit of the joints on the GSS
+    /// target mask's features alone (a cubic in its centroid, its size and spread). The
+    /// network's weights play no part. Needs the keypoint head with the target channel and a
+    /// validation split (it picks the ridge strength).
+    MaskPoly,
 }
 
 impl Default for TrainConfig {
@@ -64,6 +84,7 @@ impl Default for TrainConfig {
             augment: Augment::default(),
             progress: true,
             csv: None,
+            readout: ReadoutMode::Network,
         }
     }
 }
@@ -102,12 +123,12 @@ pub struct TrainReport {
 }
 
 /// After gradient training, the keypoint head's joints are a linear function of its features;
-/// that map is refit by ridge regression on all the demonstrations (training and validation
-/// split: with ~40 demonstrations, 8 more samples matter for a cubic in the target's position).
-/// The feature set and ridge strength are chosen by leave-one-out cross-validation (closed form
-/// for ridge), and the refit is kept only if its leave-one-out MSE beats the gradient-trained
-/// readout's validation MSE. A few hundred SGD steps leave the readout far from its
-/// least-squares optimum.
+/// that map is refit by ridge regression (a few hundred SGD steps leave the readout far from
+/// its least-squares optimum). The feature set and ridge strength are chosen honestly: each
+/// candidate is fitted on the training split only and scored on the validation split, which
+/// trained neither the backbone nor the candidate; the refit is kept only when that score beats
+/// the gradient-trained readout's on the same split. The kept candidate is then fitted again on
+/// every demonstration (with ~40 of them, 8 more samples matter for a cubic in position).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ReadoutFit {
     /// Ridge strength, relative to the mean squared feature.
@@ -115,12 +136,13 @@ pub struct ReadoutFit {
     /// Which features the refit readout uses (the others get weight 0).
     #[serde(default)]
     pub inputs: ReadoutInputs,
-    /// Validation MSE of the gradient-trained readout.
-    pub val_mse_before: f64,
-    /// Leave-one-out MSE of the refit over every demonstration: the refit's estimate of the
-    /// error on new ones (the validation split is part of its fit).
-    pub loo_mse: f64,
-    /// Samples the refit used.
+    /// Validation MSE of the gradient-trained readout (`None` for [`ReadoutMode::MaskPoly`],
+    /// which trains none).
+    pub val_mse_before: Option<f64>,
+    /// Validation MSE of the candidate fitted on the training split: the refit's estimate of
+    /// the error on new samples.
+    pub val_mse: f64,
+    /// Samples of the final fit (training and validation split).
     pub samples: usize,
 }
 
@@ -131,7 +153,7 @@ pub enum ReadoutInputs {
     /// The hidden layer, the keypoints and (with the target channel) the target's position.
     #[default]
     All,
-    /// Only the target mask's position.
+    /// Only the target mask's features (the `mask-poly` baseline; never for ARGN).
     Target,
     /// The keypoints' monomials (and the target mask's position), not the hidden layer.
     Keypoints,
@@ -181,9 +203,8 @@ fn readout_design(
 }
 
 /// Ridge solution `(k, 6)` of `p w ≈ y` with strength `lambda` (relative to the mean squared
-/// feature; the last column, the bias, is not shrunk) and its leave-one-out MSE, or `None` when
-/// the system is singular or a sample is fitted exactly.
-fn ridge_loo(p: &DMatrix<f64>, y: &DMatrix<f64>, lambda: f64) -> Option<(DMatrix<f64>, f64)> {
+/// feature; the last column, the bias, is not shrunk), or `None` when the system is singular.
+fn ridge(p: &DMatrix<f64>, y: &DMatrix<f64>, lambda: f64) -> Option<DMatrix<f64>> {
     let k = p.ncols();
     let pt = p.transpose();
     let mut a = &pt * p;
@@ -191,85 +212,89 @@ fn ridge_loo(p: &DMatrix<f64>, y: &DMatrix<f64>, lambda: f64) -> Option<(DMatrix
     for i in 0..k - 1 {
         a[(i, i)] += lambda * scale;
     }
-    let chol = a.cholesky()?;
-    let w = chol.solve(&(&pt * y));
-    // Leverage h_i = p_iᵀ A⁻¹ p_i; the leave-one-out residual is r_i / (1 − h_i).
-    let a_inv_pt = chol.solve(&pt);
-    let residual = y - p * &w;
-    let mut sum = 0.0;
-    for i in 0..p.nrows() {
-        let h = p.row(i).dot(&a_inv_pt.column(i).transpose());
-        let keep = 1.0 - h;
-        if keep < 1e-9 {
-            return None;
-        }
-        sum += residual
-            .row(i)
-            .iter()
-            .map(|r| (r / keep).powi(2))
-            .sum::<f64>();
-    }
-    let mse = sum / (p.nrows() * y.ncols()) as f64;
-    mse.is_finite().then_some((w, mse))
+    let w = a.cholesky()?.solve(&(&pt * y));
+    w.iter().all(|v| v.is_finite()).then_some(w)
 }
 
-/// The ridge refit of [`ReadoutFit`]; leaves the network unchanged when it does not help.
+/// Mean squared error of `p w` against `y`, over every entry.
+fn mse(p: &DMatrix<f64>, w: &DMatrix<f64>, y: &DMatrix<f64>) -> f64 {
+    let r = y - p * w;
+    r.iter().map(|v| v * v).sum::<f64>() / (r.nrows() * r.ncols()).max(1) as f64
+}
+
+/// The ridge refit of [`ReadoutFit`] (or, for [`ReadoutMode::MaskPoly`], the baseline's only
+/// fit); leaves the network unchanged when it does not help.
 fn refit_readout(
     argn: &Argn,
     train_set: &Prepared,
     val_set: &Prepared,
     batch: usize,
-    val_mse_before: f64,
+    val_mse_before: Option<f64>,
+    mode: ReadoutMode,
 ) -> Result<Option<ReadoutFit>, ArgnError> {
-    let Some((phi, y)) = readout_design(argn, &[train_set, val_set], batch)? else {
+    let Some((p_all, y_all)) = readout_design(argn, &[train_set, val_set], batch)? else {
         return Ok(None);
     };
-    // Candidate column sets: every feature; the keypoints' monomials and the target's position
-    // without the hidden layer (a cubic in where things are, far fewer numbers to fit; with a
-    // shaken camera, keypoints on fixed parts of the scene can undo the shake); and (with the
-    // target channel) only where the target mask is, all a single-target scene seen by a fixed
-    // camera needs.
-    let n = phi.ncols();
+    let (nt, nv) = (train_set.planes.len(), val_set.planes.len());
+    let (p_train, y_train) = (p_all.rows(0, nt), y_all.rows(0, nt));
+    let (p_val, y_val) = (p_all.rows(nt, nv), y_all.rows(nt, nv));
+    // Candidate column sets. ARGN: every feature; or the keypoints' monomials and the target's
+    // features without the hidden layer (a cubic in where things are, far fewer numbers to
+    // fit; with a shaken camera, keypoints on fixed parts of the scene can undo the shake).
+    // The baseline: only the target mask's features.
+    let n = p_train.ncols();
     let keypoints = argn.net.readout_hidden_columns().end;
-    let mut subsets: Vec<(ReadoutInputs, Vec<usize>)> = vec![
-        (ReadoutInputs::All, (0..n).collect()),
-        (ReadoutInputs::Keypoints, (keypoints..n).collect()),
-    ];
-    if let Some(target) = argn.net.readout_target_columns() {
-        subsets.push((ReadoutInputs::Target, target.chain([n - 1]).collect()));
-    }
-    /// The best refit so far.
+    let subsets: Vec<(ReadoutInputs, Vec<usize>)> = match mode {
+        ReadoutMode::Network => vec![
+            (ReadoutInputs::All, (0..n).collect()),
+            (ReadoutInputs::Keypoints, (keypoints..n).collect()),
+        ],
+        ReadoutMode::MaskPoly => {
+            let Some(target) = argn.net.readout_target_columns() else {
+                return Err(ArgnError::Config {
+                    field: "target_channel".into(),
+                    problem: "the mask-poly readout needs the GSS target mask channel".into(),
+                });
+            };
+            vec![(ReadoutInputs::Target, target.chain([n - 1]).collect())]
+        }
+    };
+    /// The best candidate so far.
     struct Candidate<'a> {
         lambda: f64,
-        loo_mse: f64,
+        val_mse: f64,
         inputs: ReadoutInputs,
         cols: &'a [usize],
-        w: DMatrix<f64>,
     }
     let mut best: Option<Candidate> = None;
     for (inputs, cols) in &subsets {
-        let p = phi.select_columns(cols);
+        let (pt, pv) = (p_train.select_columns(cols), p_val.select_columns(cols));
+        let (yt, yv) = (y_train.into_owned(), y_val.into_owned());
         for lambda in RIDGE_LAMBDAS {
-            let Some((w, loo_mse)) = ridge_loo(&p, &y, lambda) else {
+            let Some(w) = ridge(&pt, &yt, lambda) else {
                 continue;
             };
-            if best.as_ref().is_none_or(|b| loo_mse < b.loo_mse) {
+            let val_mse = mse(&pv, &w, &yv);
+            if val_mse.is_finite() && best.as_ref().is_none_or(|b| val_mse < b.val_mse) {
                 best = Some(Candidate {
                     lambda,
-                    loo_mse,
+                    val_mse,
                     inputs: *inputs,
                     cols,
-                    w,
                 });
             }
         }
     }
-    let Some(best) = best.filter(|b| b.loo_mse < val_mse_before) else {
+    let Some(best) = best.filter(|b| val_mse_before.is_none_or(|before| b.val_mse < before)) else {
+        return Ok(None);
+    };
+    // The kept candidate, fitted again on every demonstration.
+    let Some(w) = ridge(&p_all.select_columns(best.cols), &y_all, best.lambda) else {
         return Ok(None);
     };
     let mut full = DMatrix::zeros(n, DOF);
     for (r, &c) in best.cols.iter().enumerate() {
-        full.set_row(c, &best.w.row(r));
+        full.set_row(c, &w.row(r));
     }
     // `full` is (n, 6) column-major, so its storage is the (6, n) row-major readout.
     argn.net.set_readout(full.as_slice())?;
@@ -277,8 +302,8 @@ fn refit_readout(
         lambda: best.lambda,
         inputs: best.inputs,
         val_mse_before,
-        loo_mse: best.loo_mse,
-        samples: phi.nrows(),
+        val_mse: best.val_mse,
+        samples: p_all.nrows(),
     }))
 }
 
@@ -318,6 +343,20 @@ fn check(cfg: &ArgnConfig, tc: &TrainConfig, data: &[Sample]) -> Result<(), Argn
     }
     if tc.epochs == 0 {
         return bad("epochs", "must be at least 1");
+    }
+    if tc.readout == ReadoutMode::MaskPoly {
+        if tc.val_fraction <= 0.0 {
+            return bad(
+                "val_fraction",
+                "the mask-poly readout picks its ridge strength on the validation split: must be above 0",
+            );
+        }
+        if !cfg.target_channel || cfg.head != super::Head::Keypoints {
+            return bad(
+                "readout",
+                "mask-poly needs the keypoint head with the target mask channel",
+            );
+        }
     }
     let a = &tc.augment;
     for (field, v) in [
@@ -424,7 +463,7 @@ pub fn train(
         steps_per_epoch += 1;
     }
     let steps_per_epoch = steps_per_epoch.max(1);
-    let total = steps_per_epoch * tc.epochs;
+    let total = steps_per_epoch * trained_epochs(tc);
     let warmup = (tc.warmup_epochs * steps_per_epoch).min(total / 2);
 
     let bar = if tc.progress {
@@ -462,7 +501,7 @@ pub fn train(
     let mut stale = 0;
     let mut step = 0;
     let mut stopped_early = false;
-    for epoch in 1..=tc.epochs {
+    for epoch in 1..=trained_epochs(tc) {
         let t0 = Instant::now();
         let mut ep_rng =
             ChaCha8Rng::seed_from_u64(tc.seed ^ (epoch as u64).wrapping_mul(0x9e37_79b9_7f4a_7c15));
@@ -545,22 +584,35 @@ pub fn train(
         }
     }
     bar.finish_and_clear();
-    let (mut best_score, best_epoch, weights) = best.expect("at least one epoch ran");
-    argn.net.restore(&weights)?;
+    // The mask-poly baseline trains no epoch: nothing to restore.
+    let (mut best_score, best_epoch) = match best {
+        Some((score, epoch, weights)) => {
+            argn.net.restore(&weights)?;
+            (Some(score), epoch)
+        }
+        None => (None, 0),
+    };
     let readout = if val_set.planes.is_empty() {
         None
     } else {
-        refit_readout(&argn, &train_set, &val_set, tc.batch_size, best_score)?
+        refit_readout(
+            &argn,
+            &train_set,
+            &val_set,
+            tc.batch_size,
+            best_score,
+            tc.readout,
+        )?
     };
     if let Some(r) = &readout {
-        best_score = r.loo_mse;
+        best_score = Some(r.val_mse);
     }
     Ok((
         argn,
         TrainReport {
             history,
             best_epoch,
-            best_val_mse: (!val_set.planes.is_empty()).then_some(best_score),
+            best_val_mse: best_score.filter(|_| !val_set.planes.is_empty()),
             mean_baseline_val_mse,
             train_samples: n_train,
             val_samples: val_set.planes.len(),
@@ -568,6 +620,14 @@ pub fn train(
             readout,
         },
     ))
+}
+
+/// Epochs of gradient training: none for the mask-poly baseline.
+fn trained_epochs(tc: &TrainConfig) -> usize {
+    match tc.readout {
+        ReadoutMode::Network => tc.epochs,
+        ReadoutMode::MaskPoly => 0,
+    }
 }
 
 /// MSE of predicting 0 in standardised units (the training mean), or `None` for no samples.
@@ -697,7 +757,7 @@ mod tests {
     }
 
     #[test]
-    fn ridge_leave_one_out_matches_refitting_without_each_sample() {
+    fn ridge_solves_the_shrunk_normal_equations() {
         // A noisy linear problem: 12 samples, 3 features plus the bias column, 2 targets.
         let mut rng = ChaCha8Rng::seed_from_u64(5);
         let (m, k) = (12, 4);
@@ -710,34 +770,31 @@ mod tests {
         });
         let y = DMatrix::from_fn(m, 2, |r, c| {
             p[(r, 0)] * (1.0 + c as f64) - 0.5 * p[(r, 1)]
+                + 0.3
                 + rand::Rng::gen_range(&mut rng, -0.1..0.1)
         });
         let lambda = 0.01;
-        let (_, loo) = ridge_loo(&p, &y, lambda).unwrap();
-        // The same strength (relative to the full design's mean squared feature) on each
-        // leave-one-out fit, done by hand.
-        let full_scale = (p.transpose() * &p).trace() / k as f64;
-        let mut sum = 0.0;
-        for i in 0..m {
-            let keep: Vec<usize> = (0..m).filter(|&r| r != i).collect();
-            let (pi, yi) = (p.select_rows(&keep), y.select_rows(&keep));
-            let mut a = pi.transpose() * &pi;
-            for d in 0..k - 1 {
-                a[(d, d)] += lambda * full_scale;
+        let w = ridge(&p, &y, lambda).unwrap();
+        // The gradient of |p w - y|² + λ s |w without bias|² vanishes at the solution.
+        let scale = (p.transpose() * &p).trace() / k as f64;
+        let mut grad = p.transpose() * (&p * &w - &y);
+        for d in 0..k - 1 {
+            for c in 0..2 {
+                grad[(d, c)] += lambda * scale * w[(d, c)];
             }
-            let w = a.cholesky().unwrap().solve(&(pi.transpose() * yi));
-            let e = p.row(i) * w - y.row(i);
-            sum += e.iter().map(|v| v * v).sum::<f64>();
         }
-        let brute = sum / (m * 2) as f64;
+        assert!(grad.norm() < 1e-9, "{grad}");
+        // Near the true weights (1 and 2 on x, -0.5 on y, bias 0.3).
         assert!(
-            (loo - brute).abs() < 1e-12 * brute.max(1.0),
-            "{loo} vs {brute}"
+            (w[(0, 0)] - 1.0).abs() < 0.15 && (w[(0, 1)] - 2.0).abs() < 0.15,
+            "{w}"
         );
+        assert!((w[(3, 0)] - 0.3).abs() < 0.1, "{w}");
+        assert!(mse(&p, &w, &y) < 0.01);
     }
 
     #[test]
-    fn keypoint_readout_refit_is_kept_only_when_it_beats_the_validation_error() {
+    fn keypoint_readout_refit_is_scored_on_the_validation_split() {
         let mut cfg = small_cfg();
         cfg.head = crate::argn::Head::Keypoints;
         let tc = TrainConfig {
@@ -748,8 +805,14 @@ mod tests {
         };
         let (argn, report) = train(&cfg, &tc, &samples(16)).unwrap();
         let fit = report.readout.clone().expect("a linear readout to refit");
-        assert!(fit.loo_mse < fit.val_mse_before, "{fit:?}");
-        assert_eq!(report.best_val_mse, Some(fit.loo_mse));
+        let before = fit.val_mse_before.expect("ARGN was trained");
+        assert!(fit.val_mse < before, "{fit:?}");
+        assert_eq!(report.best_val_mse, Some(fit.val_mse));
+        assert_ne!(
+            fit.inputs,
+            ReadoutInputs::Target,
+            "ARGN never reads only the mask"
+        );
         assert_eq!(fit.samples, 16);
         assert!(argn
             .predict(&samples(1)[0].image)
@@ -759,6 +822,62 @@ mod tests {
         // The spatial head has no linear readout to refit.
         let (_, spatial) = train(&small_cfg(), &tc, &samples(16)).unwrap();
         assert!(spatial.readout.is_none());
+    }
+
+    #[test]
+    fn mask_poly_fits_only_the_mask_and_trains_no_epoch() {
+        // The label is where a square mask is; the image says nothing (all the same colour).
+        let data: Vec<Sample> = (0..20)
+            .map(|i| {
+                let (x0, y0) = (2 + (i * 7) % 24, 3 + (i * 5) % 22);
+                let mask = image::GrayImage::from_fn(40, 40, |x, y| {
+                    let inside = (x0..x0 + 10).contains(&(x as usize))
+                        && (y0..y0 + 10).contains(&(y as usize));
+                    image::Luma([if inside { 255 } else { 0 }])
+                });
+                let (cx, cy) = (x0 as f64 + 4.5, y0 as f64 + 4.5);
+                Sample {
+                    image: RgbImage::from_pixel(40, 40, image::Rgb([90, 120, 150])),
+                    mask: Some(mask),
+                    target: JointTarget([cx / 40.0, cy / 40.0, 0.3, cx * cy / 1600.0, 0.1, 0.2]),
+                }
+            })
+            .collect();
+        let mut cfg = small_cfg();
+        cfg.head = crate::argn::Head::Keypoints;
+        cfg.target_channel = true;
+        let tc = TrainConfig {
+            epochs: 5,
+            batch_size: 4,
+            progress: false,
+            readout: ReadoutMode::MaskPoly,
+            ..Default::default()
+        };
+        let (argn, report) = train(&cfg, &tc, &data).unwrap();
+        assert!(report.history.is_empty(), "no gradient training");
+        let fit = report.readout.expect("the baseline is its readout");
+        assert_eq!(
+            (fit.inputs, fit.val_mse_before),
+            (ReadoutInputs::Target, None)
+        );
+        // A cubic in the centroid fits these labels closely (predicting the mean scores 1).
+        assert!(fit.val_mse < 0.02, "{fit:?}");
+        let p = argn
+            .predict_with(&data[3].image, data[3].mask.as_ref(), Default::default())
+            .unwrap();
+        for (a, b) in p.joints.0.iter().zip(data[3].target.0) {
+            assert!(
+                (a - b).abs() < 0.02,
+                "{:?} vs {:?}",
+                p.joints,
+                data[3].target
+            );
+        }
+        // Without the mask channel there is nothing to fit.
+        let mut plain = small_cfg();
+        plain.head = crate::argn::Head::Keypoints;
+        let err = train(&plain, &tc, &samples(8)).err().unwrap().to_string();
+        assert!(err.contains("readout"), "{err}");
     }
 
     #[test]

@@ -4,7 +4,8 @@
 //!
 //! Speed: primitives are binned into 16×16-pixel tiles by their projected bounds (and the
 //! bounds of their shadows), so a pixel tests only what can cover it. Rows render in parallel
-//! with rayon; the output is identical for any thread count.
+//! with rayon; the output is identical for any thread count. [`Background`] keeps a scene's
+//! arm-free layer so that later frames re-render only the tiles the arm can reach.
 
 use super::catalog::{silver, Material, Pattern};
 use super::{BoxPx, Scene};
@@ -181,6 +182,76 @@ enum Surface {
 
 /// Render a scene (see [`Scene::render`]).
 pub fn render(scene: &Scene, robot: &Robot, opts: &RenderOptions) -> Frame {
+    render_layered(scene, robot, opts, None)
+}
+
+/// A scene's static layer (table, floor and objects, without the arm) rendered once, so that
+/// frames of the same scene with the arm elsewhere re-render only the 16×16 tiles the arm or
+/// its shadow can reach and copy the rest. The frames are identical to a full [`render`]: a
+/// pixel's value depends only on the primitives binned to its tile, and a tile the arm's
+/// bounds miss has the same ones. What a teleop recorder needs at 30 Hz.
+///
+/// ```
+/// use rgmp::robot::Robot;
+/// use rgmp::scene::{render::Background, RenderOptions, Scene, SceneConfig};
+/// use std::sync::Arc;
+/// let robot = Robot::default_arm().unwrap();
+/// let mut cfg = SceneConfig::new(3, &["fanta"]);
+/// (cfg.width, cfg.height) = (160, 120);
+/// let scene = Arc::new(Scene::generate(&cfg, &robot).unwrap());
+/// let background = Background::new(Arc::clone(&scene), &robot, Vec::new());
+/// let q = robot.home();
+/// let fast = background.render(&robot, q, 0.04);
+/// let opts = RenderOptions { joints: Some(q), gripper_opening: 0.04, ..Default::default() };
+/// assert_eq!(fast.rgb, scene.render(&robot, &opts).rgb);
+/// ```
+#[derive(Debug, Clone)]
+pub struct Background {
+    scene: std::sync::Arc<Scene>,
+    hidden: Vec<usize>,
+    frame: Frame,
+}
+
+impl Background {
+    /// Renders `scene` without the arm (and without the objects in `hidden`).
+    pub fn new(scene: std::sync::Arc<Scene>, robot: &Robot, hidden: Vec<usize>) -> Self {
+        let opts = RenderOptions {
+            draw_robot: false,
+            hidden: hidden.clone(),
+            ..RenderOptions::default()
+        };
+        let frame = render(&scene, robot, &opts);
+        Background {
+            scene,
+            hidden,
+            frame,
+        }
+    }
+
+    pub fn scene(&self) -> &Scene {
+        &self.scene
+    }
+
+    /// The scene with the arm at `joints` and the gripper `gripper_opening` metres open.
+    pub fn render(&self, robot: &Robot, joints: JointTarget, gripper_opening: f64) -> Frame {
+        let opts = RenderOptions {
+            draw_robot: true,
+            joints: Some(joints),
+            gripper_opening,
+            hidden: self.hidden.clone(),
+        };
+        render_layered(&self.scene, robot, &opts, Some(&self.frame))
+    }
+}
+
+/// [`render`], copying from `background` (the same scene without the arm) every tile that no
+/// arm primitive or arm shadow is binned to.
+fn render_layered(
+    scene: &Scene,
+    robot: &Robot,
+    opts: &RenderOptions,
+    background: Option<&Frame>,
+) -> Frame {
     let cam = &scene.camera;
     let (w, h) = (
         cam.intrinsics.width as usize,
@@ -235,6 +306,17 @@ pub fn render(scene: &Scene, robot: &Robot, opts: &RenderOptions) -> Frame {
         }
     }
 
+    // Tiles an arm primitive (or its shadow) may touch: the only ones that differ from the
+    // background layer.
+    let arm = |bins: &[u32]| bins.iter().any(|&pi| prims[pi as usize].id == ROBOT_ID);
+    let dirty: Vec<bool> = match background {
+        Some(bg) if bg.width() as usize == w && bg.height() as usize == h => cover
+            .iter()
+            .zip(&shade)
+            .map(|(c, s)| arm(c) || arm(s))
+            .collect(),
+        _ => vec![true; tw * th],
+    };
     let cam_forward = cam.world_from_camera.rotation * Vector3::z();
     // The table top is the plane z = 0 within its extent. Its edge faces point away from the
     // head camera (which is above the table), so the top is all it shows.
@@ -260,6 +342,13 @@ pub fn render(scene: &Scene, robot: &Robot, opts: &RenderOptions) -> Frame {
                 rot * Vector3::new((0.5 - k.cx) / k.fx, (y as f64 + 0.5 - k.cy) / k.fy, 1.0);
             let col_step = rot * Vector3::new(1.0 / k.fx, 0.0, 0.0);
             for x in 0..w {
+                if let Some(bg) = background.filter(|_| !dirty[ty * tw + x / TILE]) {
+                    let i = y * w + x;
+                    rgb_row[x * 3..x * 3 + 3].copy_from_slice(&bg.rgb.as_raw()[i * 3..i * 3 + 3]);
+                    depth_row[x] = bg.depth[i];
+                    id_row[x] = bg.ids[i];
+                    continue;
+                }
                 let d = row_base + col_step * x as f64;
                 let d = d * (1.0 / d.norm_squared().sqrt());
                 let tile = ty * tw + x / TILE;

@@ -15,8 +15,10 @@ pub fn show(state: &AppState, cache: &mut UiCache, ui: &mut Ui) -> Vec<Action> {
         if let Ok(m) = p.skills.get(t.skill) {
             let cfg = m.argn.config();
             ui.label(format!(
-                "skill {} · readout {:?} · target mask channel {} · {} parameters · val MSE {}",
+                "skill {} · method {} · {:?} head · target mask channel {} · {} parameters · val \
+                 MSE {}",
                 t.skill,
+                m.meta.method,
                 cfg.head,
                 if m.meta.target_channel { "on" } else { "off" },
                 m.argn.parameter_count(),
@@ -24,6 +26,10 @@ pub fn show(state: &AppState, cache: &mut UiCache, ui: &mut Ui) -> Vec<Action> {
                     "{v:.3} (mean baseline {:.3})",
                     m.meta.mean_baseline_val_mse.unwrap_or(f64::NAN)
                 ))
+            ));
+            ui.label(format!(
+                "readout: {}",
+                rgmp::skills::readout_summary(m.meta.readout.as_ref())
             ));
         }
     }
