@@ -51,13 +51,30 @@ pub struct GroundTruth<'a> {
     pub object: usize,
 }
 
+/// The GMM refinement the pipeline, the CLI and the app use unless told otherwise: none.
+/// Measured on `rgmp demo`'s default skills (2026-12-18, the same 60 evaluation scenes, Acc
+/// summed over the six objects): ARGN 6/60 with `none`, 6/60 with `project`, 0/60 with
+/// `snap`; the `mask-poly` baseline 16/60, 8/60 and 0/60. Components fitted on about 7
+/// demonstrations each pull good targets away more often than they rescue bad ones. The
+/// mixture is still fitted, and the distances, components and the other modes are reported.
+pub const DEFAULT_REFINE: RefineMode = RefineMode::None;
+
 /// Settings of the pipeline.
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PipelineConfig {
     /// What GMM refinement does with `a_in`.
     pub refine: RefineMode,
     /// How a step with ground truth is executed in physics.
     pub physics: PhysicsOptions,
+}
+
+impl Default for PipelineConfig {
+    fn default() -> Self {
+        PipelineConfig {
+            refine: DEFAULT_REFINE,
+            physics: PhysicsOptions::default(),
+        }
+    }
 }
 
 /// Wall-clock time of each stage, milliseconds.

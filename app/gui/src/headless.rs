@@ -159,6 +159,9 @@ pub fn run(opts: &AppOptions, dir: &Path) -> Result<Vec<PathBuf>> {
     layers.decay = DecayLayer::Off;
     apply(&mut h, Action::Layers(layers));
     apply(&mut h, Action::Tab(Tab::Gmm));
+    // The default refinement is none; show what projection does.
+    h.get_by_label("project").click();
+    h.step();
     shots.take(&mut h, "05-gmm-project")?;
     h.get_by_label("snap").click();
     h.step();

@@ -464,7 +464,7 @@ impl AppState {
             step_error: None,
             trace: None,
             trace_version: 0,
-            refine_mode: RefineMode::PROJECT,
+            refine_mode: rgmp::pipeline::DEFAULT_REFINE,
             refined: None,
             layers: CameraLayers::default(),
             view3d: View3d::default(),
@@ -1364,7 +1364,7 @@ fn pipeline(
     };
     let robot = Robot::default_arm().map_err(|e| e.to_string())?;
     let mut rgmp = Rgmp::new(gss, library, robot);
-    rgmp.config.refine = RefineMode::PROJECT;
+    rgmp.config.refine = rgmp::pipeline::DEFAULT_REFINE;
     Ok(Arc::new(rgmp))
 }
 

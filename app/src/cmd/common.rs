@@ -46,9 +46,10 @@ pub struct PipelineArgs {
     /// GSS rules file (TOML) replacing the shipped rules.
     #[arg(long)]
     pub rules: Option<PathBuf>,
-    /// GMM refinement: project (onto the nearest component's 95 % ellipsoid), snap (the
-    /// paper's: to the nearest mean) or none.
-    #[arg(long, default_value = "project")]
+    /// GMM refinement: none (the default, from measurements: see
+    /// `rgmp::pipeline::DEFAULT_REFINE`), project (onto the nearest component's 95 %
+    /// ellipsoid) or snap (the paper's: to the nearest mean).
+    #[arg(long, default_value_t = rgmp::pipeline::DEFAULT_REFINE)]
     pub refine: RefineMode,
 }
 

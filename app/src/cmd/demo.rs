@@ -15,7 +15,7 @@ use rgmp::library::{
 };
 use rgmp::pipeline::{Rgmp, Trace};
 use rgmp::robot::Robot;
-use rgmp::skills::Method;
+use rgmp::skills::{Method, SkillLibrary};
 use rgmp::Skill;
 use std::path::PathBuf;
 use std::sync::Arc;
@@ -48,8 +48,9 @@ pub struct Args {
     /// Evaluation trials per object (default 10, quick 3).
     #[arg(long)]
     pub trials: Option<usize>,
-    /// GMM refinement: project, snap or none.
-    #[arg(long, default_value = "project")]
+    /// GMM refinement: none (the default, from measurements: see
+    /// `rgmp::pipeline::DEFAULT_REFINE`), project or snap.
+    #[arg(long, default_value_t = rgmp::pipeline::DEFAULT_REFINE)]
     pub refine: RefineMode,
     /// Objects evaluated.
     #[arg(
@@ -135,6 +136,12 @@ pub fn run(args: Args, no_window: bool) -> Result<()> {
         // Skills are (re)trained: the old evaluation no longer describes them.
         std::fs::remove_file(&json).with_context(|| format!("removing {}", json.display()))?;
     }
+    let baseline_dir = out.join("baselines").join(Method::MaskPoly.as_str());
+    if !all_kept && baseline_dir.exists() {
+        // Nor does an old baseline describe demonstrations recorded again.
+        std::fs::remove_dir_all(&baseline_dir)
+            .with_context(|| format!("removing {}", baseline_dir.display()))?;
+    }
     let mut collecting: Option<(Skill, super::common::Progress)> = None;
     let (library, times) = build_library(&build, &robot, &gss, &skills_dir, |p| match p {
         BuildProgress::Collecting { skill, done, total } => {
@@ -155,6 +162,40 @@ pub fn run(args: Args, no_window: bool) -> Result<()> {
     })
     .context("building the skill library")?;
     let (collect_s, train_s) = (times.collect_s, times.train_s);
+
+    // The mask-poly baseline on the same demonstrations (trained before any evaluation, so an
+    // interrupted evaluation resumes with it).
+    // Resuming with every skill kept, the demonstrations are the ones the baseline was
+    // trained on: keep it when it loads.
+    let kept = all_kept
+        .then(|| SkillLibrary::load(&baseline_dir).ok())
+        .flatten()
+        .filter(|l| {
+            l.skills().count() == Skill::ALL.len()
+                && l.method().is_ok_and(|m| m == Method::MaskPoly)
+        });
+    let (baseline_skills, baseline_train_s) = match kept {
+        Some(library) => {
+            eprintln!("[demo] mask-poly baseline: kept {}", baseline_dir.display());
+            (library, 0.0)
+        }
+        None => {
+            let (library, seconds) =
+                train_from_recorded(&build, &gss, &baseline_dir, Method::MaskPoly, |p| {
+                    if let BuildProgress::Training { skill, demos } = p {
+                        eprintln!(
+                            "[demo] mask-poly baseline: fitting {skill} on {demos} \
+                             demonstrations"
+                        )
+                    }
+                })
+                .context("training the mask-poly baseline")?;
+            library
+                .save(&baseline_dir)
+                .with_context(|| format!("saving {}", baseline_dir.display()))?;
+            (library, seconds)
+        }
+    };
     if all_kept {
         eprintln!("[demo] every skill kept; evaluating");
     }
@@ -204,22 +245,8 @@ pub fn run(args: Args, no_window: bool) -> Result<()> {
     std::fs::write(&traces_path, trace_lines.join("\n") + "\n")
         .with_context(|| format!("writing {}", traces_path.display()))?;
 
-    // 4. The mask-poly baseline, on the same demonstrations and the same scenes (not logged
-    //    to Rerun: the recording shows the method).
-    let t = Instant::now();
-    let baseline_dir = out.join("baselines").join(Method::MaskPoly.as_str());
-    let (baseline_skills, baseline_train_s) =
-        train_from_recorded(&build, &rgmp.gss, &baseline_dir, Method::MaskPoly, |p| {
-            if let BuildProgress::Training { skill, demos } = p {
-                eprintln!(
-                    "[demo] training the mask-poly baseline for {skill}: {demos} demonstrations"
-                )
-            }
-        })
-        .context("training the mask-poly baseline")?;
-    baseline_skills
-        .save(&baseline_dir)
-        .with_context(|| format!("saving {}", baseline_dir.display()))?;
+    // 4. The mask-poly baseline evaluated on the same scenes (not logged to Rerun: the
+    //    recording shows the method).
     let baseline = Rgmp {
         skills: baseline_skills,
         gss: Gss::offline(),
@@ -237,10 +264,6 @@ pub fn run(args: Args, no_window: bool) -> Result<()> {
         serde_json::to_string_pretty(&baseline_report)?.as_bytes(),
     )
     .context("writing eval-mask-poly.json")?;
-    eprintln!(
-        "[demo] mask-poly baseline: {:.0} s",
-        t.elapsed().as_secs_f64()
-    );
 
     let baselines = [report::BaselineRun {
         method: Method::MaskPoly,

@@ -42,6 +42,9 @@ pub fn show(state: &AppState, _cache: &mut UiCache, ui: &mut Ui) -> Vec<Action> 
         ui.label("No trace yet: type an instruction and press Enter.");
         return actions;
     };
+    // The switch shows the refinement on display: the trace's own (for example an evaluation's,
+    // run with another mode) until a mode is picked here.
+    let shown = state.refinement().map_or(state.refine_mode, |r| r.mode);
     ui.horizontal(|ui| {
         ui.label("refinement:");
         for (mode, name) in [
@@ -49,11 +52,7 @@ pub fn show(state: &AppState, _cache: &mut UiCache, ui: &mut Ui) -> Vec<Action> 
             (RefineMode::Snap, "snap"),
             (RefineMode::PROJECT, "project"),
         ] {
-            if ui
-                .selectable_label(state.refine_mode.name() == name, name)
-                .clicked()
-                && state.refine_mode.name() != name
-            {
+            if ui.selectable_label(shown.name() == name, name).clicked() && shown.name() != name {
                 actions.push(Action::Refine(mode));
             }
         }
