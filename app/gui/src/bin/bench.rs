@@ -114,6 +114,19 @@ fn main() -> Result<()> {
             std::hint::black_box(one.install(|| scene.render(robot, &opts)));
             render1.push(t0.elapsed());
         }
+        // What the recorder does: the arm-free layer once, then only the arm's tiles.
+        let background = rgmp::scene::render::Background::new(
+            std::sync::Arc::new(scene.clone()),
+            robot,
+            Vec::new(),
+        );
+        let q = robot.home();
+        let mut layered1 = Vec::new();
+        for _ in 0..15 {
+            let t0 = Instant::now();
+            std::hint::black_box(one.install(|| background.render(robot, q, 0.06)));
+            layered1.push(t0.elapsed());
+        }
         let rgb = scene.render(robot, &opts).rgb;
         let mut encode = Vec::new();
         let mut bytes = 0;
@@ -129,16 +142,17 @@ fn main() -> Result<()> {
             encode.push(t0.elapsed());
             bytes = buf.len();
         }
-        let (r2, r1, e) = (
+        let (r2, r1, l1, e) = (
             percentile(&mut render2, 0.5).as_secs_f64() * 1e3,
             percentile(&mut render1, 0.5).as_secs_f64() * 1e3,
+            percentile(&mut layered1, 0.5).as_secs_f64() * 1e3,
             percentile(&mut encode, 0.5).as_secs_f64() * 1e3,
         );
         println!(
-            "profile: one recorded frame at {w}x{h}: render median {r2:.1} ms on {} threads ({r1:.1} ms on one), PNG encode {e:.1} ms ({} kB); at 30 Hz the recorder needs {:.2} cores of {}",
+            "profile: one recorded frame at {w}x{h}: full render median {r2:.1} ms on {} threads ({r1:.1} ms on one), layered render (the recorder's) {l1:.1} ms on one, PNG encode {e:.1} ms ({} kB); at 30 Hz the recorder needs {:.2} cores of {}",
             rayon::current_num_threads(),
             bytes / 1024,
-            (r1 + e) * 30.0 / 1e3,
+            (l1 + e) * 30.0 / 1e3,
             std::thread::available_parallelism().map_or(1, |n| n.get())
         );
     }
