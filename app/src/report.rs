@@ -228,7 +228,7 @@ pub fn write_demo_report(
 }
 
 /// Acc and Acc (a_in) per object, ARGN beside each baseline.
-pub fn method_comparison(argn: &EvalReport, baselines: &[BaselineRun]) -> String {
+pub fn method_comparison<'a>(argn: &EvalReport, baselines: &[BaselineRun<'a>]) -> String {
     let mut s = String::from("| object | argn Acc |");
     for b in baselines {
         let _ = write!(s, " {} Acc |", b.method);
@@ -238,10 +238,11 @@ pub fn method_comparison(argn: &EvalReport, baselines: &[BaselineRun]) -> String
         let _ = write!(s, " {} Acc (a_in) |", b.method);
     }
     s.push('\n');
-    s.push_str(&"|---".repeat(2 + 2 * baselines.len()));
+    // Object, ARGN's Acc, each baseline's, ARGN's Acc (a_in), each baseline's.
+    s.push_str(&"|---".repeat(3 + 2 * baselines.len()));
     s.push_str("|\n");
     for o in &argn.objects {
-        let find = |r: &EvalReport| r.objects.iter().find(|x| x.object == o.object).cloned();
+        let find = |r: &'a EvalReport| r.objects.iter().find(|x| x.object == o.object);
         let _ = write!(s, "| {} | {} |", o.object, o.acc);
         for b in baselines {
             let _ = write!(

@@ -163,10 +163,9 @@ pub fn run(args: Args, no_window: bool) -> Result<()> {
     .context("building the skill library")?;
     let (collect_s, train_s) = (times.collect_s, times.train_s);
 
-    // The mask-poly baseline on the same demonstrations (trained before any evaluation, so an
-    // interrupted evaluation resumes with it).
-    // Resuming with every skill kept, the demonstrations are the ones the baseline was
-    // trained on: keep it when it loads.
+    // The mask-poly baseline on the same demonstrations, trained before any evaluation so that
+    // an interrupted evaluation resumes with it. When every skill was kept, so were the
+    // demonstrations it was trained on: keep it too when it loads.
     let kept = all_kept
         .then(|| SkillLibrary::load(&baseline_dir).ok())
         .flatten()
