@@ -43,6 +43,9 @@ enum Command {
     /// The main job: collect demonstrations, train every skill, evaluate, write a report and a
     /// Rerun recording.
     Demo(cmd::demo::Args),
+    /// The paper's five tables re-run: every method in the same harness, ours beside the
+    /// paper's numbers, in DIR/paper.md.
+    Paper(cmd::paper::Args),
     /// The interactive debugger and teleop station (the default with no subcommand).
     App(cmd::app::Args),
 }
@@ -64,6 +67,7 @@ fn main() {
         Command::Execute(args) => cmd::execute::run(args),
         Command::Eval(args) => cmd::eval::run(args),
         Command::Demo(args) => cmd::demo::run(args, no_window),
+        Command::Paper(args) => cmd::paper::run(args),
         Command::App(args) => cmd::app::run(args, no_window),
     };
     if let Err(err) = result {

@@ -74,7 +74,10 @@ fn main() {
         .skills
         .skills()
         .next()
-        .map(|s| format!("{:?}", rgmp.skills.get(s).unwrap().argn.config().widths))
+        .map(|s| match rgmp.skills.get(s).unwrap().predictor.argn() {
+            Some(a) => format!("{:?}", a.config().widths),
+            None => "(a baseline)".into(),
+        })
         .unwrap_or_default();
     println!(
         "{steps} steps on 640x480 with depth ({} threads, ARGN widths {preset}): median total \

@@ -12,6 +12,7 @@
 //! ```
 
 pub mod argn;
+pub mod baselines;
 pub mod collect;
 pub mod eval;
 pub mod expert;

@@ -405,6 +405,29 @@ fn collect_demos(
     path: &Path,
     progress: &mut impl FnMut(BuildProgress),
 ) -> Result<(), BuildError> {
+    let targets = skill_targets(skill);
+    let collect_cfg = CollectConfig::new(
+        skill,
+        &targets.iter().map(String::as_str).collect::<Vec<_>>(),
+        cfg.demos_per_skill,
+        cfg.seed * 100_000 + i as u64 * 10_000,
+    );
+    record_demos(robot, collect_cfg, path, |done, total| {
+        progress(BuildProgress::Collecting { skill, done, total })
+    })
+}
+
+/// Records the scripted demonstrations of `collect_cfg` (with up to two random distractors per
+/// scene, and depth, as every build does) to `path`: into a temporary sibling first, renamed
+/// into place once finished, so `path` exists only when complete. `progress(done, total)`
+/// follows the episodes.
+pub fn record_demos(
+    robot: &Robot,
+    mut collect_cfg: CollectConfig,
+    path: &Path,
+    mut progress: impl FnMut(usize, usize),
+) -> Result<(), BuildError> {
+    let skill = collect_cfg.skill;
     let partial = path.with_extension("partial.mcap");
     for p in [path, partial.as_path()] {
         if p.exists() {
@@ -414,13 +437,6 @@ fn collect_demos(
             })?;
         }
     }
-    let targets = skill_targets(skill);
-    let mut collect_cfg = CollectConfig::new(
-        skill,
-        &targets.iter().map(String::as_str).collect::<Vec<_>>(),
-        cfg.demos_per_skill,
-        cfg.seed * 100_000 + i as u64 * 10_000,
-    );
     collect_cfg.distractors = Distractors::Random {
         pool: OBJECT_NAMES.iter().map(|s| s.to_string()).collect(),
         max: 2,
@@ -429,9 +445,7 @@ fn collect_demos(
     // depth use, as the evaluation's.
     collect_cfg.depth = true;
     let mut rec = Recorder::create(&partial)?;
-    let collected = collect(robot, &collect_cfg, &mut rec, |done, total| {
-        progress(BuildProgress::Collecting { skill, done, total })
-    });
+    let collected = collect(robot, &collect_cfg, &mut rec, &mut progress);
     let finished = rec.finish();
     collected.map_err(|source| BuildError::Collect { skill, source })?;
     finished?;

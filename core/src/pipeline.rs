@@ -224,7 +224,7 @@ impl Rgmp {
         let used_mask = model.meta.target_channel;
         let mask = used_mask.then(|| gss.mask.to_image());
         let prediction = model
-            .argn
+            .predictor
             .predict_with(&obs.rgb, mask.as_ref(), PredictOptions::default())
             .map_err(|source| PipelineError::Argn { skill, source })?;
         timings.argn_ms = ms(t);

@@ -32,8 +32,10 @@
 //! ```
 
 use crate::argn::{
-    self, Argn, ArgnConfig, ArgnError, EpochStats, ReadoutFit, ReadoutMode, Sample, TrainConfig,
+    self, Argn, ArgnConfig, ArgnError, EpochStats, PredictOptions, Prediction, ReadoutFit,
+    ReadoutMode, Sample, Timings, TrainConfig,
 };
+use crate::baselines::{self, Baseline, BaselineConfig, BaselineKind};
 use crate::gmm::{Data, Dims, FitParams, Gmm, GmmError, RefineMode, Refinement, Refiner};
 use crate::gss::Gss;
 use crate::robot::Robot;
@@ -167,23 +169,52 @@ pub enum Method {
     /// ridge regression. No network; it cannot see shape beyond the mask's extent.
     #[serde(rename = "mask-poly")]
     MaskPoly,
+    /// A baseline: a ResNet-18-style CNN regressor ([`crate::baselines::cnn`]).
+    #[serde(rename = "cnn")]
+    Cnn,
+    /// A baseline: a small ViT regressor ([`crate::baselines::vit`]).
+    #[serde(rename = "transformer")]
+    Transformer,
+    /// A baseline: a Diffusion Policy-style denoiser ([`crate::baselines::diffusion`]).
+    #[serde(rename = "diffusion")]
+    Diffusion,
 }
 
 impl Method {
-    pub const ALL: [Method; 2] = [Method::Argn, Method::MaskPoly];
+    pub const ALL: [Method; 5] = [
+        Method::Argn,
+        Method::MaskPoly,
+        Method::Cnn,
+        Method::Transformer,
+        Method::Diffusion,
+    ];
 
     pub fn as_str(self) -> &'static str {
         match self {
             Method::Argn => "argn",
             Method::MaskPoly => "mask-poly",
+            Method::Cnn => "cnn",
+            Method::Transformer => "transformer",
+            Method::Diffusion => "diffusion",
         }
     }
 
-    /// The readout training fits for this method.
+    /// The readout training fits for this method (ARGN's for the network baselines, which
+    /// have none).
     pub fn readout_mode(self) -> ReadoutMode {
         match self {
-            Method::Argn => ReadoutMode::Network,
             Method::MaskPoly => ReadoutMode::MaskPoly,
+            _ => ReadoutMode::Network,
+        }
+    }
+
+    /// The baseline network this method trains, if it is one of them.
+    pub fn baseline(self) -> Option<BaselineKind> {
+        match self {
+            Method::Cnn => Some(BaselineKind::Cnn),
+            Method::Transformer => Some(BaselineKind::Transformer),
+            Method::Diffusion => Some(BaselineKind::Diffusion),
+            Method::Argn | Method::MaskPoly => None,
         }
     }
 }
@@ -200,7 +231,9 @@ impl std::str::FromStr for Method {
         Method::ALL
             .into_iter()
             .find(|m| m.as_str() == s)
-            .ok_or_else(|| format!("unknown method {s:?} (argn, mask-poly)"))
+            .ok_or_else(|| {
+                format!("unknown method {s:?} (argn, mask-poly, cnn, transformer, diffusion)")
+            })
     }
 }
 
@@ -250,10 +283,78 @@ impl Default for SkillTraining {
     }
 }
 
+/// What regresses a skill's a_in: ARGN (the method, and the `mask-poly` readout of its
+/// network), or one of the baseline networks.
+pub enum Predictor {
+    Argn(Argn),
+    Baseline(Baseline),
+}
+
+impl Predictor {
+    /// The joint target for an image and, for networks with the target channel, the GSS mask.
+    /// Baselines have no decay maps: theirs is empty.
+    pub fn predict_with(
+        &self,
+        image: &image::RgbImage,
+        mask: Option<&image::GrayImage>,
+        options: PredictOptions,
+    ) -> Result<Prediction, ArgnError> {
+        match self {
+            Predictor::Argn(a) => a.predict_with(image, mask, options),
+            Predictor::Baseline(b) => {
+                let start = std::time::Instant::now();
+                let joints = b.predict(image, mask)?;
+                let total = start.elapsed();
+                Ok(Prediction {
+                    joints,
+                    decay_maps: vec![],
+                    timings: Timings {
+                        preprocess: Default::default(),
+                        forward: total,
+                        total,
+                    },
+                })
+            }
+        }
+    }
+
+    /// The ARGN network, when it is one.
+    pub fn argn(&self) -> Option<&Argn> {
+        match self {
+            Predictor::Argn(a) => Some(a),
+            Predictor::Baseline(_) => None,
+        }
+    }
+
+    /// Whether the network takes the GSS target mask.
+    pub fn target_channel(&self) -> bool {
+        match self {
+            Predictor::Argn(a) => a.config().target_channel,
+            Predictor::Baseline(b) => b.config().target_channel,
+        }
+    }
+
+    /// Number of trainable scalars.
+    pub fn parameter_count(&self) -> usize {
+        match self {
+            Predictor::Argn(a) => a.parameter_count(),
+            Predictor::Baseline(b) => b.parameter_count(),
+        }
+    }
+
+    /// Writes the network's checkpoint files into `dir`.
+    pub fn save(&self, dir: &Path) -> Result<(), ArgnError> {
+        match self {
+            Predictor::Argn(a) => a.save(dir),
+            Predictor::Baseline(b) => b.save(dir),
+        }
+    }
+}
+
 /// One trained skill: network, mixture, metadata.
 pub struct SkillModel {
     pub meta: SkillMeta,
-    pub argn: Argn,
+    pub predictor: Predictor,
     pub gmm: Gmm,
     refiner: Refiner,
 }
@@ -282,7 +383,7 @@ pub struct EeComponent {
 
 impl SkillModel {
     /// Builds a model from its parts, checking that they fit together.
-    pub fn new(meta: SkillMeta, argn: Argn, gmm: Gmm) -> Result<Self, SkillError> {
+    pub fn new(meta: SkillMeta, predictor: Predictor, gmm: Gmm) -> Result<Self, SkillError> {
         let here = PathBuf::from(meta.skill.as_str());
         if gmm.dim() != DOF {
             return Err(SkillError::Invalid {
@@ -293,7 +394,7 @@ impl SkillModel {
                 ),
             });
         }
-        if argn.config().target_channel != meta.target_channel {
+        if predictor.target_channel() != meta.target_channel {
             return Err(SkillError::Invalid {
                 path: here.join(META_FILE),
                 problem: "target_channel disagrees with the network's config.json".into(),
@@ -303,9 +404,19 @@ impl SkillModel {
             path: here.join(GMM_FILE),
             source,
         })?;
+        let baseline = matches!(predictor, Predictor::Baseline(_));
+        if baseline != meta.method.baseline().is_some() {
+            return Err(SkillError::Invalid {
+                path: here.join(META_FILE),
+                problem: format!(
+                    "method {} disagrees with the network's config.json",
+                    meta.method
+                ),
+            });
+        }
         Ok(SkillModel {
             meta,
-            argn,
+            predictor,
             gmm,
             refiner,
         })
@@ -329,17 +440,21 @@ impl SkillModel {
             source,
         })?;
         let meta = SkillMeta::from_json_str(&text, &meta_path)?;
-        let argn = Argn::load(dir).map_err(|source| SkillError::Argn {
+        let argn_err = |source| SkillError::Argn {
             path: dir.to_path_buf(),
             source,
-        })?;
+        };
+        let predictor = match meta.method.baseline() {
+            None => Predictor::Argn(Argn::load(dir).map_err(argn_err)?),
+            Some(_) => Predictor::Baseline(Baseline::load(dir).map_err(argn_err)?),
+        };
         let gmm_path = dir.join(GMM_FILE);
         let gmm = Gmm::load(&gmm_path).map_err(|source| SkillError::Gmm {
             path: gmm_path.clone(),
             source,
         })?;
         // `new` checks that the parts fit; its errors name the file inside `dir`.
-        SkillModel::new(meta, argn, gmm).map_err(|e| match e {
+        SkillModel::new(meta, predictor, gmm).map_err(|e| match e {
             SkillError::Invalid { path, problem } => SkillError::Invalid {
                 path: dir.join(path.file_name().unwrap_or_default()),
                 problem,
@@ -400,10 +515,12 @@ impl SkillModel {
 
     /// Writes the skill's files into an existing folder `dir`.
     fn write_files(&self, dir: &Path) -> Result<(), SkillError> {
-        self.argn.save(dir).map_err(|source| SkillError::Argn {
-            path: dir.to_path_buf(),
-            source,
-        })?;
+        self.predictor
+            .save(dir)
+            .map_err(|source| SkillError::Argn {
+                path: dir.to_path_buf(),
+                source,
+            })?;
         let gmm_path = dir.join(GMM_FILE);
         self.gmm.save(&gmm_path).map_err(|source| SkillError::Gmm {
             path: gmm_path,
@@ -513,8 +630,19 @@ pub fn train_skill(
         readout: cfg.method.readout_mode(),
         ..cfg.train.clone()
     };
-    let (argn, report) = argn::train(&cfg.argn, &train_cfg, samples)
-        .map_err(|e| training(format!("{}: {e}", cfg.method)))?;
+    let (predictor, report) = match cfg.method.baseline() {
+        None => argn::train(&cfg.argn, &train_cfg, samples).map(|(a, r)| (Predictor::Argn(a), r)),
+        Some(kind) => {
+            // The same image size and input channels as ARGN's config.
+            let bcfg = BaselineConfig {
+                input_size: cfg.argn.input_size,
+                target_channel: cfg.argn.target_channel,
+                ..BaselineConfig::standard(kind)
+            };
+            baselines::train(&bcfg, &train_cfg, samples).map(|(b, r)| (Predictor::Baseline(b), r))
+        }
+    }
+    .map_err(|e| training(format!("{}: {e}", cfg.method)))?;
     let train_seconds = started.elapsed().as_secs_f64();
     let targets: Vec<JointTarget> = samples.iter().map(|s| s.target).collect();
     let data = Data::from_joint_targets(&targets).map_err(|e| training(format!("GMM: {e}")))?;
@@ -551,7 +679,7 @@ pub fn train_skill(
         method: cfg.method,
         readout: report.readout,
     };
-    SkillModel::new(meta, argn, gmm)
+    SkillModel::new(meta, predictor, gmm)
 }
 
 impl std::fmt::Debug for SkillModel {
@@ -559,7 +687,8 @@ impl std::fmt::Debug for SkillModel {
         f.debug_struct("SkillModel")
             .field("skill", &self.meta.skill)
             .field("demos", &self.meta.demos)
-            .field("parameters", &self.argn.parameter_count())
+            .field("method", &self.meta.method)
+            .field("parameters", &self.predictor.parameter_count())
             .field("gmm_k", &self.gmm.k())
             .finish()
     }

@@ -3,7 +3,7 @@
 
 use anyhow::{bail, Context, Result};
 use rgmp::gmm::RefineMode;
-use rgmp::gss::{Gss, RuleSelector, RuleSet};
+use rgmp::gss::{Gss, NamesOnlySelector, RuleSelector, RuleSet};
 use rgmp::pipeline::Rgmp;
 use rgmp::robot::Robot;
 use rgmp::scene::Camera;
@@ -51,6 +51,17 @@ pub struct PipelineArgs {
     /// ellipsoid) or snap (the paper's: to the nearest mean).
     #[arg(long, default_value_t = rgmp::pipeline::DEFAULT_REFINE)]
     pub refine: RefineMode,
+    /// How GSS picks the skill: rules (the geometric priors; the default) or names (the
+    /// paper's "Qwen-VL" baseline: the skill follows from the object's name alone).
+    #[arg(long, value_enum, default_value_t = Selector::Rules)]
+    pub selector: Selector,
+}
+
+/// The skill selectors `--selector` offers.
+#[derive(clap::ValueEnum, Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Selector {
+    Rules,
+    Names,
 }
 
 impl PipelineArgs {
@@ -58,10 +69,15 @@ impl PipelineArgs {
     pub fn build(&self) -> Result<Rgmp> {
         let library = SkillLibrary::load(&self.skills).context("loading the skill library")?;
         let mut gss = Gss::offline();
-        if let Some(p) = &self.rules {
-            gss = gss.with_selector(RuleSelector {
-                rules: RuleSet::load(p)?,
-            });
+        match (self.selector, &self.rules) {
+            (Selector::Rules, Some(p)) => {
+                gss = gss.with_selector(RuleSelector {
+                    rules: RuleSet::load(p)?,
+                });
+            }
+            (Selector::Rules, None) => {}
+            (Selector::Names, None) => gss = gss.with_selector(NamesOnlySelector),
+            (Selector::Names, Some(_)) => bail!("--rules applies to --selector rules only"),
         }
         let robot = Robot::default_arm().context("loading the embedded robot")?;
         let mut rgmp = Rgmp::new(gss, library, robot);

@@ -16,7 +16,8 @@ pub struct Args {
     #[command(flatten)]
     pub pipeline: PipelineArgs,
     /// The method the skill library must have been trained by (`rgmp train --method`):
-    /// argn or mask-poly. Checked against every skill's `skill.json`; without it, whichever
+    /// argn, mask-poly, cnn, transformer or diffusion. Checked against every skill's
+    /// `skill.json`; without it, whichever
     /// the library has (printed with the report).
     #[arg(long)]
     pub method: Option<Method>,

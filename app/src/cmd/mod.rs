@@ -9,6 +9,7 @@ pub mod eval;
 pub mod execute;
 pub mod gmm;
 pub mod gss;
+pub mod paper;
 pub mod run;
 pub mod scene;
 pub mod train;

@@ -19,9 +19,11 @@ pub struct Args {
     /// Skill library folder; the skill is written to OUT/<skill>/.
     #[arg(long)]
     pub out: PathBuf,
-    /// How a_in is predicted: argn (the method) or mask-poly (a baseline: a ridge-fitted cubic
-    /// in the GSS target mask's centroid, size and spread; no network, implies
-    /// --target-channel).
+    /// How a_in is predicted: argn (the method), or a baseline: mask-poly (a ridge-fitted
+    /// cubic in the GSS target mask's centroid, size and spread; no network, implies
+    /// --target-channel), cnn (ResNet-18-style), transformer (a small ViT) or diffusion (a
+    /// Diffusion Policy-style denoiser, DDIM in 10 steps). The baselines train in ARGN's
+    /// harness: the same split, image size (--size), input channels, augmentation, epochs.
     #[arg(long, default_value = "argn")]
     pub method: Method,
     /// Network size: paper (64/128/256), small (32/64/128) or tiny.

@@ -19,7 +19,7 @@ pub const CONFIG_FILE: &str = "config.json";
 /// File name of the input/target normalisation.
 pub const NORMALIZATION_FILE: &str = "normalization.json";
 
-fn write_json(path: &Path, value: &impl serde::Serialize) -> Result<(), ArgnError> {
+pub(crate) fn write_json(path: &Path, value: &impl serde::Serialize) -> Result<(), ArgnError> {
     let text = serde_json::to_string_pretty(value).map_err(|source| ArgnError::Json {
         path: path.to_owned(),
         source,
@@ -82,39 +82,50 @@ impl Argn {
         bytes: &[u8],
         path: &Path,
     ) -> Result<Self, ArgnError> {
+        let (tensors, dtype) = read_tensors(bytes, path)?;
         let path = path.to_path_buf();
-        let st = safetensors::SafeTensors::deserialize(bytes).map_err(|e| ArgnError::File {
-            path: path.clone(),
-            problem: format!("not a valid safetensors file: {e}"),
-        })?;
-        let mut tensors = HashMap::new();
-        let (mut f32s, mut f64s) = (0, 0);
-        for (name, view) in st.tensors() {
-            let t = candle::safetensors::Load::load(&view, &Device::Cpu).map_err(|e| {
-                ArgnError::Checkpoint {
-                    path: path.clone(),
-                    tensor: name.clone(),
-                    problem: e.to_string(),
-                }
-            })?;
-            match t.dtype() {
-                DType::F32 => f32s += 1,
-                DType::F64 => f64s += 1,
-                other => {
-                    return Err(ArgnError::Checkpoint {
-                        path,
-                        tensor: name,
-                        problem: format!("dtype {other:?}; checkpoints hold F32 or F64"),
-                    })
-                }
-            }
-            tensors.insert(name, t);
-        }
-        // The network adopts the dtype most tensors have; any other one is reported by name.
-        let dtype = if f64s > f32s { DType::F64 } else { DType::F32 };
         let net = Network::build(config, Builder::load(&path, tensors, dtype))?;
         Ok(Argn { net, norm })
     }
+}
+
+/// The tensors of a `model.safetensors` file's bytes by name, and the float dtype most of them
+/// have (the network adopts it; a tensor of another dtype is then reported by name when it is
+/// requested). `path` names the file in errors.
+pub(crate) fn read_tensors(
+    bytes: &[u8],
+    path: &Path,
+) -> Result<(HashMap<String, Tensor>, DType), ArgnError> {
+    let path = path.to_path_buf();
+    let st = safetensors::SafeTensors::deserialize(bytes).map_err(|e| ArgnError::File {
+        path: path.clone(),
+        problem: format!("not a valid safetensors file: {e}"),
+    })?;
+    let mut tensors = HashMap::new();
+    let (mut f32s, mut f64s) = (0, 0);
+    for (name, view) in st.tensors() {
+        let t = candle::safetensors::Load::load(&view, &Device::Cpu).map_err(|e| {
+            ArgnError::Checkpoint {
+                path: path.clone(),
+                tensor: name.clone(),
+                problem: e.to_string(),
+            }
+        })?;
+        match t.dtype() {
+            DType::F32 => f32s += 1,
+            DType::F64 => f64s += 1,
+            other => {
+                return Err(ArgnError::Checkpoint {
+                    path,
+                    tensor: name,
+                    problem: format!("dtype {other:?}; checkpoints hold F32 or F64"),
+                })
+            }
+        }
+        tensors.insert(name, t);
+    }
+    let dtype = if f64s > f32s { DType::F64 } else { DType::F32 };
+    Ok((tensors, dtype))
 }
 
 #[cfg(test)]

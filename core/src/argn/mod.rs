@@ -33,8 +33,8 @@
 
 pub mod checkpoint;
 pub mod config;
-mod data;
-mod model;
+pub(crate) mod data;
+pub(crate) mod model;
 pub mod ops;
 pub mod optim;
 mod predict;

@@ -33,7 +33,7 @@ const BN_MOMENTUM: f64 = 0.1;
 
 /// How a new parameter gets its values.
 #[derive(Clone, Copy)]
-enum Init {
+pub(crate) enum Init {
     Uniform(f64),
     Const(f64),
 }
@@ -137,20 +137,30 @@ impl Builder {
         Ok(Var::from_tensor(&t)?)
     }
 
-    fn param(&mut self, name: &str, shape: &[usize], init: Init) -> Result<Var, ArgnError> {
+    pub(crate) fn param(
+        &mut self,
+        name: &str,
+        shape: &[usize],
+        init: Init,
+    ) -> Result<Var, ArgnError> {
         let v = self.tensor(name, shape, init)?;
         self.params.push((name.to_owned(), v.clone()));
         Ok(v)
     }
 
-    fn buffer(&mut self, name: &str, shape: &[usize], init: Init) -> Result<Var, ArgnError> {
+    pub(crate) fn buffer(
+        &mut self,
+        name: &str,
+        shape: &[usize],
+        init: Init,
+    ) -> Result<Var, ArgnError> {
         let v = self.tensor(name, shape, init)?;
         self.buffers.push((name.to_owned(), v.clone()));
         Ok(v)
     }
 
     /// Fails if a loaded checkpoint holds tensors the network did not ask for.
-    fn finish(self) -> Result<(NamedVars, NamedVars), ArgnError> {
+    pub(crate) fn finish(self) -> Result<(NamedVars, NamedVars), ArgnError> {
         if let Source::Load { path, tensors } = self.source {
             if let Some(name) = tensors.keys().min() {
                 return Err(ArgnError::Checkpoint {
@@ -167,7 +177,7 @@ impl Builder {
 // ---------------------------------------------------------------------------------------------
 // Layers
 
-struct Conv {
+pub(crate) struct Conv {
     weight: Var,
     bias: Option<Var>,
     stride: usize,
@@ -176,7 +186,7 @@ struct Conv {
 
 impl Conv {
     #[allow(clippy::too_many_arguments)]
-    fn new(
+    pub(crate) fn new(
         b: &mut Builder,
         name: &str,
         cin: usize,
@@ -204,30 +214,36 @@ impl Conv {
         })
     }
 
-    fn forward(&self, x: &Tensor) -> candle::Result<Tensor> {
+    /// The same convolution with `pad` pixels of zero padding instead of `k / 2`.
+    pub(crate) fn with_pad(mut self, pad: usize) -> Self {
+        self.pad = pad;
+        self
+    }
+
+    pub(crate) fn forward(&self, x: &Tensor) -> candle::Result<Tensor> {
         ops::conv2d(x, &self.weight, self.bias.as_deref(), self.stride, self.pad)
     }
 }
 
-struct LayerNorm {
+pub(crate) struct LayerNorm {
     gamma: Var,
     beta: Var,
 }
 
 impl LayerNorm {
-    fn new(b: &mut Builder, name: &str, c: usize) -> Result<Self, ArgnError> {
+    pub(crate) fn new(b: &mut Builder, name: &str, c: usize) -> Result<Self, ArgnError> {
         Ok(LayerNorm {
             gamma: b.param(&format!("{name}.weight"), &[c], Init::Const(1.0))?,
             beta: b.param(&format!("{name}.bias"), &[c], Init::Const(0.0))?,
         })
     }
 
-    fn forward(&self, x: &Tensor) -> candle::Result<Tensor> {
+    pub(crate) fn forward(&self, x: &Tensor) -> candle::Result<Tensor> {
         ops::channel_layer_norm(x, &self.gamma, &self.beta, LN_EPS)
     }
 }
 
-struct BatchNorm {
+pub(crate) struct BatchNorm {
     gamma: Var,
     beta: Var,
     running_mean: Var,
@@ -235,7 +251,7 @@ struct BatchNorm {
 }
 
 impl BatchNorm {
-    fn new(b: &mut Builder, name: &str, c: usize) -> Result<Self, ArgnError> {
+    pub(crate) fn new(b: &mut Builder, name: &str, c: usize) -> Result<Self, ArgnError> {
         Ok(BatchNorm {
             gamma: b.param(&format!("{name}.weight"), &[c], Init::Const(1.0))?,
             beta: b.param(&format!("{name}.bias"), &[c], Init::Const(0.0))?,
@@ -246,7 +262,7 @@ impl BatchNorm {
 
     /// Training: normalise with the batch statistics and update the running ones (PyTorch's
     /// convention: momentum 0.1, unbiased variance in the running estimate).
-    fn forward(&self, x: &Tensor, train: bool) -> candle::Result<Tensor> {
+    pub(crate) fn forward(&self, x: &Tensor, train: bool) -> candle::Result<Tensor> {
         let read = |v: &Var| v.as_tensor().to_dtype(DType::F64)?.to_vec1::<f64>();
         let stats = if train {
             let stats = BatchNormStats::of_batch(x)?;
@@ -285,13 +301,18 @@ impl BatchNorm {
     }
 }
 
-struct Linear {
+pub(crate) struct Linear {
     weight: Var,
     bias: Var,
 }
 
 impl Linear {
-    fn new(b: &mut Builder, name: &str, cin: usize, cout: usize) -> Result<Self, ArgnError> {
+    pub(crate) fn new(
+        b: &mut Builder,
+        name: &str,
+        cin: usize,
+        cout: usize,
+    ) -> Result<Self, ArgnError> {
         let bound = 1.0 / (cin as f64).sqrt();
         Ok(Linear {
             weight: b.param(
@@ -303,7 +324,7 @@ impl Linear {
         })
     }
 
-    fn forward(&self, x: &Tensor) -> candle::Result<Tensor> {
+    pub(crate) fn forward(&self, x: &Tensor) -> candle::Result<Tensor> {
         x.matmul(&self.weight.t()?)?.broadcast_add(&self.bias)
     }
 }

@@ -308,9 +308,67 @@ fn refit_readout(
 }
 
 /// Preprocessed samples: `[C, S, S]` planes in [0, 1] and standardised targets.
-struct Prepared {
-    planes: Vec<Vec<f32>>,
-    targets: Vec<[f64; DOF]>,
+pub(crate) struct Prepared {
+    pub(crate) planes: Vec<Vec<f32>>,
+    pub(crate) targets: Vec<[f64; DOF]>,
+}
+
+/// A network the harness trains: ARGN or one of the baselines ([`crate::baselines`]). Every
+/// method goes through the same split, preprocessing, normalisation, augmentation, schedule
+/// and early stopping, so that their numbers compare.
+pub(crate) trait Trainable {
+    /// Prefix of the progress bar and of the per-epoch log lines.
+    fn label(&self) -> &'static str;
+    /// Side of the square input.
+    fn input_size(&self) -> usize;
+    /// 3 (RGB) or 4 (RGB and the target mask).
+    fn input_channels(&self) -> usize;
+    fn dtype(&self) -> DType;
+    fn normalization(&self) -> &Normalization;
+    fn vars(&self) -> Vec<candle::Var>;
+    /// Training loss of a normalised batch `x` against standardised targets `y` (a regressor's
+    /// MSE; the diffusion baseline's noise-prediction error). Updates BatchNorm statistics;
+    /// `rng` draws whatever the loss samples (noise, diffusion steps).
+    fn train_loss(&self, x: &Tensor, y: &Tensor, rng: &mut ChaCha8Rng) -> candle::Result<Tensor>;
+    /// Standardised predictions `(B, 6)` of a normalised batch, inference mode, deterministic.
+    fn infer(&self, x: &Tensor) -> candle::Result<Tensor>;
+    /// Values of every parameter and buffer.
+    fn snapshot(&self) -> candle::Result<Vec<Tensor>>;
+    /// Restores values taken by `snapshot`.
+    fn restore(&self, values: &[Tensor]) -> candle::Result<()>;
+}
+
+impl Trainable for Argn {
+    fn label(&self) -> &'static str {
+        "ARGN"
+    }
+    fn input_size(&self) -> usize {
+        self.config().input_size
+    }
+    fn input_channels(&self) -> usize {
+        self.config().input_channels()
+    }
+    fn dtype(&self) -> DType {
+        self.net.dtype()
+    }
+    fn normalization(&self) -> &Normalization {
+        &self.norm
+    }
+    fn vars(&self) -> Vec<candle::Var> {
+        self.trainable_vars()
+    }
+    fn train_loss(&self, x: &Tensor, y: &Tensor, _: &mut ChaCha8Rng) -> candle::Result<Tensor> {
+        (self.net.forward(x, true)?.joints - y)?.sqr()?.mean_all()
+    }
+    fn infer(&self, x: &Tensor) -> candle::Result<Tensor> {
+        Ok(self.net.forward(x, false)?.joints)
+    }
+    fn snapshot(&self) -> candle::Result<Vec<Tensor>> {
+        self.net.snapshot()
+    }
+    fn restore(&self, values: &[Tensor]) -> candle::Result<()> {
+        self.net.restore(values)
+    }
 }
 
 /// Learning rate at `step` of `total`: linear warm-up, then cosine down to the floor.
@@ -325,7 +383,9 @@ fn learning_rate(tc: &TrainConfig, step: usize, warmup: usize, total: usize) -> 
     floor + (peak - floor) * 0.5 * (1.0 + (std::f64::consts::PI * t).cos())
 }
 
-fn check(cfg: &ArgnConfig, tc: &TrainConfig, data: &[Sample]) -> Result<(), ArgnError> {
+/// Checks of the optimisation settings and the data that hold for every method; `mask`
+/// says whether the network takes the target mask.
+pub(crate) fn check_common(tc: &TrainConfig, data: &[Sample], mask: bool) -> Result<(), ArgnError> {
     let bad = |field: &str, problem: &str| {
         Err(ArgnError::Config {
             field: format!("train.{field}"),
@@ -343,20 +403,6 @@ fn check(cfg: &ArgnConfig, tc: &TrainConfig, data: &[Sample]) -> Result<(), Argn
     }
     if tc.epochs == 0 {
         return bad("epochs", "must be at least 1");
-    }
-    if tc.readout == ReadoutMode::MaskPoly {
-        if tc.val_fraction <= 0.0 {
-            return bad(
-                "val_fraction",
-                "the mask-poly readout picks its ridge strength on the validation split: must be above 0",
-            );
-        }
-        if !cfg.target_channel || cfg.head != super::Head::Keypoints {
-            return bad(
-                "readout",
-                "mask-poly needs the keypoint head with the target mask channel",
-            );
-        }
     }
     let a = &tc.augment;
     for (field, v) in [
@@ -382,7 +428,7 @@ fn check(cfg: &ArgnConfig, tc: &TrainConfig, data: &[Sample]) -> Result<(), Argn
                 "sample {i}: non-finite joint target"
             )));
         }
-        match (cfg.target_channel, s.mask.is_some()) {
+        match (mask, s.mask.is_some()) {
             (true, false) => {
                 return Err(ArgnError::Data(format!(
                     "sample {i}: the config has a target channel but the sample has no mask"
@@ -399,19 +445,40 @@ fn check(cfg: &ArgnConfig, tc: &TrainConfig, data: &[Sample]) -> Result<(), Argn
     Ok(())
 }
 
-/// Trains a new network of `config` on `data`; returns it with the best validation weights.
-pub fn train(
-    config: &ArgnConfig,
+fn check(cfg: &ArgnConfig, tc: &TrainConfig, data: &[Sample]) -> Result<(), ArgnError> {
+    check_common(tc, data, cfg.target_channel)?;
+    if tc.readout == ReadoutMode::MaskPoly {
+        let bad = |field: &str, problem: &str| {
+            Err(ArgnError::Config {
+                field: format!("train.{field}"),
+                problem: problem.into(),
+            })
+        };
+        if tc.val_fraction <= 0.0 {
+            return bad(
+                "val_fraction",
+                "the mask-poly readout picks its ridge strength on the validation split: must be above 0",
+            );
+        }
+        if !cfg.target_channel || cfg.head != super::Head::Keypoints {
+            return bad(
+                "readout",
+                "mask-poly needs the keypoint head with the target mask channel",
+            );
+        }
+    }
+    Ok(())
+}
+
+/// The seeded split of `data` into training and validation samples, preprocessed to `side`²
+/// planes, with the normalisation fitted on the training split only.
+pub(crate) fn split_and_prepare(
     tc: &TrainConfig,
     data: &[Sample],
-) -> Result<(Argn, TrainReport), ArgnError> {
-    config.validate()?;
-    check(config, tc, data)?;
-    let s = config.input_size;
-    let plane = s * s;
+    side: usize,
+) -> Result<(Prepared, Prepared, Normalization), ArgnError> {
+    let plane = side * side;
     let mut rng = ChaCha8Rng::seed_from_u64(tc.seed);
-
-    // Split.
     let mut order: Vec<usize> = (0..data.len()).collect();
     order.shuffle(&mut rng);
     let val_count = if tc.val_fraction > 0.0 {
@@ -420,13 +487,11 @@ pub fn train(
         0
     };
     let (val_idx, train_idx) = order.split_at(val_count);
-
-    // Preprocess once; normalisation from the training split only.
     let planes: Vec<Vec<f32>> = data
         .par_iter()
         .enumerate()
         .map(|(i, smp)| {
-            to_planes(&smp.image, smp.mask.as_ref(), s as u32)
+            to_planes(&smp.image, smp.mask.as_ref(), side as u32)
                 .map_err(|e| ArgnError::Data(format!("sample {i}: {e}")))
         })
         .collect::<Result<_, _>>()?;
@@ -444,27 +509,45 @@ pub fn train(
     };
     let train_set = prepare(train_idx, train_planes);
     let val_set = prepare(val_idx, pick(val_idx));
-    drop(planes);
+    Ok((train_set, val_set, norm))
+}
 
-    let argn = Argn::new(config, norm, tc.seed)?;
-    let vars = argn.trainable_vars();
+/// What the gradient phase of [`fit`] produced (the model holds the kept weights).
+pub(crate) struct Fitted {
+    pub(crate) history: Vec<EpochStats>,
+    pub(crate) best_epoch: usize,
+    /// Validation MSE of the kept epoch (the training loss without a validation split).
+    pub(crate) best_score: Option<f64>,
+    pub(crate) mean_baseline_val_mse: Option<f64>,
+    pub(crate) stopped_early: bool,
+}
+
+/// Trains `model` for up to `epochs` epochs with AdamW, warm-up and cosine decay, and early
+/// stopping on the validation MSE; leaves it with the best epoch's weights.
+pub(crate) fn fit<M: Trainable>(
+    model: &M,
+    tc: &TrainConfig,
+    epochs: usize,
+    train_set: &Prepared,
+    val_set: &Prepared,
+) -> Result<Fitted, ArgnError> {
     let mut opt = AdamW::new(
-        vars,
+        model.vars(),
         ParamsAdamW {
             lr: tc.learning_rate,
             weight_decay: tc.weight_decay,
             ..Default::default()
         },
     )?;
-
     let n_train = train_set.planes.len();
     let mut steps_per_epoch = n_train / tc.batch_size;
     if n_train % tc.batch_size >= 2 {
         steps_per_epoch += 1;
     }
     let steps_per_epoch = steps_per_epoch.max(1);
-    let total = steps_per_epoch * trained_epochs(tc);
+    let total = steps_per_epoch * epochs;
     let warmup = (tc.warmup_epochs * steps_per_epoch).min(total / 2);
+    let label = model.label();
 
     let bar = if tc.progress {
         let bar = ProgressBar::new(total as u64);
@@ -473,7 +556,7 @@ pub fn train(
                 .expect("valid template")
                 .progress_chars("=> "),
         );
-        bar.set_prefix("ARGN");
+        bar.set_prefix(label);
         bar
     } else {
         ProgressBar::hidden()
@@ -501,7 +584,7 @@ pub fn train(
     let mut stale = 0;
     let mut step = 0;
     let mut stopped_early = false;
-    for epoch in 1..=trained_epochs(tc) {
+    for epoch in 1..=epochs {
         let t0 = Instant::now();
         let mut ep_rng =
             ChaCha8Rng::seed_from_u64(tc.seed ^ (epoch as u64).wrapping_mul(0x9e37_79b9_7f4a_7c15));
@@ -512,9 +595,8 @@ pub fn train(
         for batch in perm.chunks(tc.batch_size).filter(|b| b.len() >= 2) {
             lr = learning_rate(tc, step, warmup, total);
             opt.set_learning_rate(lr);
-            let (x, y) = batch_tensors(&argn, &train_set, batch, Some((&tc.augment, &mut ep_rng)))?;
-            let out = argn.net.forward(&x, true)?;
-            let loss = (out.joints - y)?.sqr()?.mean_all()?;
+            let (x, y) = batch_tensors(model, train_set, batch, Some((&tc.augment, &mut ep_rng)))?;
+            let loss = model.train_loss(&x, &y, &mut ep_rng)?;
             let l = loss.to_dtype(DType::F64)?.to_scalar::<f64>()?;
             if !l.is_finite() {
                 return Err(ArgnError::Data(format!(
@@ -531,7 +613,7 @@ pub fn train(
         let val_mse = if val_set.planes.is_empty() {
             None
         } else {
-            Some(evaluate(&argn, &val_set, tc.batch_size)?)
+            Some(evaluate(model, val_set, tc.batch_size)?)
         };
         let stats = EpochStats {
             epoch,
@@ -558,7 +640,7 @@ pub fn train(
         history.push(stats);
         let score = val_mse.unwrap_or(train_loss);
         if best.as_ref().is_none_or(|(b, _, _)| score < *b) {
-            best = Some((score, epoch, argn.net.snapshot()?));
+            best = Some((score, epoch, model.snapshot()?));
             stale = 0;
         } else {
             stale += 1;
@@ -573,7 +655,7 @@ pub fn train(
             // indicatif hides the bar (and drops its println) when stderr is not a terminal:
             // a CI log still gets a line per epoch.
             if bar.is_hidden() {
-                eprintln!("[ARGN] {line}");
+                eprintln!("[{label}] {line}");
             } else {
                 bar.println(line);
             }
@@ -584,14 +666,35 @@ pub fn train(
         }
     }
     bar.finish_and_clear();
-    // The mask-poly baseline trains no epoch: nothing to restore.
-    let (mut best_score, best_epoch) = match best {
+    // No epoch (the mask-poly baseline): nothing to restore.
+    let (best_score, best_epoch) = match best {
         Some((score, epoch, weights)) => {
-            argn.net.restore(&weights)?;
+            model.restore(&weights)?;
             (Some(score), epoch)
         }
         None => (None, 0),
     };
+    Ok(Fitted {
+        history,
+        best_epoch,
+        best_score,
+        mean_baseline_val_mse,
+        stopped_early,
+    })
+}
+
+/// Trains a new network of `config` on `data`; returns it with the best validation weights.
+pub fn train(
+    config: &ArgnConfig,
+    tc: &TrainConfig,
+    data: &[Sample],
+) -> Result<(Argn, TrainReport), ArgnError> {
+    config.validate()?;
+    check(config, tc, data)?;
+    let (train_set, val_set, norm) = split_and_prepare(tc, data, config.input_size)?;
+    let argn = Argn::new(config, norm, tc.seed)?;
+    let fitted = fit(&argn, tc, trained_epochs(tc), &train_set, &val_set)?;
+    let mut best_score = fitted.best_score;
     let readout = if val_set.planes.is_empty() {
         None
     } else {
@@ -610,13 +713,13 @@ pub fn train(
     Ok((
         argn,
         TrainReport {
-            history,
-            best_epoch,
+            history: fitted.history,
+            best_epoch: fitted.best_epoch,
             best_val_mse: best_score.filter(|_| !val_set.planes.is_empty()),
-            mean_baseline_val_mse,
-            train_samples: n_train,
+            mean_baseline_val_mse: fitted.mean_baseline_val_mse,
+            train_samples: train_set.planes.len(),
             val_samples: val_set.planes.len(),
-            stopped_early,
+            stopped_early: fitted.stopped_early,
             readout,
         },
     ))
@@ -640,16 +743,16 @@ fn mse_of_zero(targets: &[[f64; DOF]]) -> Option<f64> {
 }
 
 /// Input and target tensors of the samples `idx`, augmented when asked.
-fn batch_tensors(
-    argn: &Argn,
+pub(crate) fn batch_tensors<M: Trainable>(
+    model: &M,
     set: &Prepared,
     idx: &[usize],
     augment: Option<(&Augment, &mut ChaCha8Rng)>,
 ) -> Result<(Tensor, Tensor), ArgnError> {
-    let cfg = argn.config();
-    let s = cfg.input_size;
+    let s = model.input_size();
     let plane = s * s;
-    let c = cfg.input_channels();
+    let c = model.input_channels();
+    let norm = model.normalization();
     let mut x = Vec::with_capacity(idx.len() * c * plane);
     let mut y = Vec::with_capacity(idx.len() * DOF);
     let mut augment = augment;
@@ -660,23 +763,27 @@ fn batch_tensors(
         if let Some((a, rng)) = augment.as_mut() {
             a.apply(img, plane, *rng);
         }
-        argn.norm.apply(img, plane);
+        norm.apply(img, plane);
         y.extend_from_slice(&set.targets[i]);
     }
-    let dtype = argn.net.dtype();
+    let dtype = model.dtype();
     let x = Tensor::from_vec(x, (idx.len(), c, s, s), &Device::Cpu)?.to_dtype(dtype)?;
     let y = Tensor::from_vec(y, (idx.len(), DOF), &Device::Cpu)?.to_dtype(dtype)?;
     Ok((x, y))
 }
 
 /// MSE on standardised targets over a prepared set, inference mode.
-fn evaluate(argn: &Argn, set: &Prepared, batch: usize) -> Result<f64, ArgnError> {
+pub(crate) fn evaluate<M: Trainable>(
+    model: &M,
+    set: &Prepared,
+    batch: usize,
+) -> Result<f64, ArgnError> {
     let idx: Vec<usize> = (0..set.planes.len()).collect();
     let mut sum = 0.0;
     for chunk in idx.chunks(batch) {
-        let (x, y) = batch_tensors(argn, set, chunk, None)?;
-        let out = argn.net.forward(&x, false)?;
-        sum += (out.joints - y)?
+        let (x, y) = batch_tensors(model, set, chunk, None)?;
+        let out = model.infer(&x)?;
+        sum += (out - y)?
             .sqr()?
             .sum_all()?
             .to_dtype(DType::F64)?

@@ -13,15 +13,16 @@ pub fn show(state: &AppState, cache: &mut UiCache, ui: &mut Ui) -> Vec<Action> {
     };
     if let Some(p) = &state.pipeline {
         if let Ok(m) = p.skills.get(t.skill) {
-            let cfg = m.argn.config();
+            let head = m.predictor.argn().map_or("no ARGN".to_string(), |a| {
+                format!("{:?} head", a.config().head)
+            });
             ui.label(format!(
-                "skill {} · method {} · {:?} head · target mask channel {} · {} parameters · val \
+                "skill {} · method {} · {head} · target mask channel {} · {} parameters · val \
                  MSE {}",
                 t.skill,
                 m.meta.method,
-                cfg.head,
                 if m.meta.target_channel { "on" } else { "off" },
-                m.argn.parameter_count(),
+                m.predictor.parameter_count(),
                 m.meta.val_mse.map_or("—".into(), |v| format!(
                     "{v:.3} (mean baseline {:.3})",
                     m.meta.mean_baseline_val_mse.unwrap_or(f64::NAN)
@@ -35,7 +36,7 @@ pub fn show(state: &AppState, cache: &mut UiCache, ui: &mut Ui) -> Vec<Action> {
     }
     ui.strong("Decay maps (mean over channels; small = long memory)");
     if t.decay_maps.is_empty() {
-        ui.label("this network has no spatial mixing: no decay maps");
+        ui.label("this network has no spatial mixing (or is a baseline): no decay maps");
     }
     ui.horizontal_wrapped(|ui| {
         for (k, m) in t.decay_maps.iter().enumerate() {
