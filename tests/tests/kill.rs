@@ -2,8 +2,9 @@
 //! piece in progress. A killed `rgmp train` leaves either no skill folder or one that loads
 //! (never a half-written one); a killed `rgmp collect` leaves a recording whose finished
 //! episodes `rgmp demos recover` keeps; a killed `rgmp demo` resumes with `--resume` without
-//! redoing the skills it trained or the demonstrations it recorded. (`rgmp paper` does not
-//! exist yet, so it has no kill test.)
+//! redoing the skills it trained or the demonstrations it recorded; a killed `rgmp paper`
+//! resumes without redoing the cells, models or recordings it finished, and ends with the
+//! tables an uninterrupted run writes.
 
 use rgmp_tests::{rgmp, rgmp_bin, run_err, run_ok};
 use std::io::Read as _;
@@ -290,4 +291,66 @@ fn a_killed_demo_resumes_without_redoing_finished_work() {
     );
     assert!(!stderr(&o).contains("collecting") && !stderr(&o).contains("training"));
     assert_eq!(std::fs::read(out.join("eval.json")).unwrap(), eval);
+}
+
+#[test]
+fn a_killed_paper_resumes_without_redoing_finished_cells() {
+    let _ = rgmp_bin();
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let args = |out: &'static str| -> Vec<&'static str> {
+        vec![
+            "paper", "--quick", "--demos", "4", "--epochs", "1", "--trials", "1", "--tables",
+            "2,4", "--out", out,
+        ]
+    };
+    // The reference: one uninterrupted run.
+    run_ok(d, &args("whole"));
+    let whole = std::fs::read_to_string(d.join("whole/paper.md")).unwrap();
+
+    let cut = args("cut");
+    let resume: Vec<&str> = cut.iter().copied().chain(["--resume"]).collect();
+    let stderr = |o: &std::process::Output| String::from_utf8_lossy(&o.stderr).into_owned();
+    // Kill points along the run: while recording, while training, while evaluating, and
+    // right after a cell was written. Each resumed run is killed at the next one.
+    let points = [
+        "recording",
+        "training fanta-transformer",
+        "evaluating t2/diffusion",
+        "evaluating t4/no-rope",
+    ];
+    let mut killed = 0;
+    for (i, point) in points.iter().enumerate() {
+        let a: &[&str] = if i == 0 { &cut } else { &resume };
+        killed += usize::from(kill_when(d, a, |log| log.contains(point)));
+    }
+    assert!(
+        killed >= 3,
+        "only {killed} of {} runs were killed",
+        points.len()
+    );
+    let cells = d.join("cut/cells");
+    let done: Vec<String> = std::fs::read_dir(&cells)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .filter(|n| n.ends_with("s0.json"))
+        .collect();
+    assert!(
+        done.iter().any(|n| n.starts_with("t2__cnn")),
+        "no finished cell kept: {done:?}"
+    );
+    let log = stderr(&run_ok(d, &resume));
+    for name in &done {
+        let id = name.trim_end_matches(".json").replace("__", "/");
+        assert!(
+            !log.contains(&format!("evaluating {id}")),
+            "the resumed run redid {id}:\n{log}"
+        );
+    }
+    assert!(!log.contains("recording"), "recorded again:\n{log}");
+    assert_eq!(
+        std::fs::read_to_string(d.join("cut/paper.md")).unwrap(),
+        whole,
+        "the resumed run's tables differ from an uninterrupted run's"
+    );
 }

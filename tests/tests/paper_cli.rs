@@ -76,6 +76,16 @@ fn paper_writes_all_five_tables_of_measured_cells_and_resumes() {
     let argn = t2.iter().find(|r| r[0].starts_with("ARGN")).unwrap();
     assert!(argn[1].ends_with("[0.98]"), "{argn:?}");
     assert!(p.join("table5.png").is_file());
+    // The Rerun recording holds every cell's trial outcomes; each cell has its timeline file.
+    let paths = rgmp_rerun::entity_paths(&p.join("paper.rrd")).unwrap();
+    assert!(
+        paths
+            .iter()
+            .any(|e| e.trim_start_matches('/') == "paper/t2/argn/s0/executed"),
+        "{paths:?}"
+    );
+    let traces = std::fs::read_to_string(p.join("cells/t2__argn__s0.traces.jsonl")).unwrap();
+    assert_eq!(traces.lines().count(), 4, "one line per trial of 4 objects");
     let trials = std::fs::read_to_string(p.join("trials.jsonl")).unwrap();
     let first: serde_json::Value = serde_json::from_str(trials.lines().next().unwrap()).unwrap();
     assert!(

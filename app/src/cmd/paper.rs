@@ -317,15 +317,17 @@ impl Runner {
         train: impl FnOnce(&Path) -> Result<SkillLibrary>,
     ) -> Result<SkillLibrary> {
         let dir = self.out.join("models").join(id);
-        if let Ok(lib) = SkillLibrary::load(&dir) {
-            if lib.skills().count() > 0 {
-                return Ok(lib);
-            }
+        // Written after every skill of the library is saved: a folder without it was cut
+        // short (a killed run) and is trained again.
+        let complete = dir.join("complete");
+        if complete.is_file() {
+            return SkillLibrary::load(&dir).with_context(|| format!("loading {}", dir.display()));
         }
         self.log(&format!("training {id}"));
         let lib = train(&dir)?;
         lib.save(&dir)
             .with_context(|| format!("saving {}", dir.display()))?;
+        write_atomically(&complete, b"")?;
         Ok(lib)
     }
 
@@ -369,8 +371,14 @@ impl Runner {
         };
         let mut protocol = Protocol::new(objects, self.settings.trials, 1_000 + seed as u64);
         protocol.keep_trials = true;
-        let report =
-            evaluate(&rgmp, &protocol, |_, _| {}).with_context(|| format!("evaluating {id}"))?;
+        // A line per trial for the app's timeline (`rgmp app --eval FILE`).
+        let mut lines = String::new();
+        let size = [protocol.width, protocol.height];
+        let report = evaluate(&rgmp, &protocol, |trial, trace| {
+            lines.push_str(&rgmp_gui::timeline::trace_line(trial, trace, size));
+            lines.push('\n');
+        })
+        .with_context(|| format!("evaluating {id}"))?;
         let counts = report
             .objects
             .iter()
@@ -397,6 +405,7 @@ impl Runner {
             seconds: t.elapsed().as_secs_f64(),
         };
         std::fs::create_dir_all(path.parent().expect("a folder"))?;
+        write_atomically(&path.with_extension("traces.jsonl"), lines.as_bytes())?;
         let trials_path = path.with_extension("trials.json");
         write_atomically(
             &trials_path,
@@ -661,14 +670,14 @@ pub fn run(args: Args) -> Result<()> {
                             "rules"
                         }
                     );
-                    r.cell(&id, &lib, &T1_OBJECTS, sel, RefineMode::None, s)?;
+                    r.cell(&id, lib, &T1_OBJECTS, sel, RefineMode::None, s)?;
                 }
             }
             if wanted_t3 {
                 let id = format!("t3/{m}/s{s}");
                 r.cell(
                     &id,
-                    &lib,
+                    lib,
                     &T3_OBJECTS,
                     Selection::Rules,
                     RefineMode::PROJECT,
@@ -782,6 +791,7 @@ pub fn run(args: Args) -> Result<()> {
         }
     }
     write_atomically(&out.join("trials.jsonl"), lines.as_bytes())?;
+    write_rrd(&out, &r)?;
     println!(
         "wrote {} ({} cells, {:.0} s)",
         md_path.display(),
@@ -1130,4 +1140,38 @@ fn write_tables(r: &Runner, tables: &[u8], sizes: &[usize]) -> Result<String> {
         }
     }
     Ok(md)
+}
+
+/// `paper.rrd`: per cell, each trial's outcome as scalars on the `trial` timeline
+/// (`paper/<cell>/skill_ok`, `.../executed`, `.../executed_a_in`), for the Rerun viewer.
+fn write_rrd(out: &Path, r: &Runner) -> Result<()> {
+    let path = out.join("paper.rrd");
+    let logger = rgmp_rerun::Logger::with_blueprint(
+        "rgmp-paper",
+        rgmp_rerun::Sink::File(path.clone()),
+        None,
+    )?;
+    for id in r.results.keys() {
+        let p = out
+            .join("cells")
+            .join(format!("{}.trials.json", id.replace('/', "__")));
+        let text =
+            std::fs::read_to_string(&p).with_context(|| format!("reading {}", p.display()))?;
+        let trials: Vec<serde_json::Value> = serde_json::from_str(&text)?;
+        let id = id.clone();
+        logger.submit(move |rec| {
+            for (i, t) in trials.iter().enumerate() {
+                rec.set_time_sequence("trial", i as i64);
+                for key in ["skill_ok", "executed", "executed_a_in"] {
+                    let v = f64::from(u8::from(t[key].as_bool().unwrap_or(false)));
+                    rgmp_rerun::log_scalar(rec, &format!("paper/{id}/{key}"), v)?;
+                }
+            }
+            Ok(())
+        });
+    }
+    logger
+        .finish()
+        .with_context(|| format!("writing {}", path.display()))?;
+    Ok(())
 }
