@@ -19,7 +19,7 @@ pub const CONFIG_FILE: &str = "config.json";
 /// File name of the input/target normalisation.
 pub const NORMALIZATION_FILE: &str = "normalization.json";
 
-pub(crate) fn write_json(path: &Path, value: &impl serde::Serialize) -> Result<(), ArgnError> {
+fn write_json(path: &Path, value: &impl serde::Serialize) -> Result<(), ArgnError> {
     let text = serde_json::to_string_pretty(value).map_err(|source| ArgnError::Json {
         path: path.to_owned(),
         source,
@@ -44,22 +44,7 @@ impl Argn {
     /// assert_eq!(back.config(), argn.config());
     /// ```
     pub fn save(&self, dir: &Path) -> Result<(), ArgnError> {
-        std::fs::create_dir_all(dir).map_err(|source| ArgnError::Io {
-            path: dir.to_owned(),
-            source,
-        })?;
-        write_json(&dir.join(CONFIG_FILE), self.config())?;
-        write_json(&dir.join(NORMALIZATION_FILE), &self.norm)?;
-        let tensors: HashMap<&str, Tensor> = self
-            .net
-            .named_tensors()
-            .map(|(n, t)| (n, t.clone()))
-            .collect();
-        let path = dir.join(MODEL_FILE);
-        candle::safetensors::save(&tensors, &path).map_err(|e| ArgnError::File {
-            path,
-            problem: e.to_string(),
-        })
+        write_folder(dir, self.config(), &self.norm, self.net.named_tensors())
     }
 
     /// Reads and checks the checkpoint folder `dir`.
@@ -87,6 +72,29 @@ impl Argn {
         let net = Network::build(config, Builder::load(&path, tensors, dtype))?;
         Ok(Argn { net, norm })
     }
+}
+
+/// Writes a checkpoint folder `dir` (created if needed): `config.json` from `config`,
+/// `normalization.json` and `model.safetensors` from the named tensors. Shared by ARGN and the
+/// baselines.
+pub(crate) fn write_folder<'a>(
+    dir: &Path,
+    config: &impl serde::Serialize,
+    norm: &Normalization,
+    tensors: impl Iterator<Item = (&'a str, &'a Tensor)>,
+) -> Result<(), ArgnError> {
+    std::fs::create_dir_all(dir).map_err(|source| ArgnError::Io {
+        path: dir.to_owned(),
+        source,
+    })?;
+    write_json(&dir.join(CONFIG_FILE), config)?;
+    write_json(&dir.join(NORMALIZATION_FILE), norm)?;
+    let tensors: HashMap<&str, Tensor> = tensors.map(|(n, t)| (n, t.clone())).collect();
+    let path = dir.join(MODEL_FILE);
+    candle::safetensors::save(&tensors, &path).map_err(|e| ArgnError::File {
+        path,
+        problem: e.to_string(),
+    })
 }
 
 /// The tensors of a `model.safetensors` file's bytes by name, and the float dtype most of them

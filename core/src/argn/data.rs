@@ -162,6 +162,20 @@ impl Normalization {
     }
 }
 
+/// Checks that an input has a target mask exactly when the network takes one; the error says
+/// which way it is wrong.
+pub(crate) fn check_mask(target_channel: bool, has_mask: bool) -> Result<(), ArgnError> {
+    match (target_channel, has_mask) {
+        (true, false) => Err(ArgnError::Data(
+            "this network has a target-mask channel: a mask is required".into(),
+        )),
+        (false, true) => Err(ArgnError::Data(
+            "this network is RGB-only: it takes no mask".into(),
+        )),
+        _ => Ok(()),
+    }
+}
+
 /// Resizes an image (and mask) to `size × size` and returns its planes in [0, 1]: R, G, B and,
 /// when `mask` is given, the mask as 0/1.
 pub(crate) fn to_planes(

@@ -1,7 +1,7 @@
 //! [`Argn`], a trained (or fresh) network with its normalisation, and inference:
 //! [`Argn::predict`] → [`Prediction`] with the joint target, the decay maps and timings.
 
-use super::data::{to_planes, Normalization};
+use super::data::{check_mask, to_planes, Normalization};
 use super::model::{Builder, Network};
 use super::{ArgnConfig, ArgnError};
 use crate::types::{JointTarget, DOF};
@@ -185,19 +185,7 @@ impl Argn {
         let plane = s * s;
         let mut data = Vec::with_capacity(items.len() * cfg.input_channels() * plane);
         for (image, mask) in items {
-            match (cfg.target_channel, mask.is_some()) {
-                (true, false) => {
-                    return Err(ArgnError::Data(
-                        "this network has a target-mask channel: a mask is required".into(),
-                    ))
-                }
-                (false, true) => {
-                    return Err(ArgnError::Data(
-                        "this network is RGB-only: it takes no mask".into(),
-                    ))
-                }
-                _ => {}
-            }
+            check_mask(cfg.target_channel, mask.is_some())?;
             let mut planes = to_planes(image, *mask, s as u32)?;
             self.norm.apply(&mut planes, plane);
             data.extend_from_slice(&planes);

@@ -36,9 +36,9 @@ pub mod diffusion;
 pub mod vit;
 
 use crate::argn::checkpoint::{
-    read_tensors, write_json, CONFIG_FILE, MODEL_FILE, NORMALIZATION_FILE,
+    read_tensors, write_folder, CONFIG_FILE, MODEL_FILE, NORMALIZATION_FILE,
 };
-use crate::argn::data::to_planes;
+use crate::argn::data::{check_mask, to_planes};
 use crate::argn::model::{Builder, NamedVars};
 use crate::argn::train::{check_common, fit, split_and_prepare, Trainable};
 use crate::argn::{ArgnError, Normalization, Sample, TrainConfig, TrainReport};
@@ -280,19 +280,7 @@ impl Baseline {
         mask: Option<&GrayImage>,
     ) -> Result<JointTarget, ArgnError> {
         let s = self.cfg.input_size;
-        match (self.cfg.target_channel, mask.is_some()) {
-            (true, false) => {
-                return Err(ArgnError::Data(
-                    "this network has a target-mask channel: a mask is required".into(),
-                ))
-            }
-            (false, true) => {
-                return Err(ArgnError::Data(
-                    "this network is RGB-only: it takes no mask".into(),
-                ))
-            }
-            _ => {}
-        }
+        check_mask(self.cfg.target_channel, mask.is_some())?;
         let mut planes = to_planes(image, mask, s as u32)?;
         self.norm.apply(&mut planes, s * s);
         let x = Tensor::from_vec(planes, (1, self.cfg.input_channels(), s, s), &Device::Cpu)?
@@ -323,23 +311,12 @@ impl Baseline {
 
     /// Writes the checkpoint folder `dir` (created if needed).
     pub fn save(&self, dir: &Path) -> Result<(), ArgnError> {
-        std::fs::create_dir_all(dir).map_err(|source| ArgnError::Io {
-            path: dir.to_owned(),
-            source,
-        })?;
-        write_json(&dir.join(CONFIG_FILE), &self.cfg)?;
-        write_json(&dir.join(NORMALIZATION_FILE), &self.norm)?;
-        let tensors: std::collections::HashMap<&str, Tensor> = self
+        let tensors = self
             .params
             .iter()
             .chain(&self.buffers)
-            .map(|(n, v)| (n.as_str(), v.as_tensor().clone()))
-            .collect();
-        let path = dir.join(MODEL_FILE);
-        candle::safetensors::save(&tensors, &path).map_err(|e| ArgnError::File {
-            path,
-            problem: e.to_string(),
-        })
+            .map(|(n, v)| (n.as_str(), v.as_tensor()));
+        write_folder(dir, &self.cfg, &self.norm, tensors)
     }
 
     /// Reads and checks the checkpoint folder `dir`: every tensor present, of the right shape
