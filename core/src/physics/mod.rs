@@ -282,6 +282,11 @@ impl std::fmt::Display for Failure {
                 by_m * 1e3,
                 phase.as_str()
             ),
+            // Below the table top: it left the table and fell with nothing under it, so how
+            // far is only how long the run was.
+            Failure::NotLifted { lift_m } if *lift_m < -FELL_OFF_M => {
+                write!(f, "the target fell off the table")
+            }
             Failure::NotLifted { lift_m } => {
                 write!(f, "the target rose {:.1} mm (needs 30 mm)", lift_m * 1e3)
             }
@@ -289,6 +294,10 @@ impl std::fmt::Display for Failure {
         }
     }
 }
+
+/// A target that ends this far below where it stood has left the table (nothing in the world
+/// is lower than the table top but the void beside it), metres.
+const FELL_OFF_M: f64 = 0.2;
 
 /// What a timeline body is.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
@@ -711,4 +720,20 @@ fn timeline_frame(w: &TrialWorld, t: f64, phase: Phase) -> TimelineFrame {
         poses.push(w.pose(h));
     }
     TimelineFrame { t, phase, poses }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_target_that_fell_off_the_table_is_said_so_not_measured() {
+        let fell = Failure::NotLifted { lift_m: -42.3 }.to_string();
+        assert_eq!(fell, "the target fell off the table");
+        let low = Failure::NotLifted { lift_m: 0.012 }.to_string();
+        assert_eq!(low, "the target rose 12.0 mm (needs 30 mm)");
+        // Knocked over on the table: still a height.
+        let tipped = Failure::NotLifted { lift_m: -0.03 }.to_string();
+        assert!(tipped.contains("rose -30.0 mm"), "{tipped}");
+    }
 }
