@@ -106,7 +106,11 @@ pub fn write_demo_report(
     for t in &eval.trials {
         let (lift, slip, contacts) = match &t.physics {
             Some(p) => (
-                format!("{:.1}", p.lift_m * 1e3),
+                if rgmp::physics::fell_off_table(p.lift_m) {
+                    "fell off".to_string()
+                } else {
+                    format!("{:.1}", p.lift_m * 1e3)
+                },
                 p.slip_m.map_or("–".into(), |v| format!("{:.1}", v * 1e3)),
                 if p.contacts.is_empty() {
                     "–".to_string()

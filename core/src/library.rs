@@ -305,7 +305,7 @@ pub fn build_library(
     write_atomically(&cfg.out.join(BUILD_STAMP_FILE), (stamp + "\n").as_bytes())?;
     let mut times = BuildTimes::default();
     let mut models: Vec<SkillModel> = Vec::new();
-    for (i, (skill, done)) in state.into_iter().enumerate() {
+    for (skill, done) in state {
         let skill_dir = skills_root.join(skill.as_str());
         if done == SkillProgress::Trained {
             models.push(SkillModel::load(&skill_dir)?);
@@ -314,7 +314,7 @@ pub fn build_library(
         let t = Instant::now();
         let path = demos_dir.join(format!("{skill}.mcap"));
         if done == SkillProgress::ToDo {
-            collect_demos(cfg, robot, skill, i, &path, &mut progress)?;
+            record_skill_demos(cfg, robot, skill, &path, &mut progress)?;
         }
         let data = read_demos(&path, skill, gss, &mut progress)?;
         times.collect_s += t.elapsed().as_secs_f64();
@@ -395,16 +395,17 @@ fn train_one(
     )?)
 }
 
-/// Records `skill`'s scripted demonstrations to `path`: into a temporary sibling first,
-/// renamed into place once the recording is finished, so `path` exists only when complete.
-fn collect_demos(
+/// Records `skill`'s scripted demonstrations of the build (its targets, `demos_per_skill`
+/// episodes, scene seeds from the build's seed and the skill) to `path`, through
+/// [`record_demos`]: `path` exists only when complete.
+pub fn record_skill_demos(
     cfg: &LibraryBuild,
     robot: &Robot,
     skill: Skill,
-    i: usize,
     path: &Path,
-    progress: &mut impl FnMut(BuildProgress),
+    mut progress: impl FnMut(BuildProgress),
 ) -> Result<(), BuildError> {
+    let i = Skill::ALL.iter().position(|s| *s == skill).unwrap_or(0);
     let targets = skill_targets(skill);
     let collect_cfg = CollectConfig::new(
         skill,

@@ -121,9 +121,13 @@ pub fn trial_line(t: &rgmp::eval::TrialResult) -> String {
         } else {
             "FAIL"
         },
-        t.physics
-            .as_ref()
-            .map_or("-".to_string(), |p| format!("{:.0}mm", p.lift_m * 1e3)),
+        t.physics.as_ref().map_or("-".to_string(), |p| {
+            if rgmp::physics::fell_off_table(p.lift_m) {
+                "fell".to_string()
+            } else {
+                format!("{:.0}mm", p.lift_m * 1e3)
+            }
+        }),
         t.failure.as_deref().unwrap_or("")
     )
 }

@@ -26,7 +26,9 @@ use rgmp::collect::CollectConfig;
 use rgmp::eval::{evaluate, Protocol};
 use rgmp::gmm::RefineMode;
 use rgmp::gss::{Gss, NamesOnlySelector};
-use rgmp::library::{record_demos, train_from_recorded, write_atomically, LibraryBuild};
+use rgmp::library::{
+    record_demos, record_skill_demos, train_from_recorded, write_atomically, LibraryBuild,
+};
 use rgmp::pipeline::{PipelineConfig, Rgmp};
 use rgmp::record::{read_episodes, EpisodeFilter};
 use rgmp::robot::Robot;
@@ -273,7 +275,7 @@ impl Runner {
 
     /// The three skills' demonstrations (Table 1 and 3), recorded once.
     fn skill_demos(&self) -> Result<()> {
-        for (i, skill) in Skill::ALL.into_iter().enumerate() {
+        for skill in Skill::ALL {
             let path = self.build.out.join("demos").join(format!("{skill}.mcap"));
             if path.is_file() {
                 continue;
@@ -283,14 +285,7 @@ impl Runner {
                 "recording {} {skill} demonstrations",
                 self.build.demos_per_skill
             ));
-            let targets = rgmp::library::skill_targets(skill);
-            let cfg = CollectConfig::new(
-                skill,
-                &targets.iter().map(String::as_str).collect::<Vec<_>>(),
-                self.build.demos_per_skill,
-                self.build.seed * 100_000 + i as u64 * 10_000,
-            );
-            record_demos(&self.robot, cfg, &path, |_, _| {})
+            record_skill_demos(&self.build, &self.robot, skill, &path, |_| {})
                 .with_context(|| format!("recording {}", path.display()))?;
         }
         Ok(())
@@ -656,8 +651,7 @@ pub fn run(args: Args) -> Result<()> {
             let model_id = t1_model(m, s);
             let lib = |r: &Runner| {
                 r.library(&model_id, |dir| {
-                    let gss = Gss::offline();
-                    Ok(train_from_recorded(&r.build_for(s), &gss, dir, m, |_| {})?.0)
+                    Ok(train_from_recorded(&r.build_for(s), &r.gss, dir, m, |_| {})?.0)
                 })
             };
             if wanted_t1 {

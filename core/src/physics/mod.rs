@@ -284,7 +284,7 @@ impl std::fmt::Display for Failure {
             ),
             // Below the table top: it left the table and fell with nothing under it, so how
             // far is only how long the run was.
-            Failure::NotLifted { lift_m } if *lift_m < -FELL_OFF_M => {
+            Failure::NotLifted { lift_m } if fell_off_table(*lift_m) => {
                 write!(f, "the target fell off the table")
             }
             Failure::NotLifted { lift_m } => {
@@ -298,6 +298,12 @@ impl std::fmt::Display for Failure {
 /// A target that ends this far below where it stood has left the table (nothing in the world
 /// is lower than the table top but the void beside it), metres.
 const FELL_OFF_M: f64 = 0.2;
+
+/// Whether a lift (metres, end height minus start) means the target fell off the table: then
+/// its depth is only how long it fell, and views say "fell off" instead of the number.
+pub fn fell_off_table(lift_m: f64) -> bool {
+    lift_m < -FELL_OFF_M
+}
 
 /// What a timeline body is.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]

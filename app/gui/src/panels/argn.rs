@@ -115,10 +115,14 @@ pub fn show(state: &AppState, cache: &mut UiCache, ui: &mut Ui) -> Vec<Action> {
     if let Some(truth) = &t.truth {
         let verdict = |ok: bool| if ok { "holds" } else { "fails" };
         let ex = &truth.execution;
+        let lift = if rgmp::physics::fell_off_table(ex.lift_m) {
+            "fell off the table".to_string()
+        } else {
+            format!("lift {:.1} mm", ex.lift_m * 1e3)
+        };
         ui.label(format!(
-            "physics execution of a*: {} (lift {:.1} mm); of a_in: {}",
+            "physics execution of a*: {} ({lift}); of a_in: {}",
             verdict(ex.success),
-            ex.lift_m * 1e3,
             verdict(truth.execution_a_in.success),
         ));
         ui.label(format!(
