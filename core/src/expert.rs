@@ -276,8 +276,7 @@ fn plan_with(
                 }
             };
             let poses = robot.fk(&sol.joints, spec.opening);
-            let collisions = robot.collisions(&poses, &world, Some(object));
-            if let Some(c) = collisions.first() {
+            if let Some(c) = robot.first_collision(&poses, &world, Some(object)) {
                 last_reason = c.to_string();
                 continue;
             }

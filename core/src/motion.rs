@@ -363,8 +363,7 @@ pub fn first_collision<'a>(
     let mut pending: Option<JointTarget> = None;
     let check = |q: &JointTarget| {
         robot
-            .collisions(&robot.fk(q, opening), world, grasped)
-            .first()
+            .first_collision(&robot.fk(q, opening), world, grasped)
             .map(|c| c.to_string())
     };
     for q in samples {

@@ -231,8 +231,8 @@ impl Teleop {
         if clamped.max_abs_diff(&q) < 1e-12 {
             return;
         }
-        let hits = robot.collisions(&robot.fk(&clamped, self.opening), world, grasped);
-        if let Some(hit) = hits.first() {
+        if let Some(hit) = robot.first_collision(&robot.fk(&clamped, self.opening), world, grasped)
+        {
             self.refusals += 1;
             self.path = None;
             self.message = Some(format!("refused: {hit}"));

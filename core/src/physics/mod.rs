@@ -9,6 +9,11 @@
 //! → close → lift 5 cm → hold 1 s, along the route [`crate::motion::plan_route`] plans (the
 //! first of a few candidate routes that the collision model finds clear).
 //!
+//! Everything runs at the control rate (240 Hz) but two stretches where nothing can happen:
+//! a clear approach (the collision model keeps 1 cm from everything at every sample) is
+//! stepped six samples at a time, and the close ends once both fingers have stalled, as a
+//! gripper's grasp command returns when its fingers stop (at most 1 s).
+//!
 //! The trial succeeds when the target ends at least 3 cm above where it stood, held between
 //! both fingers; when nothing but the fingers touched it on the way, and they did not shove it
 //! more than 1 cm before closing; when no link touched the table or another object; and when
@@ -51,7 +56,7 @@ use crate::motion::{plan_route, RouteKind, RouteOptions};
 use crate::robot::Robot;
 use crate::scene::Scene;
 use crate::types::{JointTarget, Skill};
-use k::nalgebra::Isometry3;
+use k::nalgebra::{Isometry3, Point3};
 use serde::Serialize;
 use std::collections::{BTreeMap, BTreeSet};
 use world::{Owner, TrialWorld};
@@ -387,6 +392,14 @@ pub enum PhysicsError {
     NoGripper,
 }
 
+/// Control samples per physics step on a clear approach (see [`execute`]).
+const CLEAR_APPROACH_STRIDE: usize = 6;
+/// The fingers have stalled when neither moved more than [`STALL_MOTION_M`] in the palm's
+/// frame over the last [`STALL_WINDOW_S`]; the close lasts at least [`MIN_CLOSE_S`].
+const STALL_WINDOW_S: f64 = 0.1;
+const STALL_MOTION_M: f64 = 5e-5;
+const MIN_CLOSE_S: f64 = 0.25;
+
 /// A contact closer than this counts as touching, metres.
 const TOUCH_M: f32 = 1e-4;
 /// A link counts as touching the table when more than this inside it, metres: the kinematic
@@ -495,17 +508,28 @@ pub fn execute(
     let rate = opts.rate_hz;
     let dt = 1.0 / rate;
 
-    // The motion as (phase, joint configuration) per step.
-    let mut plan: Vec<(Phase, JointTarget)> = Vec::new();
-    plan.extend(route.approach.iter().map(|&q| (Phase::Approach, q)));
-    plan.extend(route.reach.iter().map(|&q| (Phase::Reach, q)));
+    // The motion as (phase, joint configuration, steps of `dt` it lasts) per physics step. A
+    // clear approach keeps `APPROACH_CLEARANCE_M` from everything at every sample, so no
+    // contact can begin on it: it is stepped `CLEAR_APPROACH_STRIDE` samples at a time (the
+    // resting objects and the open fingers do not need the control rate). A blocked one, and
+    // everything from the reach on, runs at the full rate.
+    let mut plan: Vec<(Phase, JointTarget, usize)> = Vec::new();
+    let stride = if route.is_clear() {
+        CLEAR_APPROACH_STRIDE
+    } else {
+        1
+    };
+    for chunk in route.approach.chunks(stride) {
+        plan.push((Phase::Approach, chunk[chunk.len() - 1], chunk.len()));
+    }
+    plan.extend(route.reach.iter().map(|&q| (Phase::Reach, q, 1)));
     let close_steps = (opts.close_s * rate).ceil() as usize;
     let close_start = plan.len();
-    plan.extend(std::iter::repeat_n((Phase::Close, *joints), close_steps));
+    plan.extend(std::iter::repeat_n((Phase::Close, *joints, 1), close_steps));
     let lift_start = plan.len();
-    plan.extend(route.lift.iter().map(|&q| (Phase::Lift, q)));
+    plan.extend(route.lift.iter().map(|&q| (Phase::Lift, q, 1)));
     let hold_steps = (opts.hold_s * rate).ceil() as usize;
-    plan.extend(std::iter::repeat_n((Phase::Hold, lifted), hold_steps));
+    plan.extend(std::iter::repeat_n((Phase::Hold, lifted, 1), hold_steps));
 
     let names: Vec<String> = scene.objects.iter().map(|o| o.name.clone()).collect();
     let start: Vec<_> = w.objects.iter().map(|&h| w.origin(h)).collect();
@@ -513,17 +537,22 @@ pub fn execute(
     // The target's largest displacement before closing, and when it happened.
     let mut pushed: (f64, Phase) = (0.0, Phase::Approach);
     let mut seen: BTreeSet<(usize, Option<usize>)> = BTreeSet::new();
-    let timeline_every = opts
-        .timeline_hz
-        .map(|hz| ((rate / hz).round() as usize).max(1));
-    if timeline_every.is_some() {
+    if opts.timeline_hz.is_some() {
         out.timeline.bodies = timeline_bodies(scene, robot, &w);
     }
     let palm = robot.palm_link().expect("checked above");
     let palm_body = w.links[palm].expect("palm is kinematic");
     let mut grasp_in_palm: Option<Isometry3<f64>> = None;
 
-    for (step, &(phase, q)) in plan.iter().enumerate() {
+    let mut t = 0.0;
+    let mut next_frame = 0.0;
+    // The close ends when both fingers have stalled (on the target, or fully closed), as a
+    // gripper's grasp command returns, or after `close_s`.
+    let stall_window = (STALL_WINDOW_S * rate).ceil() as usize;
+    let mut finger_track: Vec<Vec<Point3<f64>>> = Vec::new();
+    let mut step = 0;
+    while step < plan.len() {
+        let (phase, q, samples) = plan[step];
         if step == close_start {
             w.close_fingers(opts.close_speed_m_s, opts.grip_force(skill));
         }
@@ -531,8 +560,9 @@ pub fn execute(
             grasp_in_palm = Some(w.pose(palm_body).inverse() * w.pose(w.objects[target]));
         }
         w.pose_arm(robot, &q, opening);
+        w.world.integration_parameters.dt = (samples as f64 * dt) as f32;
         w.world.step();
-        let t = (step + 1) as f64 * dt;
+        t += samples as f64 * dt;
         record_contacts(&w, robot, &names, target, phase, t, &mut seen, &mut out);
         for (i, &h) in w.objects.iter().enumerate() {
             let d = (w.origin(h) - start[i]).norm();
@@ -541,14 +571,37 @@ pub fn execute(
                 pushed = (d, phase);
             }
         }
-        if let Some(every) = timeline_every {
-            if step % every == 0 || step + 1 == plan.len() {
+        if let Some(hz) = opts.timeline_hz {
+            if t + 1e-9 >= next_frame || step + 1 == plan.len() {
                 out.timeline.frames.push(timeline_frame(&w, t, phase));
+                while next_frame <= t + 1e-9 {
+                    next_frame += 1.0 / hz;
+                }
+            }
+        }
+        out.steps += 1;
+        step += 1;
+        if phase == Phase::Close && step < lift_start {
+            let palm_from_world = w.pose(palm_body).inverse();
+            finger_track.push(
+                w.fingers
+                    .iter()
+                    .map(|f| palm_from_world * w.origin(f.body))
+                    .collect(),
+            );
+            let n = finger_track.len();
+            let stalled = n > stall_window
+                && (n as f64 * dt) >= MIN_CLOSE_S
+                && finger_track[n - 1]
+                    .iter()
+                    .zip(&finger_track[n - 1 - stall_window])
+                    .all(|(a, b)| (a - b).norm() < STALL_MOTION_M);
+            if stalled {
+                step = lift_start;
             }
         }
     }
-    out.steps = plan.len();
-    out.sim_s = plan.len() as f64 * dt;
+    out.sim_s = t;
 
     // Judge.
     let end = w.origin(w.objects[target]);

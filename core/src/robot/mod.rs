@@ -65,6 +65,9 @@ pub enum RobotError {
 /// otherwise cost seconds to load and to check.
 pub const MAX_PRIMITIVE_SIZE_M: f64 = 2.0;
 
+/// Surface sample spacing of the links' collision primitives, metres.
+const LINK_SPACING_M: f64 = 0.008;
+
 /// Limits of one arm joint.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct JointLimit {
@@ -86,8 +89,8 @@ pub struct LinkGeometry {
     pub is_finger: bool,
     /// True for links on the arm's serial chain (or carried by it).
     pub moves_with_arm: bool,
-    /// Surface samples in the link frame (collision).
-    pub(crate) samples: Vec<k::nalgebra::Point3<f64>>,
+    /// Each primitive with its surface samples, in the link frame (collision).
+    pub(crate) parts: Vec<collision::SampledShape>,
 }
 
 /// Poses of every link for one configuration.
@@ -447,9 +450,9 @@ impl Robot {
             let moves_with_arm = std::iter::once(node.clone())
                 .chain(node.iter_ancestors())
                 .any(|a| a.joint().is_movable() && arm_nodes.iter().any(|n| n == &a.joint().name));
-            let samples = shapes
+            let parts = shapes
                 .iter()
-                .flat_map(|s| s.surface_points(0.008))
+                .map(|s| collision::SampledShape::new(*s, LINK_SPACING_M))
                 .collect();
             links.push(LinkGeometry {
                 name: link.name.clone(),
@@ -460,7 +463,7 @@ impl Robot {
                 shapes,
                 is_finger,
                 moves_with_arm,
-                samples,
+                parts,
             });
             link_nodes.push(node.clone());
         }

@@ -332,3 +332,171 @@ fn a_joint_that_is_its_own_parent_or_a_second_parent_is_an_error() {
     let err = Robot::from_urdf_str(&twice, "twice.urdf", "tcp").unwrap_err();
     assert!(err.to_string().contains("second joint"), "{err}");
 }
+
+/// The collision model tested the slow way: every sample of each body against every primitive
+/// of the other, no spheres. [`Robot::collisions`] must give the same list and depths.
+fn collisions_brute_force(
+    r: &Robot,
+    poses: &LinkPoses,
+    world: &CollisionWorld,
+    grasped: Option<usize>,
+) -> Vec<Collision> {
+    let tol = world.contact_tolerance;
+    let links = r.links();
+    let world_parts = |i: usize| -> Vec<(Shape, Vec<Point3<f64>>)> {
+        let pose = &poses.world_from_link[i];
+        links[i]
+            .parts
+            .iter()
+            .map(|p| {
+                (
+                    p.shape.transformed(pose),
+                    p.samples.iter().map(|s| pose * s).collect(),
+                )
+            })
+            .collect()
+    };
+    let depth_between = |a: &[(Shape, Vec<Point3<f64>>)], b: &[(Shape, Vec<Point3<f64>>)]| {
+        let into = |pts: &[(Shape, Vec<Point3<f64>>)], shapes: &[(Shape, Vec<Point3<f64>>)]| {
+            pts.iter()
+                .flat_map(|(_, s)| s.iter())
+                .map(|p| {
+                    -shapes
+                        .iter()
+                        .map(|(sh, _)| sh.sdf(p))
+                        .fold(f64::INFINITY, f64::min)
+                })
+                .fold(f64::NEG_INFINITY, f64::max)
+        };
+        into(a, b).max(into(b, a))
+    };
+    let mut out = Vec::new();
+    let ([x0, x1], [y0, y1]) = world.table_extent;
+    for (i, l) in links.iter().enumerate() {
+        if !l.moves_with_arm {
+            continue;
+        }
+        let depth = world_parts(i)
+            .iter()
+            .flat_map(|(_, s)| s.clone())
+            .filter(|p| p.x >= x0 && p.x <= x1 && p.y >= y0 && p.y <= y1)
+            .map(|p| world.table_z - p.z)
+            .fold(f64::NEG_INFINITY, f64::max);
+        if depth > tol {
+            out.push(Collision::Table {
+                link: l.name.clone(),
+                depth,
+            });
+        }
+    }
+    for ob in &world.obstacles {
+        let parts: Vec<_> = ob
+            .parts
+            .iter()
+            .map(|p| (p.shape, p.samples.clone()))
+            .collect();
+        for (i, l) in links.iter().enumerate() {
+            if l.is_finger && grasped == Some(ob.object) {
+                continue;
+            }
+            let depth = depth_between(&world_parts(i), &parts);
+            if depth > tol {
+                out.push(Collision::Object {
+                    link: l.name.clone(),
+                    object: ob.object,
+                    name: ob.name.clone(),
+                    depth,
+                });
+            }
+        }
+    }
+    for (a, b) in r.self_collision_pairs() {
+        let depth = depth_between(&world_parts(a), &world_parts(b));
+        if depth > tol.max(0.0) {
+            out.push(Collision::SelfCollision {
+                link: links[a].name.clone(),
+                other: links[b].name.clone(),
+                depth,
+            });
+        }
+    }
+    out
+}
+
+#[test]
+fn collisions_equal_the_brute_force_check() {
+    let r = arm();
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(17);
+    let mut found = [0usize; 3];
+    for k in 0..6u64 {
+        let scene = crate::scene::Scene::generate(
+            &crate::scene::SceneConfig::new(400 + k, &["coke", "hand", "cup", "tissue"]),
+            &r,
+        )
+        .unwrap();
+        let world = scene.collision_world();
+        let limits = r.limits();
+        let grasp = crate::expert::plan(&scene, &r, 0, scene.objects[0].skill)
+            .map(|p| p.joints)
+            .unwrap_or(r.home());
+        for c in 0..30 {
+            // Random joints, and joints near the expert's grasp (close to the objects).
+            let q = if c % 2 == 0 {
+                JointTarget(std::array::from_fn(|j| {
+                    rng.gen_range(limits[j].lower..limits[j].upper)
+                }))
+            } else {
+                JointTarget(std::array::from_fn(|j| {
+                    grasp.0[j] + rng.gen_range(-0.3..0.3)
+                }))
+            };
+            let poses = r.fk(&q, 0.04);
+            for tol in [0.002, -0.01] {
+                let w = CollisionWorld {
+                    contact_tolerance: tol,
+                    ..world.clone()
+                };
+                for grasped in [None, Some(0)] {
+                    // Depths within rounding of the tolerance may fall either way.
+                    let clear_of_edge = |c: &Collision| {
+                        let (d, t) = match c {
+                            Collision::Table { depth, .. } | Collision::Object { depth, .. } => {
+                                (*depth, tol)
+                            }
+                            Collision::SelfCollision { depth, .. } => (*depth, tol.max(0.0)),
+                        };
+                        (d - t).abs() > 1e-9
+                    };
+                    let mut fast = r.collisions(&poses, &w, grasped);
+                    let mut slow = collisions_brute_force(&r, &poses, &w, grasped);
+                    fast.retain(clear_of_edge);
+                    slow.retain(clear_of_edge);
+                    assert_eq!(fast.len(), slow.len(), "{fast:?}\n{slow:?}");
+                    for (a, b) in fast.iter().zip(&slow) {
+                        let depth = |c: &Collision| match c {
+                            Collision::Table { depth, .. }
+                            | Collision::Object { depth, .. }
+                            | Collision::SelfCollision { depth, .. } => *depth,
+                        };
+                        assert!((depth(a) - depth(b)).abs() < 1e-9, "{a:?} {b:?}");
+                        assert_eq!(a.to_string(), b.to_string());
+                        found[match a {
+                            Collision::Table { .. } => 0,
+                            Collision::Object { .. } => 1,
+                            Collision::SelfCollision { .. } => 2,
+                        }] += 1;
+                    }
+                    let first = r.first_collision(&poses, &w, grasped);
+                    if first.as_ref().is_none_or(clear_of_edge) {
+                        assert_eq!(
+                            first.map(|c| c.to_string()),
+                            slow.first().map(|c| c.to_string())
+                        );
+                    }
+                }
+            }
+        }
+    }
+    // The configurations exercised every kind of collision.
+    assert!(found.iter().all(|&n| n > 0), "{found:?}");
+}
