@@ -117,6 +117,9 @@ fn frame(p: Point3<f64>, z: Vector3<f64>, y: Vector3<f64>) -> Isometry3<f64> {
     )
 }
 
+/// How far a side grasp's tool axis may pitch down from level, in the order tried, degrees.
+pub const SIDE_PITCHES_DEG: [f64; 3] = [0.0, 25.0, 45.0];
+
 /// Candidate TCP frames for a grasp, best first, each with its yaw offset in degrees.
 pub fn candidate_frames(
     scene: &Scene,
@@ -163,12 +166,21 @@ pub fn candidate_frames(
                 Approach::Fixed(_) => &[0.0, 8.0, -8.0],
                 _ => &[0.0, 10.0, -10.0, 20.0, -20.0, 30.0, -30.0],
             };
-            for &d in offsets {
-                let a =
-                    UnitQuaternion::from_axis_angle(&Vector3::z_axis(), d.to_radians()) * nominal;
-                let c = Vector3::z().cross(&a);
-                out.push((frame(p, a, c), d));
-                out.push((frame(p, a, -c), d));
+            // Level first; then the tool pitched down, which lifts the wrist off the table for
+            // a grasp point low on the object (the hand's fingers, 4 cm up). The closing axis
+            // stays horizontal.
+            for pitch in SIDE_PITCHES_DEG {
+                for &d in offsets {
+                    let a = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), d.to_radians())
+                        * nominal;
+                    let c = Vector3::z().cross(&a).normalize();
+                    let tool = UnitQuaternion::from_axis_angle(
+                        &k::nalgebra::Unit::new_normalize(c),
+                        pitch.to_radians(),
+                    ) * a;
+                    out.push((frame(p, tool, c), d));
+                    out.push((frame(p, tool, -c), d));
+                }
             }
         }
     }

@@ -71,20 +71,21 @@ fn expert_lifts_in(objects: &[usize], scenes: u64, floor: f64) -> f64 {
     worst_rate
 }
 
-/// CI size: 10 new scenes per object, the tissue included (planning the routes makes a scene
-/// cost about 2.5 s). The expert prefers grasps whose planned route ([`rgmp::motion`]) is
-/// clear; where none is (the hand's low grasp among neighbours), physics shows the sweep.
-/// Floor 6 of 10 per object.
+/// CI size: 10 new scenes per object, the tissue included. The expert prefers grasps whose
+/// planned route ([`rgmp::motion`]) is clear; where none is, physics shows the sweep. Floor 8
+/// of 10 per object: the worst measured (the spray; every run is deterministic, so the floor
+/// moves only when the expert or the physics does).
 #[test]
 fn expert_targets_lift_their_objects() {
-    expert_lifts_in(&[0, 1, 2, 3, 4, TISSUE], 10, 0.6);
+    expert_lifts_in(&[0, 1, 2, 3, 4, TISSUE], 10, 0.8);
 }
 
-/// The full check: 200 new scenes per object (the measured rates are in the README).
+/// The full check: 200 new scenes per object (the measured rates are in the README; the
+/// worst, the hand, is 170 of 200). About 3.5 minutes.
 #[test]
 #[ignore]
 fn expert_targets_lift_their_objects_in_200_scenes_each() {
-    expert_lifts_in(&[0, 1, 2, 3, 4, TISSUE], 200, 0.6);
+    expert_lifts_in(&[0, 1, 2, 3, 4, TISSUE], 200, 0.85);
 }
 
 /// The expert's TCP moved by `f(tcp)`, solved by IK from the expert's joints.

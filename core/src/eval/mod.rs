@@ -6,7 +6,7 @@
 //! | check | `side_grasp` | `lift_up` | `top_pinch` |
 //! |---|---|---|---|
 //! | TCP to the grasp point | ≤ 20 mm | ≤ 15 mm | ≤ 15 mm across, ≤ 3.5 mm in height |
-//! | tool axis | horizontal ± 15° | vertical (down) ± 15° | vertical (down) ± 15° |
+//! | tool axis | level to 45° down, ± 15° | vertical (down) ± 15° | vertical (down) ± 15° |
 //! | approach yaw from nominal | ± 40° | – | – |
 //! | closing axis | horizontal ± 20° | across the body ± 20° (mod 180°) | – |
 //!
@@ -15,7 +15,8 @@
 //! inside it; every joint within its limits; and the skill is the object's ground-truth skill.
 //! The grasp point, nominal approach and closing axis are those the scripted expert uses
 //! ([`crate::expert`]); 20 mm is what a 90 mm opening leaves around a 66 mm can; ± 15° keeps
-//! the fingers' 70 mm length clear of the table for low grasps; a pinch holds the tissue's tuft
+//! the fingers' 70 mm length clear of the table for low grasps (the expert pitches a side grasp
+//! down only where a level one has no clear route); a pinch holds the tissue's tuft
 //! (3–9 mm above the table) only with the fingertips within a few millimetres of the expert's
 //! height.
 
@@ -171,7 +172,17 @@ pub fn explain(
     let (tool_axis_error_deg, yaw_error_deg) = if matches!(spec.approach, Approach::Down) {
         (z.angle(&-Vector3::z()).to_degrees(), None)
     } else {
-        let tilt = z.z.clamp(-1.0, 1.0).asin().abs().to_degrees();
+        // Level up to the expert's steepest pitch down counts as on the axis.
+        let down = (-z.z).clamp(-1.0, 1.0).asin().to_degrees();
+        let steepest = crate::expert::SIDE_PITCHES_DEG
+            .iter()
+            .copied()
+            .fold(0.0, f64::max);
+        let tilt = if down < 0.0 {
+            -down
+        } else {
+            (down - steepest).max(0.0)
+        };
         let horiz = Vector3::new(z.x, z.y, 0.0);
         let nominal = nominal_approach(scene, object, &spec);
         let yaw = if horiz.norm() > 1e-9 {

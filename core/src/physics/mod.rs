@@ -234,9 +234,21 @@ pub enum Failure {
         phase: Phase,
     },
     /// Another object was pushed.
-    MovedOther { object: String, by_m: f64 },
+    MovedOther {
+        object: String,
+        /// How far it was pushed while still on the table.
+        by_m: f64,
+        /// It was knocked off the table.
+        off_table: bool,
+    },
     /// The target was shoved before the fingers closed (the same 1 cm bound as for the others).
-    PushedTarget { by_m: f64, phase: Phase },
+    PushedTarget {
+        /// How far it was shoved while still on the table.
+        by_m: f64,
+        phase: Phase,
+        /// It was shoved off the table (and fell) before the close.
+        off_table: bool,
+    },
     /// The target did not rise far enough.
     NotLifted { lift_m: f64 },
     /// The target is not between both fingers at the end.
@@ -278,10 +290,24 @@ impl std::fmt::Display for Failure {
                 object,
                 phase,
             } => write!(f, "{link} touched the {object} during {}", phase.as_str()),
-            Failure::MovedOther { object, by_m } => {
+            Failure::MovedOther {
+                object,
+                off_table: true,
+                ..
+            } => write!(f, "the {object} was knocked off the table"),
+            Failure::MovedOther { object, by_m, .. } => {
                 write!(f, "the {object} was pushed {:.1} mm", by_m * 1e3)
             }
-            Failure::PushedTarget { by_m, phase } => write!(
+            Failure::PushedTarget {
+                phase,
+                off_table: true,
+                ..
+            } => write!(
+                f,
+                "the target was pushed off the table during {} (before the fingers closed)",
+                phase.as_str()
+            ),
+            Failure::PushedTarget { by_m, phase, .. } => write!(
                 f,
                 "the target was pushed {:.1} mm during {} (before the fingers closed)",
                 by_m * 1e3,
@@ -533,9 +559,12 @@ pub fn execute(
 
     let names: Vec<String> = scene.objects.iter().map(|o| o.name.clone()).collect();
     let start: Vec<_> = w.objects.iter().map(|&h| w.origin(h)).collect();
+    // Each object's largest displacement while on the table, and whether it left the table.
     let mut max_moved = vec![0.0f64; count];
-    // The target's largest displacement before closing, and when it happened.
-    let mut pushed: (f64, Phase) = (0.0, Phase::Approach);
+    let mut off_table = vec![false; count];
+    // The target's largest displacement before closing while on the table, when it happened,
+    // and whether it then fell off (its fall is not a push).
+    let mut pushed: (f64, Phase, bool) = (0.0, Phase::Approach, false);
     let mut seen: BTreeSet<(usize, Option<usize>)> = BTreeSet::new();
     if opts.timeline_hz.is_some() {
         out.timeline.bodies = timeline_bodies(scene, robot, &w);
@@ -565,10 +594,19 @@ pub fn execute(
         t += samples as f64 * dt;
         record_contacts(&w, robot, &names, target, phase, t, &mut seen, &mut out);
         for (i, &h) in w.objects.iter().enumerate() {
-            let d = (w.origin(h) - start[i]).norm();
+            let now = w.origin(h);
+            let d = (now - start[i]).norm();
+            off_table[i] |= fell_off_table(now.z - start[i].z);
+            if off_table[i] {
+                // A fall is not a push: the target's counts only if it fell before the close.
+                if i == target && phase < Phase::Close {
+                    pushed.2 = true;
+                }
+                continue;
+            }
             max_moved[i] = max_moved[i].max(d);
             if i == target && phase < Phase::Close && d > pushed.0 {
-                pushed = (d, phase);
+                pushed = (d, phase, false);
             }
         }
         if let Some(hz) = opts.timeline_hz {
@@ -639,17 +677,19 @@ pub fn execute(
             continue;
         }
         out.disturbed.insert(names[i].clone(), m);
-        if m > opts.max_disturbance_m {
+        if m > opts.max_disturbance_m || off_table[i] {
             out.failures.push(Failure::MovedOther {
                 object: names[i].clone(),
                 by_m: m,
+                off_table: off_table[i],
             });
         }
     }
-    if pushed.0 > opts.max_disturbance_m {
+    if pushed.0 > opts.max_disturbance_m || pushed.2 {
         out.failures.push(Failure::PushedTarget {
             by_m: pushed.0,
             phase: pushed.1,
+            off_table: pushed.2,
         });
     }
     if out.lift_m < opts.success_lift_m {
@@ -794,5 +834,16 @@ mod tests {
         // Knocked over on the table: still a height.
         let tipped = Failure::NotLifted { lift_m: -0.03 }.to_string();
         assert!(tipped.contains("rose -30.0 mm"), "{tipped}");
+        // Shoved off before the close: said so, not the length of the fall.
+        let off = Failure::PushedTarget {
+            by_m: 0.4,
+            phase: Phase::Reach,
+            off_table: true,
+        }
+        .to_string();
+        assert_eq!(
+            off,
+            "the target was pushed off the table during reach (before the fingers closed)"
+        );
     }
 }
