@@ -529,6 +529,14 @@ fn absent_named_objects_are_not_found() {
                     !candidates.is_empty() && candidates.len() <= scene.objects.len(),
                     "{text:?}: {candidates:?}"
                 );
+                // each is named by what it looks like, not by the query: two different
+                // objects do not carry one label
+                if candidates.len() == 2 {
+                    assert_ne!(
+                        candidates[0].label, candidates[1].label,
+                        "{text:?}: {candidates:?}"
+                    );
+                }
                 Ok(())
             }
             Err(e) => Err(format!("{text:?}: {e}")),

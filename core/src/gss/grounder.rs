@@ -949,6 +949,15 @@ impl Grounder for OfflineGrounder {
             return Ok(Grounding::NotFound { candidates: cands });
         };
         if best.score < self.min_score {
+            // None is what was asked for: each candidate is named by what it looks like.
+            for c in &mut cands {
+                if let Some(i) = c.instance {
+                    c.label = best_label(&ctx.appearance[i], &ctx.cues[i])
+                        .0
+                        .key
+                        .to_string();
+                }
+            }
             return Ok(Grounding::NotFound { candidates: cands });
         }
         let chosen = if let Some(p) = q.position {
