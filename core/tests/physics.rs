@@ -73,8 +73,8 @@ fn expert_lifts_in(objects: &[usize], scenes: u64, floor: f64) -> f64 {
 
 /// CI size: 10 new scenes per object, the tissue included. The expert prefers grasps whose
 /// planned route ([`rgmp::motion`]) is clear; where none is, physics shows the sweep. Floor 8
-/// of 10 per object: the worst measured (the spray; every run is deterministic, so the floor
-/// moves only when the expert or the physics does).
+/// of 10 per object, below the worst measured (9 of 10, the coke and the hand; every run is
+/// deterministic, so the rates move only when the expert or the physics does).
 #[test]
 fn expert_targets_lift_their_objects() {
     expert_lifts_in(&[0, 1, 2, 3, 4, TISSUE], 10, 0.8);

@@ -323,7 +323,9 @@ pub fn entry(name: &str) -> Option<CatalogEntry> {
                     part(cuboid(0.06, 0.03, 0.035), at(0.012, 0.0, 0.195), blue),
                     part(cuboid(0.012, 0.016, 0.035), at(0.036, 0.0, 0.165), blue),
                 ],
-                grasp: side(Point3::new(0.0, 0.0, 0.08), Approach::Radial, 0.09),
+                // Above the centre of mass (about 9 cm up, the head included): held there the
+                // bottle hangs from the contact line; held below it, it tips over in the hold.
+                grasp: side(Point3::new(0.0, 0.0, 0.11), Approach::Radial, 0.09),
                 faces_robot: false,
             }
         }
