@@ -559,12 +559,12 @@ pub fn execute(
 
     let names: Vec<String> = scene.objects.iter().map(|o| o.name.clone()).collect();
     let start: Vec<_> = w.objects.iter().map(|&h| w.origin(h)).collect();
-    // Each object's largest displacement while on the table, and whether it left the table.
+    // Each object's largest displacement while on the table, and the phase it left the table
+    // in (a fall is not a push).
     let mut max_moved = vec![0.0f64; count];
-    let mut off_table = vec![false; count];
-    // The target's largest displacement before closing while on the table, when it happened,
-    // and whether it then fell off (its fall is not a push).
-    let mut pushed: (f64, Phase, bool) = (0.0, Phase::Approach, false);
+    let mut fell_in: Vec<Option<Phase>> = vec![None; count];
+    // The target's largest displacement before closing while on the table, and when.
+    let mut pushed: (f64, Phase) = (0.0, Phase::Approach);
     let mut seen: BTreeSet<(usize, Option<usize>)> = BTreeSet::new();
     if opts.timeline_hz.is_some() {
         out.timeline.bodies = timeline_bodies(scene, robot, &w);
@@ -596,17 +596,15 @@ pub fn execute(
         for (i, &h) in w.objects.iter().enumerate() {
             let now = w.origin(h);
             let d = (now - start[i]).norm();
-            off_table[i] |= fell_off_table(now.z - start[i].z);
-            if off_table[i] {
-                // A fall is not a push: the target's counts only if it fell before the close.
-                if i == target && phase < Phase::Close {
-                    pushed.2 = true;
-                }
+            if fell_in[i].is_none() && fell_off_table(now.z - start[i].z) {
+                fell_in[i] = Some(phase);
+            }
+            if fell_in[i].is_some() {
                 continue;
             }
             max_moved[i] = max_moved[i].max(d);
             if i == target && phase < Phase::Close && d > pushed.0 {
-                pushed = (d, phase, false);
+                pushed = (d, phase);
             }
         }
         if let Some(hz) = opts.timeline_hz {
@@ -677,19 +675,22 @@ pub fn execute(
             continue;
         }
         out.disturbed.insert(names[i].clone(), m);
-        if m > opts.max_disturbance_m || off_table[i] {
+        let off_table = fell_in[i].is_some();
+        if m > opts.max_disturbance_m || off_table {
             out.failures.push(Failure::MovedOther {
                 object: names[i].clone(),
                 by_m: m,
-                off_table: off_table[i],
+                off_table,
             });
         }
     }
-    if pushed.0 > opts.max_disturbance_m || pushed.2 {
+    // Shoved off before the fingers closed; a target that slips out later is not pushed.
+    let pushed_off = fell_in[target].is_some_and(|p| p < Phase::Close);
+    if pushed.0 > opts.max_disturbance_m || pushed_off {
         out.failures.push(Failure::PushedTarget {
             by_m: pushed.0,
             phase: pushed.1,
-            off_table: pushed.2,
+            off_table: pushed_off,
         });
     }
     if out.lift_m < opts.success_lift_m {
