@@ -13,6 +13,7 @@
 
 pub mod argn;
 pub mod baselines;
+pub mod calib;
 pub mod collect;
 pub mod eval;
 pub mod expert;
@@ -28,6 +29,7 @@ pub mod record;
 pub mod robot;
 pub mod scene;
 pub mod skills;
+pub mod tool_space;
 pub mod types;
 
 pub use types::{JointTarget, Skill};

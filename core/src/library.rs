@@ -74,6 +74,8 @@ impl LibraryBuild {
             },
             gmm_k: 6,
             gmm_seed: self.seed,
+            tool_space: true,
+            stabilize: Some(crate::calib::TableEdges::SIMULATED),
         }
     }
 
@@ -324,7 +326,7 @@ pub fn build_library(
             skill,
             demos: data.samples.len(),
         });
-        let model = train_one(cfg, skill, &data, &path, Method::Argn)?;
+        let model = train_one(cfg, robot, skill, &data, &path, Method::Argn)?;
         times.train_s += t.elapsed().as_secs_f64();
         // Saved as soon as trained (atomically), so an interrupted build keeps it.
         model.save(&skill_dir)?;
@@ -338,6 +340,7 @@ pub fn build_library(
 /// beside ARGN. Returns the library (in memory, rooted at `skills_root`) and the seconds spent.
 pub fn train_from_recorded(
     cfg: &LibraryBuild,
+    robot: &Robot,
     gss: &Gss,
     skills_root: &Path,
     method: Method,
@@ -352,7 +355,7 @@ pub fn train_from_recorded(
             skill,
             demos: data.samples.len(),
         });
-        models.push(train_one(cfg, skill, &data, &path, method)?);
+        models.push(train_one(cfg, robot, skill, &data, &path, method)?);
     }
     Ok((
         SkillLibrary::from_models(skills_root, models),
@@ -368,7 +371,11 @@ fn read_demos(
     progress: &mut impl FnMut(BuildProgress),
 ) -> Result<DemoSamples, BuildError> {
     let episodes = read_episodes(path, &EpisodeFilter::default().skill(skill))?;
-    let data = demo_samples(&episodes, Some(gss));
+    let data = demo_samples(
+        &episodes,
+        Some(gss),
+        Some(&crate::calib::TableEdges::SIMULATED),
+    );
     for s in &data.skipped {
         progress(BuildProgress::Skipped {
             skill,
@@ -381,12 +388,14 @@ fn read_demos(
 /// Trains one skill of the build by `method`.
 fn train_one(
     cfg: &LibraryBuild,
+    robot: &Robot,
     skill: Skill,
     data: &DemoSamples,
     path: &Path,
     method: Method,
 ) -> Result<SkillModel, BuildError> {
     Ok(train_skill(
+        robot,
         skill,
         &data.samples,
         &data.objects,

@@ -51,6 +51,30 @@ pub struct GroundTruth<'a> {
     pub object: usize,
 }
 
+/// A box of the corrected view as a box of the image as taken (the bounding box of its
+/// corners there), to compare with the renderer's.
+fn raw_box(b: &BoxPx, stabilization: Option<(&crate::calib::Stabilization, &Camera)>) -> BoxPx {
+    let Some((s, camera)) = stabilization else {
+        return *b;
+    };
+    let corners = [[b[0], b[1]], [b[2], b[1]], [b[2], b[3]], [b[0], b[3]]];
+    let mapped: Vec<[f64; 2]> = corners
+        .iter()
+        .filter_map(|c| s.raw_pixel(camera, *c))
+        .collect();
+    if mapped.len() < 4 {
+        return *b;
+    }
+    let fold =
+        |f: fn(f64, f64) -> f64, i: usize, init: f64| mapped.iter().map(|p| p[i]).fold(init, f);
+    [
+        fold(f64::min, 0, f64::MAX),
+        fold(f64::min, 1, f64::MAX),
+        fold(f64::max, 0, f64::MIN),
+        fold(f64::max, 1, f64::MIN),
+    ]
+}
+
 /// The GMM refinement the pipeline, the CLI and the app use unless told otherwise: none.
 /// Measured on `rgmp demo`'s default skills (2026-12-18, the same 60 evaluation scenes, Acc
 /// summed over the six objects): ARGN 6/60 with `none`, 6/60 with `project`, 0/60 with
@@ -80,6 +104,8 @@ impl Default for PipelineConfig {
 /// Wall-clock time of each stage, milliseconds.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
 pub struct StepTimings {
+    /// Measuring the camera's mounting error and warping the image ([`crate::calib`]).
+    pub calib_ms: f64,
     pub gss_ms: f64,
     pub argn_ms: f64,
     pub gmm_ms: f64,
@@ -122,9 +148,15 @@ pub struct TraceTruth {
 #[derive(Debug, Clone, Serialize)]
 pub struct Trace {
     pub instruction: String,
-    /// The observation's image.
+    /// The image the pipeline saw: the observation's, warped to the nominal camera's view
+    /// when the skills were trained so ([`crate::calib`]).
     #[serde(skip)]
     pub image: RgbImage,
+    /// The camera's mounting error measured from the table's edges, when it was corrected.
+    pub stabilization: Option<crate::calib::Stabilization>,
+    /// Why the image could not be corrected when the skills expected it to be (the step then
+    /// ran on the image as it was).
+    pub stabilization_failed: Option<String>,
     pub camera: Camera,
     pub gss: GssDecision,
     /// The skill that ran (the GSS decision's).
@@ -212,10 +244,28 @@ impl Rgmp {
         }
         let mut timings = StepTimings::default();
 
+        // The skills were trained on images seen as the nominal camera would: so is this one.
         let t = Instant::now();
-        let gss =
-            self.gss
-                .select_with_depth(instruction, &obs.rgb, &obs.camera, obs.depth.as_deref())?;
+        let (stabilized, stabilization_failed) = match self.skills.stabilize() {
+            None => (None, None),
+            Some(table) => {
+                match crate::calib::stabilize(&obs.rgb, obs.depth.as_deref(), &obs.camera, &table) {
+                    Ok(s) => (Some(s), None),
+                    // The step goes on with the image as it is, and says so.
+                    Err(e) => (None, Some(e.to_string())),
+                }
+            }
+        };
+        let (rgb, depth) = match &stabilized {
+            Some(s) => (&s.rgb, s.depth.as_deref()),
+            None => (&obs.rgb, obs.depth.as_deref()),
+        };
+        timings.calib_ms = ms(t);
+
+        let t = Instant::now();
+        let gss = self
+            .gss
+            .select_with_depth(instruction, rgb, &obs.camera, depth)?;
         timings.gss_ms = ms(t);
 
         let skill = gss.skill;
@@ -224,8 +274,7 @@ impl Rgmp {
         let used_mask = model.meta.target_channel;
         let mask = used_mask.then(|| gss.mask.to_image());
         let prediction = model
-            .predictor
-            .predict_with(&obs.rgb, mask.as_ref(), PredictOptions::default())
+            .predict(&self.robot, rgb, mask.as_ref(), PredictOptions::default())
             .map_err(|source| PipelineError::Argn { skill, source })?;
         timings.argn_ms = ms(t);
         let a_in = prediction.joints;
@@ -253,7 +302,17 @@ impl Rgmp {
         let (truth, expert_poses) = match truth {
             None => (None, None),
             Some(gt) => {
-                let (tt, poses) = self.score(gt, &gss, skill, &a_in, &a_star, opening)?;
+                let (tt, poses) = self.score(
+                    gt,
+                    raw_box(
+                        &gss.target.bbox_px,
+                        stabilized.as_ref().map(|s| (&s.stabilization, &obs.camera)),
+                    ),
+                    skill,
+                    &a_in,
+                    &a_star,
+                    opening,
+                )?;
                 (Some(tt), poses)
             }
         };
@@ -262,7 +321,9 @@ impl Rgmp {
 
         Ok(Trace {
             instruction: instruction.to_string(),
-            image: obs.rgb.clone(),
+            image: rgb.clone(),
+            stabilization: stabilized.map(|s| s.stabilization),
+            stabilization_failed,
             camera: obs.camera,
             tcp_a_in: pose_in.world_from_tcp.translation.vector.into(),
             tcp_a_star: pose_star.world_from_tcp.translation.vector.into(),
@@ -286,7 +347,8 @@ impl Rgmp {
     fn score(
         &self,
         gt: GroundTruth<'_>,
-        gss: &GssDecision,
+        // GSS's target box in the image as taken (not the corrected view).
+        target_box: BoxPx,
         skill: Skill,
         a_in: &JointTarget,
         a_star: &JointTarget,
@@ -322,7 +384,7 @@ impl Rgmp {
             TraceTruth {
                 object: o.name.clone(),
                 bbox_px: o.bbox_px,
-                iou: box_iou(&gss.target.bbox_px, &o.bbox_px),
+                iou: box_iou(&target_box, &o.bbox_px),
                 skill: o.grasp.skill,
                 expert,
                 execution,

@@ -22,8 +22,11 @@
 //!     train: TrainConfig { epochs: 1, batch_size: 4, progress: false, ..Default::default() },
 //!     gmm_k: 2,
 //!     gmm_seed: 0,
+//!     tool_space: true,
+//!     stabilize: None,
 //! };
-//! let model = train_skill(Skill::LiftUp, &samples, &["squashed_coke".into()], &[], &training).unwrap();
+//! let robot = rgmp::robot::Robot::default_arm().unwrap();
+//! let model = train_skill(&robot, Skill::LiftUp, &samples, &["squashed_coke".into()], &[], &training).unwrap();
 //! # let dir = tempfile::tempdir().unwrap();
 //! model.save(&dir.path().join("lift_up")).unwrap();
 //! let library = SkillLibrary::load(dir.path()).unwrap();
@@ -36,10 +39,12 @@ use crate::argn::{
     ReadoutMode, Sample, Timings, TrainConfig,
 };
 use crate::baselines::{self, Baseline, BaselineConfig, BaselineKind};
+use crate::calib::TableEdges;
 use crate::gmm::{Data, Dims, FitParams, Gmm, GmmError, RefineMode, Refinement, Refiner};
 use crate::gss::Gss;
 use crate::robot::Robot;
 use crate::scene::Camera;
+use crate::tool_space::TargetSpace;
 use crate::types::{JointTarget, Skill, DOF};
 use k::nalgebra::{Matrix3, Matrix3x6, Matrix6};
 use serde::{Deserialize, Serialize};
@@ -124,6 +129,15 @@ pub struct SkillMeta {
     /// error), when it was fitted.
     #[serde(default)]
     pub readout: Option<ReadoutFit>,
+    /// What the network regresses: the tool pose (IK gives a_in) or the joints. Older files:
+    /// the joints.
+    #[serde(default)]
+    pub target_space: TargetSpace,
+    /// The table whose edges each image was stabilised by ([`crate::calib`]) before GSS and
+    /// the network saw it, in training and so at run time; `None`: the raw image. Older
+    /// files: `None`.
+    #[serde(default)]
+    pub stabilize: Option<TableEdges>,
 }
 
 /// A short description of a readout fit for tables and logs: the features it reads, its
@@ -136,13 +150,15 @@ pub fn readout_summary(fit: Option<&ReadoutFit>) -> String {
     match fit {
         None => "gradient-trained".into(),
         Some(f) => format!(
-            "ridge on {} features (λ {:.0e}, val MSE {:.3}{})",
+            "ridge on {} features (λ {:.0e}{}, val MSE {:.3}{})",
             match f.inputs {
                 argn::ReadoutInputs::All => "all",
                 argn::ReadoutInputs::Keypoints => "keypoint",
                 argn::ReadoutInputs::Target => "mask-only",
             },
             f.lambda,
+            f.lambda_target
+                .map_or(String::new(), |l| format!(", mask features {l:.0e}")),
             f.val_mse,
             f.val_mse_before
                 .map_or(String::new(), |b| format!(", {b:.3} before"))
@@ -269,6 +285,12 @@ pub struct SkillTraining {
     /// there are fewer.
     pub gmm_k: usize,
     pub gmm_seed: u64,
+    /// Regress the grasp's tool pose and solve IK for the joints (the default), or regress the
+    /// joints directly (the paper's output); see [`crate::tool_space`].
+    pub tool_space: bool,
+    /// The table whose edges the demonstrations' images were stabilised by (recorded in
+    /// `skill.json`; pass the same to [`demo_samples`]).
+    pub stabilize: Option<TableEdges>,
 }
 
 impl Default for SkillTraining {
@@ -279,6 +301,8 @@ impl Default for SkillTraining {
             train: TrainConfig::default(),
             gmm_k: 6,
             gmm_seed: 0,
+            tool_space: true,
+            stabilize: Some(TableEdges::SIMULATED),
         }
     }
 }
@@ -537,6 +561,26 @@ impl SkillModel {
         })
     }
 
+    /// a_in for an image (and, for networks with the target channel, the GSS mask): the
+    /// network's output, in a tool-space skill turned into joints by IK on `robot`.
+    pub fn predict(
+        &self,
+        robot: &Robot,
+        image: &image::RgbImage,
+        mask: Option<&image::GrayImage>,
+        options: PredictOptions,
+    ) -> Result<Prediction, ArgnError> {
+        let mut p = self.predictor.predict_with(image, mask, options)?;
+        if self.meta.target_space != TargetSpace::Joints {
+            p.joints = self
+                .meta
+                .target_space
+                .joints(robot, &p.joints.0)
+                .map_err(|e| ArgnError::Data(e.to_string()))?;
+        }
+        Ok(p)
+    }
+
     /// Mahalanobis refinement of `a_in` by this skill's mixture.
     pub fn refine(&self, a_in: &JointTarget, mode: RefineMode) -> Result<Refinement, SkillError> {
         self.refiner
@@ -607,6 +651,7 @@ pub fn data_hash(samples: &[Sample]) -> String {
 
 /// Trains ARGN on `samples` and fits the mixture on their joint targets.
 pub fn train_skill(
+    robot: &Robot,
     skill: Skill,
     samples: &[Sample],
     objects: &[String],
@@ -630,8 +675,28 @@ pub fn train_skill(
         readout: cfg.method.readout_mode(),
         ..cfg.train.clone()
     };
+    let demo_targets: Vec<JointTarget> = samples.iter().map(|s| s.target).collect();
+    let target_space = if cfg.tool_space {
+        TargetSpace::fit_tool(robot, &demo_targets)
+    } else {
+        TargetSpace::Joints
+    };
+    // The harness regresses six numbers per sample: here, the label in the skill's space.
+    let labelled: Vec<Sample>;
+    let train_on: &[Sample] = if target_space == TargetSpace::Joints {
+        samples
+    } else {
+        labelled = samples
+            .iter()
+            .map(|s| Sample {
+                target: JointTarget(target_space.label(robot, &s.target)),
+                ..s.clone()
+            })
+            .collect();
+        &labelled
+    };
     let (predictor, report) = match cfg.method.baseline() {
-        None => argn::train(&cfg.argn, &train_cfg, samples).map(|(a, r)| (Predictor::Argn(a), r)),
+        None => argn::train(&cfg.argn, &train_cfg, train_on).map(|(a, r)| (Predictor::Argn(a), r)),
         Some(kind) => {
             // The same image size and input channels as ARGN's config.
             let bcfg = BaselineConfig {
@@ -639,12 +704,12 @@ pub fn train_skill(
                 target_channel: cfg.argn.target_channel,
                 ..BaselineConfig::standard(kind)
             };
-            baselines::train(&bcfg, &train_cfg, samples).map(|(b, r)| (Predictor::Baseline(b), r))
+            baselines::train(&bcfg, &train_cfg, train_on).map(|(b, r)| (Predictor::Baseline(b), r))
         }
     }
     .map_err(|e| training(format!("{}: {e}", cfg.method)))?;
     let train_seconds = started.elapsed().as_secs_f64();
-    let targets: Vec<JointTarget> = samples.iter().map(|s| s.target).collect();
+    let targets = demo_targets;
     let data = Data::from_joint_targets(&targets).map_err(|e| training(format!("GMM: {e}")))?;
     let k = cfg.gmm_k.clamp(1, targets.len());
     // A joint the expert never moves for this skill (e.g. the wrist roll of an overhead
@@ -678,6 +743,8 @@ pub fn train_skill(
         demo_targets: targets,
         method: cfg.method,
         readout: report.readout,
+        target_space,
+        stabilize: cfg.stabilize,
     };
     SkillModel::new(meta, predictor, gmm)
 }
@@ -707,8 +774,14 @@ pub struct DemoSamples {
 /// Turns demonstrations into training samples. With `masks`, each sample gets the target mask
 /// GSS finds for the episode's instruction, with the episode's depth when it was recorded (what
 /// the pipeline will give the network at run time); an episode where GSS fails is skipped and
-/// reported.
-pub fn demo_samples(episodes: &[crate::record::StoredEpisode], masks: Option<&Gss>) -> DemoSamples {
+/// reported. With `stabilize`, each image (and its depth) is first warped to the nominal
+/// camera's view by the table's edges, as the pipeline does at run time; an episode where the
+/// edges are not found is skipped and reported.
+pub fn demo_samples(
+    episodes: &[crate::record::StoredEpisode],
+    masks: Option<&Gss>,
+    stabilize: Option<&TableEdges>,
+) -> DemoSamples {
     let mut out = DemoSamples {
         samples: Vec::with_capacity(episodes.len()),
         objects: Vec::new(),
@@ -716,19 +789,35 @@ pub fn demo_samples(episodes: &[crate::record::StoredEpisode], masks: Option<&Gs
     };
     for stored in episodes {
         let e = &stored.episode;
+        // The calibration recorded with the episode (the nominal one for simulated
+        // demonstrations).
+        let camera = e
+            .meta
+            .provenance
+            .camera
+            .unwrap_or_else(|| Camera::head(e.rgb.width(), e.rgb.height()));
+        let raw_depth = e.depth.as_ref().map(|d| d.as_raw().as_slice());
+        let stabilized = match stabilize {
+            None => None,
+            Some(table) => match crate::calib::stabilize(&e.rgb, raw_depth, &camera, table) {
+                Ok(s) => Some(s),
+                Err(err) => {
+                    out.skipped
+                        .push(format!("episode {}: stabilising: {err}", stored.index));
+                    continue;
+                }
+            },
+        };
+        let (rgb, depth) = match &stabilized {
+            Some(s) => (&s.rgb, s.depth.as_deref()),
+            None => (&e.rgb, raw_depth),
+        };
         let mask = match masks {
             None => None,
             Some(gss) => {
-                // The calibration recorded with the episode (the nominal one for simulated
-                // demonstrations), and its depth when it has one: the same GSS path, with the
-                // same depth use, as the pipeline at run time.
-                let camera = e
-                    .meta
-                    .provenance
-                    .camera
-                    .unwrap_or_else(|| Camera::head(e.rgb.width(), e.rgb.height()));
-                let depth = e.depth.as_ref().map(|d| d.as_raw().as_slice());
-                match gss.select_with_depth(&e.meta.instruction, &e.rgb, &camera, depth) {
+                // Its depth when it has one: the same GSS path, with the same depth use, as
+                // the pipeline at run time.
+                match gss.select_with_depth(&e.meta.instruction, rgb, &camera, depth) {
                     Ok(d) => Some(d.mask.to_image()),
                     Err(err) => {
                         out.skipped.push(format!("episode {}: {err}", stored.index));
@@ -743,7 +832,7 @@ pub fn demo_samples(episodes: &[crate::record::StoredEpisode], masks: Option<&Gs
             }
         }
         out.samples.push(Sample {
-            image: e.rgb.clone(),
+            image: rgb.clone(),
             mask,
             target: e.label,
         });
@@ -765,6 +854,12 @@ impl SkillLibrary {
             root: root.into(),
             models: models.into_iter().map(|m| (m.skill(), m)).collect(),
         }
+    }
+
+    /// The table whose edges the skills' training images were stabilised by, which the
+    /// pipeline then stabilises each observation by (the first skill's that has one).
+    pub fn stabilize(&self) -> Option<TableEdges> {
+        self.models.values().find_map(|m| m.meta.stabilize)
     }
 
     /// Loads every skill folder under `root` (`side_grasp/`, `lift_up/`, `top_pinch/`); at
@@ -881,8 +976,18 @@ mod save_tests {
             },
             gmm_k: 2,
             gmm_seed: 0,
+            tool_space: true,
+            stabilize: None,
         };
-        train_skill(Skill::LiftUp, &samples, &[], &[], &training).unwrap()
+        train_skill(
+            &Robot::default_arm().unwrap(),
+            Skill::LiftUp,
+            &samples,
+            &[],
+            &[],
+            &training,
+        )
+        .unwrap()
     }
 
     #[test]

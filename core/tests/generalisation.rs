@@ -49,7 +49,11 @@ fn side_grasp_trained_on_fanta_generalises_to_unseen_objects() {
     collect(&robot, &cfg, &mut rec, |_, _| {}).unwrap();
     rec.finish().unwrap();
     let episodes = read_episodes(&mcap, &EpisodeFilter::default().skill(Skill::SideGrasp)).unwrap();
-    let data = demo_samples(&episodes, Some(&Gss::offline()));
+    let data = demo_samples(
+        &episodes,
+        Some(&Gss::offline()),
+        Some(&rgmp::calib::TableEdges::SIMULATED),
+    );
     assert!(data.samples.len() >= 38, "{} samples", data.samples.len());
     assert_eq!(data.objects, vec!["fanta".to_string()]);
 
@@ -57,6 +61,7 @@ fn side_grasp_trained_on_fanta_generalises_to_unseen_objects() {
     let mut acc = Vec::new();
     for method in [Method::Argn, Method::MaskPoly] {
         let model = train_skill(
+            &robot,
             Skill::SideGrasp,
             &data.samples,
             &data.objects,

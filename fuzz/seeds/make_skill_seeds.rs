@@ -31,8 +31,10 @@ fn main() {
         },
         gmm_k: 2,
         gmm_seed: 0,
+        tool_space: true,
+        stabilize: None,
     };
-    let model = train_skill(Skill::LiftUp, &samples, &[], &[], &training).unwrap();
+    let model = train_skill(&rgmp::robot::Robot::default_arm().unwrap(), Skill::LiftUp, &samples, &[], &[], &training).unwrap();
     let dir = std::env::temp_dir().join(format!("rgmp-skill-seed-{}", std::process::id()));
     model.save(&dir).unwrap();
     let read = |f: &str| std::fs::read(dir.join(f)).unwrap();

@@ -963,8 +963,11 @@ impl AppState {
         meta.object = Some(object);
         meta.box_px = self.scene.objects.first().map(|o| o.bbox_px);
         meta.scene_seed = Some(s.scene_seed);
+        // The calibration a user would have: the nominal head camera, not the scene's shaken
+        // one (its mounting error is in the images, as on a real robot).
+        let k = self.scene.camera.intrinsics;
         meta.provenance = Provenance::current(
-            Some(self.scene.camera),
+            Some(rgmp::scene::Camera::head(k.width, k.height)),
             Some(self.robot.urdf_text().as_bytes()),
         );
         let stamp0 = Timestamp::now();

@@ -576,7 +576,24 @@ fn a_recorded_frame_reruns_and_is_compared_with_the_stored_label() {
     );
     let t = s.trace.clone().expect("the re-run's trace");
     assert_eq!(t.instruction, ep.meta.instruction);
-    assert_eq!(t.image, ep.rgb, "it ran on the recorded image");
+    // The recorded image, corrected for the camera's mounting error as the skills were
+    // trained on it.
+    let nominal = ep
+        .meta
+        .provenance
+        .camera
+        .unwrap_or_else(|| rgmp::scene::Camera::head(ep.rgb.width(), ep.rgb.height()));
+    let corrected = |rgb: &image::RgbImage, depth: Option<&[f32]>| {
+        rgmp::calib::stabilize(rgb, depth, &nominal, &rgmp::calib::TableEdges::SIMULATED)
+            .unwrap()
+            .rgb
+    };
+    assert!(t.stabilization.is_some());
+    assert_eq!(
+        t.image,
+        corrected(&ep.rgb, ep.depth.as_ref().map(|d| d.as_raw().as_slice())),
+        "it ran on the recorded image"
+    );
     assert!(s.observation.depth.is_some(), "with the recorded depth");
     assert!(s.observation_from.is_some());
     assert!(
@@ -632,7 +649,10 @@ fn a_recorded_frame_reruns_and_is_compared_with_the_stored_label() {
             frame: Some(10)
         }
     );
-    assert_eq!(s.trace.as_ref().unwrap().image, ep.frames[10].rgb);
+    assert_eq!(
+        s.trace.as_ref().unwrap().image,
+        corrected(&ep.frames[10].rgb, None)
+    );
     assert!(s.observation.depth.is_none());
     // A step now runs on the recorded frame, unscored; a new scene returns to the live view.
     h.state_mut().state.apply(Action::Step);
@@ -641,7 +661,10 @@ fn a_recorded_frame_reruns_and_is_compared_with_the_stored_label() {
     })
     .unwrap();
     let s = &h.state().state;
-    assert_eq!(s.trace.as_ref().unwrap().image, ep.frames[10].rgb);
+    assert_eq!(
+        s.trace.as_ref().unwrap().image,
+        corrected(&ep.frames[10].rgb, None)
+    );
     assert!(s.trace.as_ref().unwrap().truth.is_none());
     h.state_mut().state.apply(Action::NewScene);
     h.step();

@@ -180,7 +180,7 @@ pub fn run(args: Args, no_window: bool) -> Result<()> {
         }
         None => {
             let (library, seconds) =
-                train_from_recorded(&build, &gss, &baseline_dir, Method::MaskPoly, |p| {
+                train_from_recorded(&build, &robot, &gss, &baseline_dir, Method::MaskPoly, |p| {
                     if let BuildProgress::Training { skill, demos } = p {
                         eprintln!(
                             "[demo] mask-poly baseline: fitting {skill} on {demos} \

@@ -428,10 +428,11 @@ impl Runner {
         let mut episodes = read_episodes(&path, &EpisodeFilter::default().skill(Skill::SideGrasp))
             .with_context(|| format!("reading {}", path.display()))?;
         episodes.truncate(n);
-        let data = demo_samples(&episodes, Some(&self.gss));
         let mut training = self.build_for(seed).training(method);
+        let data = demo_samples(&episodes, Some(&self.gss), training.stabilize.as_ref());
         edit(&mut training.argn);
         let model = train_skill(
+            &self.robot,
             Skill::SideGrasp,
             &data.samples,
             &data.objects,
@@ -651,7 +652,7 @@ pub fn run(args: Args) -> Result<()> {
             let model_id = t1_model(m, s);
             let lib = |r: &Runner| {
                 r.library(&model_id, |dir| {
-                    Ok(train_from_recorded(&r.build_for(s), &r.gss, dir, m, |_| {})?.0)
+                    Ok(train_from_recorded(&r.build_for(s), &r.robot, &r.gss, dir, m, |_| {})?.0)
                 })
             };
             if wanted_t1 {

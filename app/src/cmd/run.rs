@@ -57,6 +57,18 @@ pub fn print_trace(t: &Trace) {
     let g = &t.gss;
     let b = g.target.bbox_px;
     println!("instruction  {:?}", t.instruction);
+    if let Some(s) = &t.stabilization {
+        let [rx, ry, rz] = s.rotation_deg;
+        let [tx, ty] = s.translation_mm;
+        println!(
+            "camera       mounting error corrected: {rx:+.2}°, {ry:+.2}°, {rz:+.2}°, \
+             {tx:+.1} mm, {ty:+.1} mm ({} table-edge points, {:.2} px RMS)",
+            s.points, s.rms_px
+        );
+    }
+    if let Some(why) = &t.stabilization_failed {
+        println!("camera       NOT corrected (the image is used as it is): {why}");
+    }
     println!(
         "target       {} at [{:.0}, {:.0}, {:.0}, {:.0}] (score {:.2}, grounder {})",
         g.target.label, b[0], b[1], b[2], b[3], g.target.score, g.grounder

@@ -2,8 +2,10 @@
 
 use anyhow::{bail, Context, Result};
 use rgmp::argn::{ArgnConfig, Augment, Head, Preset, TrainConfig};
+use rgmp::calib::TableEdges;
 use rgmp::gss::Gss;
 use rgmp::record::{read_episodes, EpisodeFilter};
+use rgmp::robot::Robot;
 use rgmp::skills::{demo_samples, train_skill, Method, SkillTraining};
 use rgmp::Skill;
 use std::path::PathBuf;
@@ -50,6 +52,15 @@ pub struct Args {
     /// 0 (the default) for a fixed one.
     #[arg(long, default_value_t = 0.0)]
     pub view_shift_px: f32,
+    /// Regress the six joint angles directly (the paper's output) instead of the grasp's tool
+    /// pose, which IK turns into joints (the default).
+    #[arg(long)]
+    pub joint_space: bool,
+    /// Train on the images as recorded. By default each is first warped to the nominal
+    /// camera's view by the simulated table's edges (`rgmp::calib`), as the pipeline then does
+    /// at run time: the camera's mounting error is measured in every image and undone.
+    #[arg(long)]
+    pub no_stabilize: bool,
     /// Mixture components of the GMM.
     #[arg(long, default_value_t = 6)]
     pub gmm_k: usize,
@@ -99,7 +110,12 @@ pub fn run(args: Args) -> Result<()> {
         );
     }
     let gss = Gss::offline();
-    let data = demo_samples(&episodes, target_channel.then_some(&gss));
+    let stabilize = (!args.no_stabilize).then_some(TableEdges::SIMULATED);
+    let data = demo_samples(
+        &episodes,
+        target_channel.then_some(&gss),
+        stabilize.as_ref(),
+    );
     for s in &data.skipped {
         eprintln!("warning: skipped {s}");
     }
@@ -119,9 +135,13 @@ pub fn run(args: Args) -> Result<()> {
         },
         gmm_k: args.gmm_k,
         gmm_seed: args.seed,
+        tool_space: !args.joint_space,
+        stabilize: (!args.no_stabilize).then_some(TableEdges::SIMULATED),
     };
     let sources: Vec<String> = args.demos.iter().map(|p| p.display().to_string()).collect();
+    let robot = Robot::default_arm().context("loading the embedded robot")?;
     let model = train_skill(
+        &robot,
         args.skill,
         &data.samples,
         &data.objects,

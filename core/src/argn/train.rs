@@ -131,8 +131,14 @@ pub struct TrainReport {
 /// every demonstration (with ~40 of them, 8 more samples matter for a cubic in position).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ReadoutFit {
-    /// Ridge strength, relative to the mean squared feature.
+    /// Ridge strength, relative to the mean squared feature (of the network's features, when
+    /// the target mask's have their own).
     pub lambda: f64,
+    /// The target mask's features' own ridge strength, when they have one: a readout over the
+    /// network's features and the mask's may shrink the two by different amounts, so that
+    /// noisy keypoints can be held back without holding back where GSS says the target is.
+    #[serde(default)]
+    pub lambda_target: Option<f64>,
     /// Which features the refit readout uses (the others get weight 0).
     #[serde(default)]
     pub inputs: ReadoutInputs,
@@ -202,15 +208,16 @@ fn readout_design(
     Ok(Some((phi, y)))
 }
 
-/// Ridge solution `(k, 6)` of `p w ≈ y` with strength `lambda` (relative to the mean squared
-/// feature; the last column, the bias, is not shrunk), or `None` when the system is singular.
-fn ridge(p: &DMatrix<f64>, y: &DMatrix<f64>, lambda: f64) -> Option<DMatrix<f64>> {
+/// Ridge solution `(k, 6)` of `p w ≈ y` with a strength per column (relative to the mean
+/// squared feature; the last column, the bias, is not shrunk), or `None` when the system is
+/// singular.
+fn ridge_per_column(p: &DMatrix<f64>, y: &DMatrix<f64>, lambdas: &[f64]) -> Option<DMatrix<f64>> {
     let k = p.ncols();
     let pt = p.transpose();
     let mut a = &pt * p;
     let scale = a.trace() / k as f64;
     for i in 0..k - 1 {
-        a[(i, i)] += lambda * scale;
+        a[(i, i)] += lambdas[i] * scale;
     }
     let w = a.cholesky()?.solve(&(&pt * y));
     w.iter().all(|v| v.is_finite()).then_some(w)
@@ -262,26 +269,48 @@ fn refit_readout(
     /// The best candidate so far.
     struct Candidate<'a> {
         lambda: f64,
+        lambda_target: Option<f64>,
         val_mse: f64,
         inputs: ReadoutInputs,
         cols: &'a [usize],
     }
+    let target_cols = argn.net.readout_target_columns();
+    // ARGN's readouts may shrink the target mask's columns by their own strength.
+    let target_lambdas: Vec<Option<f64>> = match (mode, &target_cols) {
+        (ReadoutMode::Network, Some(_)) => std::iter::once(None)
+            .chain(RIDGE_LAMBDAS.map(Some))
+            .collect(),
+        _ => vec![None],
+    };
+    let strengths = |cols: &[usize], lambda: f64, lambda_target: Option<f64>| -> Vec<f64> {
+        cols[..cols.len() - 1]
+            .iter()
+            .map(|c| match (&target_cols, lambda_target) {
+                (Some(t), Some(lt)) if t.contains(c) => lt,
+                _ => lambda,
+            })
+            .collect()
+    };
     let mut best: Option<Candidate> = None;
     for (inputs, cols) in &subsets {
         let (pt, pv) = (p_train.select_columns(cols), p_val.select_columns(cols));
         let (yt, yv) = (y_train.into_owned(), y_val.into_owned());
         for lambda in RIDGE_LAMBDAS {
-            let Some(w) = ridge(&pt, &yt, lambda) else {
-                continue;
-            };
-            let val_mse = mse(&pv, &w, &yv);
-            if val_mse.is_finite() && best.as_ref().is_none_or(|b| val_mse < b.val_mse) {
-                best = Some(Candidate {
-                    lambda,
-                    val_mse,
-                    inputs: *inputs,
-                    cols,
-                });
+            for &lambda_target in &target_lambdas {
+                let Some(w) = ridge_per_column(&pt, &yt, &strengths(cols, lambda, lambda_target))
+                else {
+                    continue;
+                };
+                let val_mse = mse(&pv, &w, &yv);
+                if val_mse.is_finite() && best.as_ref().is_none_or(|b| val_mse < b.val_mse) {
+                    best = Some(Candidate {
+                        lambda,
+                        lambda_target,
+                        val_mse,
+                        inputs: *inputs,
+                        cols,
+                    });
+                }
             }
         }
     }
@@ -289,7 +318,11 @@ fn refit_readout(
         return Ok(None);
     };
     // The kept candidate, fitted again on every demonstration.
-    let Some(w) = ridge(&p_all.select_columns(best.cols), &y_all, best.lambda) else {
+    let Some(w) = ridge_per_column(
+        &p_all.select_columns(best.cols),
+        &y_all,
+        &strengths(best.cols, best.lambda, best.lambda_target),
+    ) else {
         return Ok(None);
     };
     let mut full = DMatrix::zeros(n, DOF);
@@ -300,6 +333,7 @@ fn refit_readout(
     argn.net.set_readout(full.as_slice())?;
     Ok(Some(ReadoutFit {
         lambda: best.lambda,
+        lambda_target: best.lambda_target,
         inputs: best.inputs,
         val_mse_before,
         val_mse: best.val_mse,
@@ -880,14 +914,15 @@ mod tests {
                 + 0.3
                 + rand::Rng::gen_range(&mut rng, -0.1..0.1)
         });
-        let lambda = 0.01;
-        let w = ridge(&p, &y, lambda).unwrap();
-        // The gradient of |p w - y|² + λ s |w without bias|² vanishes at the solution.
+        // A strength per feature column (the bias is not shrunk).
+        let lambdas = [0.01, 0.05, 0.01];
+        let w = ridge_per_column(&p, &y, &lambdas).unwrap();
+        // The gradient of |p w - y|² + s Σ λ_d |w_d|² (bias excluded) vanishes at the solution.
         let scale = (p.transpose() * &p).trace() / k as f64;
         let mut grad = p.transpose() * (&p * &w - &y);
         for d in 0..k - 1 {
             for c in 0..2 {
-                grad[(d, c)] += lambda * scale * w[(d, c)];
+                grad[(d, c)] += lambdas[d] * scale * w[(d, c)];
             }
         }
         assert!(grad.norm() < 1e-9, "{grad}");

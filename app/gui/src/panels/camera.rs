@@ -220,6 +220,15 @@ pub fn show(state: &AppState, cache: &mut UiCache, ui: &mut Ui) -> Vec<Action> {
                 ui.weak(format!(
                     "recorded image: {from} (New scene returns to the live view)"
                 ));
+            } else if let Some(s) = trace.and_then(|t| t.stabilization) {
+                let [rx, ry, rz] = s.rotation_deg;
+                let [tx, ty] = s.translation_mm;
+                ui.weak(format!(
+                    "view corrected for the camera's mounting error ({rx:+.2}°, {ry:+.2}°, \
+                     {rz:+.2}°; {tx:+.1}, {ty:+.1} mm) from {} table-edge points, {:.2} px RMS \
+                     · hover for instance, depth and decay",
+                    s.points, s.rms_px
+                ));
             } else {
                 ui.weak("hover the image for instance, depth and decay");
             }

@@ -1,0 +1,330 @@
+//! The space a skill's networks regress in: joint angles (the paper), or the grasp's tool pose
+//! (the default), which inverse kinematics turns back into the joint target.
+//!
+//! A joint target is a strongly non-linear function of where the object is: the base turns
+//! with its bearing, the shoulder and elbow trade off with its distance. From ~40
+//! demonstrations no regressor fits that well: the `label_ceiling` example fits cubics from the
+//! grasp point's *true* position to the expert's joints and lifts 4–12 of 20 objects per class
+//! with them, against 15–20 of 20 when the same cubic predicts the tool pose and IK solves for
+//! the joints. A [`ToolPose`] is the TCP position (metres, world frame) and the tool's rotation
+//! in the *bearing frame* (the world turned by the TCP's bearing `atan2(y, x)` about z) as a
+//! rotation vector relative to the skill's reference orientation, fitted on its
+//! demonstrations. In that frame a side grasp's approach is nearly the same wherever the object
+//! stands, so the rotation part is small and smooth. The fingers are mirror images, so a tool
+//! turned by π about its axis is the same grasp: the label takes the one nearer the reference,
+//! and the decoding picks the wrist roll nearer the demonstrations'.
+//!
+//! ```
+//! use rgmp::robot::Robot;
+//! use rgmp::tool_space::TargetSpace;
+//! use rgmp::JointTarget;
+//! let robot = Robot::default_arm().unwrap();
+//! let demos = [
+//!     JointTarget([0.3, 0.5, 1.0, 0.0, 0.8, 0.1]),
+//!     JointTarget([-0.2, 0.6, 0.9, 0.0, 0.9, -0.1]),
+//! ];
+//! let space = TargetSpace::fit_tool(&robot, &demos);
+//! let label = space.label(&robot, &demos[0]);
+//! let back = space.joints(&robot, &label).unwrap();
+//! let (a, b) = (robot.tcp(&demos[0]), robot.tcp(&back));
+//! assert!((a.translation.vector - b.translation.vector).norm() < 2e-3);
+//! ```
+
+use crate::robot::{IkError, IkOptions, Robot};
+use crate::types::{JointTarget, DOF};
+use k::nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
+use serde::{Deserialize, Serialize};
+use std::f64::consts::PI;
+
+/// What a skill's network regresses (recorded in `skill.json`).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case", tag = "kind")]
+pub enum TargetSpace {
+    /// The six joint angles, radians (the paper's output).
+    Joints,
+    /// An overhead grasp (every demonstration's tool points straight down): the TCP position
+    /// and the *doubled* angle of the closing axis in the bearing frame, `[x, y, z, cos 2φ,
+    /// sin 2φ, 0]`. The closing axis is a line, not a direction (the fingers are mirror
+    /// images), so φ and φ + π are one grasp; any single angle for it jumps by π somewhere (a
+    /// can lying across the line of sight), and a regressor smooths across the jump. The
+    /// doubled angle has no jump.
+    Overhead {
+        /// As in [`TargetSpace::Tool`].
+        wrist_roll: f64,
+    },
+    /// The tool pose ([`ToolPose`]): IK gives the joints.
+    Tool {
+        /// The reference tool orientation in the bearing frame, a unit quaternion `[w, i, j, k]`.
+        reference: [f64; 4],
+        /// The demonstrations' mean wrist roll, radians: of the two wrist rolls a symmetric
+        /// gripper can grasp with, decoding picks the nearer.
+        wrist_roll: f64,
+    },
+}
+
+impl Default for TargetSpace {
+    /// Joint angles: what skill libraries written before the tool space was added regress.
+    fn default() -> Self {
+        TargetSpace::Joints
+    }
+}
+
+/// A grasp's tool pose: TCP position `[x, y, z]` (m) and the rotation vector (rad) of the tool
+/// in the bearing frame relative to the skill's reference.
+pub type ToolPose = [f64; DOF];
+
+/// Why a predicted label has no joint target.
+#[derive(Debug, Clone, thiserror::Error)]
+pub enum ToolSpaceError {
+    #[error("the predicted tool pose is not finite: {0:?}")]
+    NonFinite(ToolPose),
+    #[error("inverse kinematics of the predicted tool pose: {0}")]
+    Ik(IkError),
+}
+
+fn turn_z(angle: f64) -> UnitQuaternion<f64> {
+    UnitQuaternion::from_axis_angle(&Vector3::z_axis(), angle)
+}
+
+fn bearing(p: &Vector3<f64>) -> f64 {
+    p.y.atan2(p.x)
+}
+
+/// The tool rotation in the bearing frame relative to `reference`, of the two mirror-image
+/// grasps the one nearer it.
+fn relative(reference: &UnitQuaternion<f64>, local: &UnitQuaternion<f64>) -> Vector3<f64> {
+    let flipped = local * turn_z(PI);
+    let a = (reference.inverse() * local).scaled_axis();
+    let b = (reference.inverse() * flipped).scaled_axis();
+    if b.norm() < a.norm() {
+        b
+    } else {
+        a
+    }
+}
+
+fn wrap(a: f64) -> f64 {
+    (a + PI).rem_euclid(2.0 * PI) - PI
+}
+
+impl TargetSpace {
+    /// The tool space of a skill's demonstrations: [`TargetSpace::Overhead`] when every one
+    /// points the tool within 5° of straight down, else [`TargetSpace::Tool`] with the
+    /// reference orientation their mean in the bearing frame (two rounds of averaging rotation
+    /// vectors about the first).
+    pub fn fit_tool(robot: &Robot, demos: &[JointTarget]) -> TargetSpace {
+        let (s, c) = demos.iter().fold((0.0, 0.0), |(s, c), q| {
+            (s + q.0[DOF - 1].sin(), c + q.0[DOF - 1].cos())
+        });
+        let wrist_roll = f64::atan2(s, c);
+        let down = demos.iter().all(|q| {
+            let z = robot.tcp(q).rotation * Vector3::z();
+            -z.z > 5f64.to_radians().cos()
+        });
+        if down && !demos.is_empty() {
+            return TargetSpace::Overhead { wrist_roll };
+        }
+        let locals: Vec<UnitQuaternion<f64>> = demos
+            .iter()
+            .map(|q| {
+                let t = robot.tcp(q);
+                turn_z(-bearing(&t.translation.vector)) * t.rotation
+            })
+            .collect();
+        let mut reference = locals
+            .first()
+            .copied()
+            .unwrap_or_else(UnitQuaternion::identity);
+        for _ in 0..2 {
+            let mean = locals
+                .iter()
+                .map(|l| relative(&reference, l))
+                .fold(Vector3::zeros(), |a, r| a + r)
+                / locals.len().max(1) as f64;
+            reference *= UnitQuaternion::from_scaled_axis(mean);
+        }
+        let q = reference.quaternion();
+        TargetSpace::Tool {
+            reference: [q.w, q.i, q.j, q.k],
+            wrist_roll,
+        }
+    }
+
+    fn reference(reference: &[f64; 4]) -> UnitQuaternion<f64> {
+        UnitQuaternion::from_quaternion(k::nalgebra::Quaternion::new(
+            reference[0],
+            reference[1],
+            reference[2],
+            reference[3],
+        ))
+    }
+
+    /// The label a network is trained to regress for the joint target `q`.
+    pub fn label(&self, robot: &Robot, q: &JointTarget) -> [f64; DOF] {
+        match self {
+            TargetSpace::Joints => q.0,
+            TargetSpace::Overhead { .. } => {
+                let t = robot.tcp(q);
+                let p = t.translation.vector;
+                let y = turn_z(-bearing(&p)) * (t.rotation * Vector3::y());
+                let phi = y.y.atan2(y.x);
+                [p.x, p.y, p.z, (2.0 * phi).cos(), (2.0 * phi).sin(), 0.0]
+            }
+            TargetSpace::Tool { reference, .. } => {
+                let t = robot.tcp(q);
+                let p = t.translation.vector;
+                let local = turn_z(-bearing(&p)) * t.rotation;
+                let r = relative(&Self::reference(reference), &local);
+                [p.x, p.y, p.z, r.x, r.y, r.z]
+            }
+        }
+    }
+
+    /// The tool frame a label stands for (`None` for joint labels).
+    pub fn tool_frame(&self, label: &[f64; DOF]) -> Option<Isometry3<f64>> {
+        match self {
+            TargetSpace::Joints => None,
+            TargetSpace::Overhead { .. } => {
+                let p = Vector3::new(label[0], label[1], label[2]);
+                let phi = label[4].atan2(label[3]) / 2.0;
+                let y = turn_z(bearing(&p)) * Vector3::new(phi.cos(), phi.sin(), 0.0);
+                let z = -Vector3::z();
+                let x = y.cross(&z);
+                let rot = k::nalgebra::Rotation3::from_matrix_unchecked(
+                    k::nalgebra::Matrix3::from_columns(&[x, y, z]),
+                );
+                Some(Isometry3::from_parts(
+                    Translation3::from(p),
+                    UnitQuaternion::from_rotation_matrix(&rot),
+                ))
+            }
+            TargetSpace::Tool { reference, .. } => {
+                let p = Vector3::new(label[0], label[1], label[2]);
+                let rot = turn_z(bearing(&p))
+                    * Self::reference(reference)
+                    * UnitQuaternion::from_scaled_axis(Vector3::new(label[3], label[4], label[5]));
+                Some(Isometry3::from_parts(Translation3::from(p), rot))
+            }
+        }
+    }
+
+    /// The joint target of a predicted label. A tool pose is solved by IK from the analytic
+    /// seed, with the wrist roll nearer the demonstrations'; a pose beyond the arm's reach is
+    /// pulled back onto it, and one IK cannot reach within the joint limits gives IK's nearest
+    /// configuration: the arm goes as near as it can and execution decides.
+    pub fn joints(&self, robot: &Robot, label: &[f64; DOF]) -> Result<JointTarget, ToolSpaceError> {
+        if !label.iter().all(|v| v.is_finite()) {
+            return Err(ToolSpaceError::NonFinite(*label));
+        }
+        let (
+            TargetSpace::Tool { wrist_roll, .. } | TargetSpace::Overhead { wrist_roll },
+            Some(mut tcp),
+        ) = (self, self.tool_frame(label))
+        else {
+            return Ok(JointTarget(*label));
+        };
+        let shoulder = robot.shoulder();
+        let from_shoulder = tcp.translation.vector - shoulder;
+        let reach = robot.max_reach() * 0.995;
+        if from_shoulder.norm() > reach {
+            tcp.translation.vector = shoulder + from_shoulder.normalize() * reach;
+        }
+        let flipped = Isometry3::from_parts(tcp.translation, tcp.rotation * turn_z(PI));
+        let (sa, sb) = (
+            crate::expert::seed_for(robot, &tcp),
+            crate::expert::seed_for(robot, &flipped),
+        );
+        let off = |q: &JointTarget| wrap(q.0[DOF - 1] - wrist_roll).abs();
+        let (tcp, seed) = if off(&sb) < off(&sa) {
+            (flipped, sb)
+        } else {
+            (tcp, sa)
+        };
+        let opts = IkOptions {
+            restarts: 4,
+            ..IkOptions::default()
+        };
+        match robot.ik(&tcp, &seed, &opts) {
+            Ok(s) => Ok(s.joints),
+            Err(IkError::NotConverged { best, .. }) => Ok(best),
+            Err(e) => Err(ToolSpaceError::Ik(e)),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::scene::{Scene, SceneConfig};
+    use crate::{expert, Skill};
+
+    /// The expert's targets of every skill, labelled and decoded again, put the tool where
+    /// they did: the label loses nothing IK cannot give back.
+    #[test]
+    fn labels_of_expert_targets_decode_to_the_same_grasp() {
+        let robot = Robot::default_arm().unwrap();
+        for (skill, object) in [
+            (Skill::SideGrasp, "fanta"),
+            (Skill::SideGrasp, "hand"),
+            (Skill::LiftUp, "squashed_coke"),
+            (Skill::TopPinch, "tissue"),
+        ] {
+            let targets: Vec<JointTarget> = (0..12u64)
+                .filter_map(|s| {
+                    let scene =
+                        Scene::generate(&SceneConfig::new(4_400 + s, &[object]), &robot).ok()?;
+                    expert::plan(&scene, &robot, 0, skill)
+                        .ok()
+                        .map(|p| p.joints)
+                })
+                .collect();
+            assert!(targets.len() >= 10, "{object}: {} plans", targets.len());
+            let space = TargetSpace::fit_tool(&robot, &targets);
+            for q in &targets {
+                let label = space.label(&robot, q);
+                match (skill, space) {
+                    // Overhead grasps: the doubled angle is a unit vector.
+                    (Skill::LiftUp | Skill::TopPinch, TargetSpace::Overhead { .. }) => {
+                        let n = (label[3].powi(2) + label[4].powi(2)).sqrt();
+                        assert!((n - 1.0).abs() < 1e-9 && label[5] == 0.0, "{label:?}");
+                    }
+                    // In the bearing frame a side grasp's rotation stays small (under 60°).
+                    (Skill::SideGrasp, TargetSpace::Tool { .. }) => {
+                        let r = Vector3::new(label[3], label[4], label[5]).norm();
+                        assert!(
+                            r < 60f64.to_radians(),
+                            "{object}: rotation {r} in {label:?}"
+                        );
+                    }
+                    other => panic!("{object}: {other:?}"),
+                }
+                let back = space.joints(&robot, &label).unwrap();
+                let (a, b) = (robot.tcp(q), robot.tcp(&back));
+                let dp = (a.translation.vector - b.translation.vector).norm();
+                // The same grasp, or its mirror image (turned by π about the tool axis).
+                let angle = (a.rotation.inverse() * b.rotation).angle();
+                let mirrored = (a.rotation.inverse() * b.rotation * turn_z(PI)).angle();
+                assert!(dp < 2e-3, "{object}: {dp} m");
+                assert!(
+                    angle.min(mirrored) < 1f64.to_radians(),
+                    "{object}: {angle} rad"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn a_non_finite_label_is_an_error_and_joint_labels_pass_through() {
+        let robot = Robot::default_arm().unwrap();
+        let q = JointTarget([0.3, 0.5, 1.0, 0.0, 0.8, 0.1]);
+        let space = TargetSpace::fit_tool(&robot, &[q]);
+        let mut label = space.label(&robot, &q);
+        label[2] = f64::NAN;
+        assert!(matches!(
+            space.joints(&robot, &label),
+            Err(ToolSpaceError::NonFinite(_))
+        ));
+        assert_eq!(TargetSpace::Joints.label(&robot, &q), q.0);
+        assert_eq!(TargetSpace::Joints.joints(&robot, &q.0).unwrap(), q);
+    }
+}
