@@ -198,9 +198,11 @@ pub fn write_demo_report(
     );
     let _ = writeln!(
         md,
-        "Median per step over {} steps: GSS {:.1} ms, ARGN {:.1} ms, GMM {:.3} ms, FK {:.2} ms, \
-         total {:.1} ms (including the physics execution of a* and a_in).\n",
+        "Median per step over {} steps: camera correction {:.1} ms, GSS {:.1} ms, ARGN {:.1} ms, \
+         GMM {:.3} ms, FK {:.2} ms, total {:.1} ms (including the physics execution of a* and \
+         a_in).\n",
         traces.len(),
+        median(traces.iter().map(|t| t.timings.calib_ms).collect()),
         median(traces.iter().map(|t| t.timings.gss_ms).collect()),
         median(traces.iter().map(|t| t.timings.argn_ms).collect()),
         median(traces.iter().map(|t| t.timings.gmm_ms).collect()),

@@ -59,12 +59,14 @@ fn main() {
     for (text, obs) in observations.iter().take(6) {
         rgmp.step(text, obs).unwrap();
     }
-    let (mut gss, mut argn, mut gmm, mut fk, mut total) = (vec![], vec![], vec![], vec![], vec![]);
+    let (mut calib, mut gss, mut argn, mut gmm, mut fk, mut total) =
+        (vec![], vec![], vec![], vec![], vec![], vec![]);
     for i in 0..steps {
         let (text, obs) = &observations[i % observations.len()];
         let t = Instant::now();
         let tr = rgmp.step(text, obs).unwrap();
         total.push(t.elapsed().as_secs_f64() * 1e3);
+        calib.push(tr.timings.calib_ms);
         gss.push(tr.timings.gss_ms);
         argn.push(tr.timings.argn_ms);
         gmm.push(tr.timings.gmm_ms);
@@ -81,9 +83,11 @@ fn main() {
         .unwrap_or_default();
     println!(
         "{steps} steps on 640x480 with depth ({} threads, ARGN widths {preset}): median total \
-         {:.1} ms (goal <= 16 ms): GSS {:.1} ms, ARGN {:.1} ms, GMM {:.3} ms, FK {:.3} ms",
+         {:.1} ms (goal <= 16 ms): camera correction {:.1} ms, GSS {:.1} ms, ARGN {:.1} ms, \
+         GMM {:.3} ms, FK {:.3} ms",
         rayon::current_num_threads(),
         median(total),
+        median(calib),
         median(gss),
         median(argn),
         median(gmm),

@@ -259,7 +259,10 @@ fn demo_quick_evaluation_reaches_its_floor() {
     let (lifted, n2) = total("acc");
     assert_eq!((n, n2), (18, 18), "{r}");
     assert!(right as f64 >= 0.9 * n as f64, "Acc_s {right}/{n}");
-    assert!(lifted >= 5, "Acc {lifted}/{n}: fewer than 5 trials lifted their object");
+    assert!(
+        lifted >= 5,
+        "Acc {lifted}/{n}: fewer than 5 trials lifted their object"
+    );
 }
 
 #[test]

@@ -213,6 +213,7 @@ fn write_trace(
     let s = paths::SCALARS;
     let m = &t.timings;
     for (name, v) in [
+        ("calib", m.calib_ms),
         ("gss", m.gss_ms),
         ("argn", m.argn_ms),
         ("gmm", m.gmm_ms),
