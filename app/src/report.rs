@@ -146,7 +146,7 @@ pub fn write_demo_report(
     let _ = writeln!(md, "\n## Training\n");
     let _ = writeln!(
         md,
-        "| skill | method | demos | objects | epochs (best) | val MSE | mean predictor | readout | train s |\n|---|---|---|---|---|---|---|---|---|"
+        "| skill | method | demos | objects | epochs (best) | val MSE | mean predictor | readout | regresses | train s |\n|---|---|---|---|---|---|---|---|---|---|"
     );
     let libraries = std::iter::once(skills).chain(baselines.iter().map(|b| b.skills));
     for library in libraries {
@@ -154,7 +154,7 @@ pub fn write_demo_report(
             let m = &library.get(skill)?.meta;
             let _ = writeln!(
                 md,
-                "| {skill} | {} | {} | {} | {} ({}) | {} | {} | {} | {:.0} |",
+                "| {skill} | {} | {} | {} | {} ({}) | {} | {} | {} | {} | {:.0} |",
                 m.method,
                 m.demos,
                 m.objects.join(", "),
@@ -164,6 +164,7 @@ pub fn write_demo_report(
                 m.mean_baseline_val_mse
                     .map_or("-".into(), |v| format!("{v:.3}")),
                 readout_summary(m.readout.as_ref()),
+                m.target_space.describe(),
                 m.train_seconds
             );
         }

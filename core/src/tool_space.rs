@@ -150,6 +150,21 @@ impl TargetSpace {
         }
     }
 
+    /// What the network regresses, for tables and panels.
+    ///
+    /// ```
+    /// assert_eq!(rgmp::tool_space::TargetSpace::Joints.describe(), "the joint angles");
+    /// ```
+    pub fn describe(&self) -> &'static str {
+        match self {
+            TargetSpace::Joints => "the joint angles",
+            TargetSpace::Overhead { .. } => {
+                "the tool position and doubled closing-axis angle (IK gives the joints)"
+            }
+            TargetSpace::Tool { .. } => "the tool pose (IK gives the joints)",
+        }
+    }
+
     fn reference(reference: &[f64; 4]) -> UnitQuaternion<f64> {
         UnitQuaternion::from_quaternion(k::nalgebra::Quaternion::new(
             reference[0],

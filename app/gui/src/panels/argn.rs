@@ -29,8 +29,9 @@ pub fn show(state: &AppState, cache: &mut UiCache, ui: &mut Ui) -> Vec<Action> {
                 ))
             ));
             ui.label(format!(
-                "readout: {}",
-                rgmp::skills::readout_summary(m.meta.readout.as_ref())
+                "readout: {} · regresses {}",
+                rgmp::skills::readout_summary(m.meta.readout.as_ref()),
+                m.meta.target_space.describe()
             ));
         }
     }
