@@ -403,42 +403,49 @@ pub fn warp_to_nominal(
         return (img.clone(), depth.map(<[f32]>::to_vec));
     };
     let src = img.as_raw();
-    let mut out = vec![0u8; src.len()];
-    let mut dout = depth.map(|d| vec![0f32; d.len()]);
-    let map = |x: u32, y: u32| {
-        let (u, v) = (x as f64 + 0.5, y as f64 + 0.5);
-        let z = hm[(2, 0)] * u + hm[(2, 1)] * v + hm[(2, 2)];
-        let sx = (hm[(0, 0)] * u + hm[(0, 1)] * v + hm[(0, 2)]) / z - 0.5;
-        let sy = (hm[(1, 0)] * u + hm[(1, 1)] * v + hm[(1, 2)]) / z - 0.5;
-        (
-            sx.clamp(0.0, w as f64 - 1.0) as f32,
-            sy.clamp(0.0, h as f64 - 1.0) as f32,
-        )
-    };
+    let (wu, hu) = (w as usize, h as usize);
     // Nearest sample, for the image as for depth: each output pixel keeps one source pixel's
     // colour *and* depth, as a camera's registered pair has them (a blended colour at an
     // object's outline beside a depth from the table behind it would be a point that does
-    // not exist, and GSS's metric cues read the extremes of a mask's points).
-    out.par_chunks_mut(3 * w as usize)
-        .enumerate()
-        .for_each(|(y, row)| {
-            for x in 0..w {
-                let (sx, sy) = map(x, y as u32);
-                let i = (sy.round() as usize * w as usize + sx.round() as usize) * 3;
-                row[x as usize * 3..x as usize * 3 + 3].copy_from_slice(&src[i..i + 3]);
+    // not exist, and GSS's metric cues read the extremes of a mask's points). The source
+    // pixel of each output pixel is found once, for both.
+    let c: [f64; 9] = std::array::from_fn(|k| hm[(k / 3, k % 3)]);
+    let (xmax, ymax) = (w as f64 - 1.0, h as f64 - 1.0);
+    let mut source = vec![0u32; wu * hu];
+    source.par_chunks_mut(wu).enumerate().for_each(|(y, row)| {
+        let v = y as f64 + 0.5;
+        // Numerators and denominator are affine in u: step them along the row.
+        let (mut nx, mut ny, mut nz) = (
+            c[0] * 0.5 + c[1] * v + c[2],
+            c[3] * 0.5 + c[4] * v + c[5],
+            c[6] * 0.5 + c[7] * v + c[8],
+        );
+        for s in row.iter_mut() {
+            let inv = 1.0 / nz;
+            // Rounded to the nearest pixel centre: + 0.5 − 0.5, then truncation (≥ 0).
+            let sx = (nx * inv).clamp(0.0, xmax) as usize;
+            let sy = (ny * inv).clamp(0.0, ymax) as usize;
+            *s = (sy * wu + sx) as u32;
+            nx += c[0];
+            ny += c[3];
+            nz += c[6];
+        }
+    });
+    let mut out = vec![0u8; src.len()];
+    out.par_chunks_mut(3 * wu)
+        .zip(source.par_chunks(wu))
+        .for_each(|(row, idx)| {
+            for (px, &i) in row.chunks_exact_mut(3).zip(idx) {
+                let i = i as usize * 3;
+                px.copy_from_slice(&src[i..i + 3]);
             }
         });
-    if let (Some(d), Some(dout)) = (depth, dout.as_mut()) {
-        dout.par_chunks_mut(w as usize)
-            .enumerate()
-            .for_each(|(y, row)| {
-                for x in 0..w {
-                    let (sx, sy) = map(x, y as u32);
-                    let (xi, yi) = (sx.round() as usize, sy.round() as usize);
-                    row[x as usize] = d[yi * w as usize + xi];
-                }
-            });
-    }
+    let dout = depth.map(|d| {
+        source
+            .par_iter()
+            .map(|&i| d[i as usize])
+            .collect::<Vec<f32>>()
+    });
     let rgb = RgbImage::from_raw(w, h, out).expect("same size as the input");
     (rgb, dout)
 }
@@ -527,14 +534,10 @@ mod tests {
     fn no_correction_is_the_identity_warp() {
         let nominal = Camera::head(64, 48);
         let img = RgbImage::from_fn(64, 48, |x, y| Rgb([(x * 4) as u8, (y * 5) as u8, 7]));
-        let (out, _) = warp_to_nominal(&img, None, &nominal, &Isometry3::identity());
-        let diff = img
-            .as_raw()
-            .iter()
-            .zip(out.as_raw())
-            .map(|(a, b)| (*a as i32 - *b as i32).abs())
-            .max()
-            .unwrap();
-        assert!(diff <= 1, "{diff}");
+        let depth: Vec<f32> = (0..64 * 48).map(|i| i as f32).collect();
+        let (out, d) = warp_to_nominal(&img, Some(&depth), &nominal, &Isometry3::identity());
+        // Nearest sample: every pixel (and its depth) is its own.
+        assert_eq!(out, img);
+        assert_eq!(d.unwrap(), depth);
     }
 }
