@@ -172,6 +172,36 @@ fn joints_of(robot: &Robot, v: &[f64; 6], reference: &UnitQuaternion<f64>) -> Op
     }
 }
 
+/// How many test scenes per object the joints `predict` gives lift their object in physics.
+fn lifted(
+    robot: &Robot,
+    skill: Skill,
+    tests: &[Case],
+    predict: impl Fn(&Case) -> JointTarget,
+) -> String {
+    let mut per: BTreeMap<String, (usize, usize)> = BTreeMap::new();
+    for c in tests {
+        let ok = physics::execute(
+            &c.scene,
+            robot,
+            0,
+            skill,
+            &predict(c),
+            &physics::PhysicsOptions::default(),
+        )
+        .map(|r| r.success)
+        .unwrap_or(false);
+        let e = per.entry(c.object.clone()).or_default();
+        e.0 += usize::from(ok);
+        e.1 += 1;
+    }
+    let cells: Vec<String> = per
+        .iter()
+        .map(|(o, (k, n))| format!("{o} {k}/{n}"))
+        .collect();
+    cells.join(", ")
+}
+
 fn main() {
     let robot = Robot::default_arm().expect("embedded arm");
     for (i, skill) in Skill::ALL.into_iter().enumerate() {
@@ -209,27 +239,7 @@ fn main() {
                 })
             })
             .collect();
-        let mut per: BTreeMap<String, (usize, usize)> = BTreeMap::new();
-        for c in &tests {
-            let ok = physics::execute(
-                &c.scene,
-                &robot,
-                0,
-                skill,
-                &c.joints,
-                &physics::PhysicsOptions::default(),
-            )
-            .map(|r| r.success)
-            .unwrap_or(false);
-            let e = per.entry(c.object.clone()).or_default();
-            e.0 += usize::from(ok);
-            e.1 += 1;
-        }
-        let cells: Vec<String> = per
-            .iter()
-            .map(|(o, (k, n))| format!("{o} {k}/{n}"))
-            .collect();
-        println!("  expert: {}", cells.join(", "));
+        println!("  expert: {}", lifted(&robot, skill, &tests, |c| c.joints));
         let t0 = robot.tcp(&train[0].joints);
         let b0 = t0.translation.vector.y.atan2(t0.translation.vector.x);
         let reference = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), -b0) * t0.rotation;
@@ -263,35 +273,17 @@ fn main() {
                 .lu()
                 .solve(&(x.transpose() * y))
                 .expect("ridge");
-            let mut per: BTreeMap<String, (usize, usize)> = BTreeMap::new();
-            for c in &tests {
+            let predict = |c: &Case| {
                 let f = DMatrix::from_row_slice(1, n, &row(c, skill, &targets, kind));
                 let q = f * &w;
                 let v: [f64; 6] = std::array::from_fn(|j| q[(0, j)]);
-                let q = if task {
+                if task {
                     joints_of(&robot, &v, &reference).unwrap_or(JointTarget(v))
                 } else {
                     JointTarget(v)
-                };
-                let ok = physics::execute(
-                    &c.scene,
-                    &robot,
-                    0,
-                    skill,
-                    &q,
-                    &physics::PhysicsOptions::default(),
-                )
-                .map(|r| r.success)
-                .unwrap_or(false);
-                let e = per.entry(c.object.clone()).or_default();
-                e.0 += usize::from(ok);
-                e.1 += 1;
-            }
-            let cells: Vec<String> = per
-                .iter()
-                .map(|(o, (k, n))| format!("{o} {k}/{n}"))
-                .collect();
-            println!("  {name}: {}", cells.join(", "));
+                }
+            };
+            println!("  {name}: {}", lifted(&robot, skill, &tests, predict));
         }
     }
 }

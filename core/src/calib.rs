@@ -49,10 +49,10 @@ pub struct TableEdges {
 }
 
 impl TableEdges {
-    /// The simulated world's table (`scene::Table`).
+    /// The simulated world's table ([`crate::scene::Table::SIMULATED`]).
     pub const SIMULATED: TableEdges = TableEdges {
-        x: [-0.35, 1.05],
-        y: [-0.75, 0.75],
+        x: crate::scene::Table::SIMULATED.x,
+        y: crate::scene::Table::SIMULATED.y,
         z: 0.0,
     };
 

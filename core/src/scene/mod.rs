@@ -119,6 +119,15 @@ pub struct Table {
     pub thickness: f64,
 }
 
+impl Table {
+    /// The simulated world's table: 1.4 m × 1.5 m, the arm's base 0.35 m from its near edge.
+    pub const SIMULATED: Table = Table {
+        x: [-0.35, 1.05],
+        y: [-0.75, 0.75],
+        thickness: 0.04,
+    };
+}
+
 /// Where objects may be placed: an annulus sector in front of the robot.
 ///
 /// The inner radius is where the default arm still side-grasps a can with the nominal (radial)
@@ -282,11 +291,7 @@ impl Scene {
             })
             .collect();
 
-        let table = Table {
-            x: [-0.35, 1.05],
-            y: [-0.75, 0.75],
-            thickness: 0.04,
-        };
+        let table = Table::SIMULATED;
         let workspace = Workspace::DEFAULT;
         let base = Scene {
             seed: cfg.seed,
