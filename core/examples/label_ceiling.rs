@@ -18,15 +18,15 @@
 //!
 //! `cargo run --release -p rgmp --no-default-features --example label_ceiling`
 
-use k::nalgebra::{DMatrix, Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
+use k::nalgebra::{DMatrix, Point3, Vector3};
 use rgmp::calib::{self, TableEdges};
 use rgmp::collect::distractors_for;
 use rgmp::collect::Distractors;
 use rgmp::library::skill_targets;
-use rgmp::robot::IkOptions;
 use rgmp::robot::Robot;
 use rgmp::scene::{catalog::OBJECT_NAMES, Scene, SceneConfig};
 use rgmp::scene::{Camera, RenderOptions};
+use rgmp::tool_space::TargetSpace;
 use rgmp::{expert, physics, JointTarget, Skill};
 use std::collections::BTreeMap;
 
@@ -140,38 +140,6 @@ fn case(robot: &Robot, skill: Skill, target: &str, seed: u64) -> Option<Case> {
     })
 }
 
-/// The TCP pose of joints as 6 numbers: position, then the rotation vector of the tool frame
-/// in the bearing frame (turned by −atan2(y, x) about z) relative to `reference`, its closing
-/// axis sign chosen nearer the reference (the fingers are mirror images).
-fn pose_of(robot: &Robot, q: &JointTarget, reference: &UnitQuaternion<f64>) -> [f64; 6] {
-    let t = robot.tcp(q);
-    let p = t.translation.vector;
-    let b = p.y.atan2(p.x);
-    let local = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), -b) * t.rotation;
-    let flipped = local * UnitQuaternion::from_axis_angle(&Vector3::z_axis(), std::f64::consts::PI);
-    let r = [local, flipped]
-        .into_iter()
-        .map(|l| (reference.inverse() * l).scaled_axis())
-        .min_by(|a, b| a.norm().total_cmp(&b.norm()))
-        .unwrap();
-    [p.x, p.y, p.z, r.x, r.y, r.z]
-}
-
-fn joints_of(robot: &Robot, v: &[f64; 6], reference: &UnitQuaternion<f64>) -> Option<JointTarget> {
-    let p = Vector3::new(v[0], v[1], v[2]);
-    let b = p.y.atan2(p.x);
-    let rot = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), b)
-        * reference
-        * UnitQuaternion::from_scaled_axis(Vector3::new(v[3], v[4], v[5]));
-    let tcp = Isometry3::from_parts(Translation3::from(p), rot);
-    let seed = expert::seed_for(robot, &tcp);
-    match robot.ik(&tcp, &seed, &IkOptions::default()) {
-        Ok(s) => Some(s.joints),
-        Err(rgmp::robot::IkError::NotConverged { best, .. }) => Some(best),
-        Err(_) => None,
-    }
-}
-
 /// How many test scenes per object the joints `predict` gives lift their object in physics.
 fn lifted(
     robot: &Robot,
@@ -240,9 +208,9 @@ fn main() {
             })
             .collect();
         println!("  expert: {}", lifted(&robot, skill, &tests, |c| c.joints));
-        let t0 = robot.tcp(&train[0].joints);
-        let b0 = t0.translation.vector.y.atan2(t0.translation.vector.x);
-        let reference = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), -b0) * t0.rotation;
+        // The label space training ships (`rgmp::tool_space`), fitted on these demonstrations.
+        let demos: Vec<JointTarget> = train.iter().map(|c| c.joints).collect();
+        let space = TargetSpace::fit_tool(&robot, &demos);
         for (name, kind, task) in [
             ("world", Input::World, false),
             ("pixel", Input::Pixel, false),
@@ -262,7 +230,7 @@ fn main() {
                 .iter()
                 .map(|c| {
                     if task {
-                        pose_of(&robot, &c.joints, &reference)
+                        space.label(&robot, &c.joints)
                     } else {
                         c.joints.0
                     }
@@ -278,7 +246,7 @@ fn main() {
                 let q = f * &w;
                 let v: [f64; 6] = std::array::from_fn(|j| q[(0, j)]);
                 if task {
-                    joints_of(&robot, &v, &reference).unwrap_or(JointTarget(v))
+                    space.joints(&robot, &v).unwrap_or(JointTarget(v))
                 } else {
                     JointTarget(v)
                 }

@@ -122,15 +122,23 @@ pub struct Stabilization {
 }
 
 impl Stabilization {
-    /// Where a pixel of the corrected view lies in the image as taken (exact on the plane
-    /// [`WARP_PLANE_Z`]): to compare a box found in the corrected view with one in the original.
-    pub fn raw_pixel(&self, nominal: &Camera, p: [f64; 2]) -> Option<[f64; 2]> {
+    /// A box `[x1, y1, x2, y2]` of the corrected view as a box of the image as taken: the
+    /// bounding box of its corners there (exact on the plane [`WARP_PLANE_Z`]), to compare a
+    /// box found in the corrected view with one in the original. `None` when the corners do
+    /// not map (a degenerate correction).
+    pub fn raw_box(&self, nominal: &Camera, b: &[f64; 4]) -> Option<[f64; 4]> {
         let h = plane_homography(nominal, &nominal.perturbed(&self.delta()), WARP_PLANE_Z)?;
-        let z = h[(2, 0)] * p[0] + h[(2, 1)] * p[1] + h[(2, 2)];
-        Some([
-            (h[(0, 0)] * p[0] + h[(0, 1)] * p[1] + h[(0, 2)]) / z,
-            (h[(1, 0)] * p[0] + h[(1, 1)] * p[1] + h[(1, 2)]) / z,
-        ])
+        let mut out = [f64::MAX, f64::MAX, f64::MIN, f64::MIN];
+        for [u, v] in [[b[0], b[1]], [b[2], b[1]], [b[2], b[3]], [b[0], b[3]]] {
+            let z = h[(2, 0)] * u + h[(2, 1)] * v + h[(2, 2)];
+            let x = (h[(0, 0)] * u + h[(0, 1)] * v + h[(0, 2)]) / z;
+            let y = (h[(1, 0)] * u + h[(1, 1)] * v + h[(1, 2)]) / z;
+            if !(x.is_finite() && y.is_finite()) {
+                return None;
+            }
+            out = [out[0].min(x), out[1].min(y), out[2].max(x), out[3].max(y)];
+        }
+        Some(out)
     }
 
     /// The camera-frame correction as an isometry.
@@ -257,6 +265,17 @@ fn residuals(camera: &Camera, table: &TableEdges, points: &[EdgePoint]) -> Vec<f
 
 /// Gauss–Newton on the five correction parameters.
 fn fit(nominal: &Camera, table: &TableEdges, points: &[EdgePoint]) -> SVector<f64, 5> {
+    // A prior toward no error: the edges are far and nearly one plane, so a sideways
+    // translation and a pan explain them almost alike; the prior (a few mm, under a degree,
+    // against edge points good to about 0.3 px) settles that direction.
+    let prior = SMatrix::<f64, 5, 5>::from_diagonal(&SVector::<f64, 5>::from_fn(|k, _| {
+        let sigma = if k < 3 {
+            PRIOR_ROTATION_RAD
+        } else {
+            PRIOR_TRANSLATION_M
+        };
+        (EDGE_NOISE_PX / sigma).powi(2)
+    }));
     let mut p = SVector::<f64, 5>::zeros();
     for _ in 0..8 {
         let r0 = residuals(&nominal.perturbed(&delta_of(&p)), table, points);
@@ -276,18 +295,6 @@ fn fit(nominal: &Camera, table: &TableEdges, points: &[EdgePoint]) -> SVector<f6
             jtj += j * j.transpose();
             jtr += j * r0[i];
         }
-        // A prior toward no error: the edges are far and nearly one plane, so a sideways
-        // translation and a pan explain them almost alike; the prior (a few mm, under a
-        // degree, against edge points good to about 0.3 px) settles that direction.
-        let prior = SVector::<f64, 5>::from_fn(|k, _| {
-            let sigma = if k < 3 {
-                PRIOR_ROTATION_RAD
-            } else {
-                PRIOR_TRANSLATION_M
-            };
-            (EDGE_NOISE_PX / sigma).powi(2)
-        });
-        let prior = SMatrix::<f64, 5, 5>::from_diagonal(&prior);
         jtj += prior;
         jtr += prior * p;
         let Some(step) = jtj.lu().solve(&(-jtr)) else {

@@ -106,7 +106,7 @@ pub fn nominal_approach(scene: &Scene, object: usize, spec: &GraspSpec) -> Vecto
 }
 
 /// A TCP frame with tool axis `z` and closing axis `y`.
-fn frame(p: Point3<f64>, z: Vector3<f64>, y: Vector3<f64>) -> Isometry3<f64> {
+pub(crate) fn frame(p: Point3<f64>, z: Vector3<f64>, y: Vector3<f64>) -> Isometry3<f64> {
     let z = z.normalize();
     let y = (y - z * y.dot(&z)).normalize();
     let x = y.cross(&z);
@@ -211,7 +211,8 @@ pub fn seed_for(robot: &Robot, tcp: &Isometry3<f64>) -> JointTarget {
     robot.clamp(&JointTarget([q1, q2, q3, 0.0, q5, wrap(q6)]))
 }
 
-fn wrap(a: f64) -> f64 {
+/// `a` wrapped into [−π, π).
+pub(crate) fn wrap(a: f64) -> f64 {
     (a + std::f64::consts::PI).rem_euclid(2.0 * std::f64::consts::PI) - std::f64::consts::PI
 }
 

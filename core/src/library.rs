@@ -318,7 +318,7 @@ pub fn build_library(
         if done == SkillProgress::ToDo {
             record_skill_demos(cfg, robot, skill, &path, &mut progress)?;
         }
-        let data = read_demos(&path, skill, gss, &mut progress)?;
+        let data = read_demos(cfg, &path, skill, gss, &mut progress)?;
         times.collect_s += t.elapsed().as_secs_f64();
 
         let t = Instant::now();
@@ -350,7 +350,7 @@ pub fn train_from_recorded(
     let mut models = Vec::new();
     for skill in Skill::ALL {
         let path = cfg.out.join("demos").join(format!("{skill}.mcap"));
-        let data = read_demos(&path, skill, gss, &mut progress)?;
+        let data = read_demos(cfg, &path, skill, gss, &mut progress)?;
         progress(BuildProgress::Training {
             skill,
             demos: data.samples.len(),
@@ -365,17 +365,16 @@ pub fn train_from_recorded(
 
 /// The training samples of `skill`'s recording (GSS masks, as at run time).
 fn read_demos(
+    cfg: &LibraryBuild,
     path: &Path,
     skill: Skill,
     gss: &Gss,
     progress: &mut impl FnMut(BuildProgress),
 ) -> Result<DemoSamples, BuildError> {
     let episodes = read_episodes(path, &EpisodeFilter::default().skill(skill))?;
-    let data = demo_samples(
-        &episodes,
-        Some(gss),
-        Some(&crate::calib::TableEdges::SIMULATED),
-    );
+    // Stabilised as the build's training says (and so its skills, at run time).
+    let stabilize = cfg.training(Method::Argn).stabilize;
+    let data = demo_samples(&episodes, Some(gss), stabilize.as_ref());
     for s in &data.skipped {
         progress(BuildProgress::Skipped {
             skill,

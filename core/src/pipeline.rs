@@ -51,30 +51,6 @@ pub struct GroundTruth<'a> {
     pub object: usize,
 }
 
-/// A box of the corrected view as a box of the image as taken (the bounding box of its
-/// corners there), to compare with the renderer's.
-fn raw_box(b: &BoxPx, stabilization: Option<(&crate::calib::Stabilization, &Camera)>) -> BoxPx {
-    let Some((s, camera)) = stabilization else {
-        return *b;
-    };
-    let corners = [[b[0], b[1]], [b[2], b[1]], [b[2], b[3]], [b[0], b[3]]];
-    let mapped: Vec<[f64; 2]> = corners
-        .iter()
-        .filter_map(|c| s.raw_pixel(camera, *c))
-        .collect();
-    if mapped.len() < 4 {
-        return *b;
-    }
-    let fold =
-        |f: fn(f64, f64) -> f64, i: usize, init: f64| mapped.iter().map(|p| p[i]).fold(init, f);
-    [
-        fold(f64::min, 0, f64::MAX),
-        fold(f64::min, 1, f64::MAX),
-        fold(f64::max, 0, f64::MIN),
-        fold(f64::max, 1, f64::MIN),
-    ]
-}
-
 /// The GMM refinement the pipeline, the CLI and the app use unless told otherwise: none.
 /// Measured on `rgmp demo`'s default skills (2026-12-18, the same 60 evaluation scenes, Acc
 /// summed over the six objects): ARGN 6/60 with `none`, 6/60 with `project`, 0/60 with
@@ -304,10 +280,10 @@ impl Rgmp {
             Some(gt) => {
                 let (tt, poses) = self.score(
                     gt,
-                    raw_box(
-                        &gss.target.bbox_px,
-                        stabilized.as_ref().map(|s| (&s.stabilization, &obs.camera)),
-                    ),
+                    stabilized
+                        .as_ref()
+                        .and_then(|s| s.stabilization.raw_box(&obs.camera, &gss.target.bbox_px))
+                        .unwrap_or(gss.target.bbox_px),
                     skill,
                     &a_in,
                     &a_star,
@@ -321,8 +297,12 @@ impl Rgmp {
 
         Ok(Trace {
             instruction: instruction.to_string(),
-            image: rgb.clone(),
-            stabilization: stabilized.map(|s| s.stabilization),
+            stabilization: stabilized.as_ref().map(|s| s.stabilization),
+            // The corrected view is moved into the trace; only a raw image is copied.
+            image: match stabilized {
+                Some(s) => s.rgb,
+                None => obs.rgb.clone(),
+            },
             stabilization_failed,
             camera: obs.camera,
             tcp_a_in: pose_in.world_from_tcp.translation.vector.into(),

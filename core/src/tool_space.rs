@@ -30,6 +30,7 @@
 //! assert!((a.translation.vector - b.translation.vector).norm() < 2e-3);
 //! ```
 
+use crate::expert::{frame, wrap};
 use crate::robot::{IkError, IkOptions, Robot};
 use crate::types::{JointTarget, DOF};
 use k::nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
@@ -101,10 +102,6 @@ fn relative(reference: &UnitQuaternion<f64>, local: &UnitQuaternion<f64>) -> Vec
     } else {
         a
     }
-}
-
-fn wrap(a: f64) -> f64 {
-    (a + PI).rem_euclid(2.0 * PI) - PI
 }
 
 impl TargetSpace {
@@ -203,15 +200,7 @@ impl TargetSpace {
                 let p = Vector3::new(label[0], label[1], label[2]);
                 let phi = label[4].atan2(label[3]) / 2.0;
                 let y = turn_z(bearing(&p)) * Vector3::new(phi.cos(), phi.sin(), 0.0);
-                let z = -Vector3::z();
-                let x = y.cross(&z);
-                let rot = k::nalgebra::Rotation3::from_matrix_unchecked(
-                    k::nalgebra::Matrix3::from_columns(&[x, y, z]),
-                );
-                Some(Isometry3::from_parts(
-                    Translation3::from(p),
-                    UnitQuaternion::from_rotation_matrix(&rot),
-                ))
+                Some(frame(p.into(), -Vector3::z(), y))
             }
             TargetSpace::Tool { reference, .. } => {
                 let p = Vector3::new(label[0], label[1], label[2]);

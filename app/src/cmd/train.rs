@@ -136,7 +136,7 @@ pub fn run(args: Args) -> Result<()> {
         gmm_k: args.gmm_k,
         gmm_seed: args.seed,
         tool_space: !args.joint_space,
-        stabilize: (!args.no_stabilize).then_some(TableEdges::SIMULATED),
+        stabilize,
     };
     let sources: Vec<String> = args.demos.iter().map(|p| p.display().to_string()).collect();
     let robot = Robot::default_arm().context("loading the embedded robot")?;
