@@ -90,7 +90,8 @@ pub fn write_demo_report(
             md,
             "The same scenes, GSS decisions, GMM refinement and physics; only a_in's predictor \
              differs. `mask-poly`: a ridge-fitted cubic in the GSS mask's centroid with its size \
-             and spread, no network.\n"
+             and spread, and GSS's measured target geometry (footprint centre, height, axis), \
+             which ARGN's readout reads too; no network.\n"
         );
         md.push_str(&method_comparison(eval, baselines));
         for b in baselines {

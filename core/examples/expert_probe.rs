@@ -51,10 +51,13 @@ fn main() {
         let run = physics::execute(&sc, &robot, 0, skill, &plan.joints, &opts).expect("run");
         let ms = t.elapsed().as_secs_f64() * 1e3;
         ok += usize::from(run.success);
+        let z = plan.world_from_tcp.rotation * k::nalgebra::Vector3::z();
         println!(
-            "seed {} {:?} ok={} lift={:.1}mm held={} slip={:?} route={:?} blocked={:?} plan {:.0}ms physics {:.0}ms {}",
+            "seed {} {:?} pitch={:.0} yaw={:.0} ok={} lift={:.1}mm held={} slip={:?} route={:?} blocked={:?} plan {:.0}ms physics {:.0}ms {}",
             sc.seed,
             names,
+            (-z.z).asin().to_degrees(),
+            plan.yaw_offset_deg,
             run.success,
             run.lift_m * 1e3,
             run.held,

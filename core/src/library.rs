@@ -75,6 +75,7 @@ impl LibraryBuild {
             gmm_k: 6,
             gmm_seed: self.seed,
             tool_space: true,
+            geometry: true,
             stabilize: Some(crate::calib::TableEdges::SIMULATED),
         }
     }

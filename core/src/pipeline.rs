@@ -4,6 +4,7 @@
 //! physics execution of both (Acc_t) and the geometric explanation. Every intermediate value lands in a [`Trace`]; views (Rerun, the app, the
 //! report, JSON) read traces and never call back into the pipeline.
 
+use crate::argn::geometry::TargetGeometry;
 use crate::argn::{ArgnError, DecayMap, PredictOptions};
 use crate::eval::{self, Explanation};
 use crate::expert;
@@ -250,7 +251,13 @@ impl Rgmp {
         let used_mask = model.meta.target_channel;
         let mask = used_mask.then(|| gss.mask.to_image());
         let prediction = model
-            .predict(&self.robot, rgb, mask.as_ref(), PredictOptions::default())
+            .predict(
+                &self.robot,
+                rgb,
+                mask.as_ref(),
+                TargetGeometry::from_cues(&gss.cues).as_ref(),
+                PredictOptions::default(),
+            )
             .map_err(|source| PipelineError::Argn { skill, source })?;
         timings.argn_ms = ms(t);
         let a_in = prediction.joints;

@@ -13,6 +13,7 @@
 //!     .map(|i| Sample {
 //!         image: image::RgbImage::from_pixel(40, 30, image::Rgb([30 * i as u8, 90, 200])),
 //!         mask: None,
+//!         geometry: None,
 //!         target: JointTarget([0.1 * i as f64, 0.2, -0.1 * i as f64, 0.0, 1.0, 0.05 * i as f64]),
 //!     })
 //!     .collect();
@@ -23,6 +24,7 @@
 //!     gmm_k: 2,
 //!     gmm_seed: 0,
 //!     tool_space: true,
+//!     geometry: true,
 //!     stabilize: None,
 //! };
 //! let robot = rgmp::robot::Robot::default_arm().unwrap();
@@ -34,6 +36,7 @@
 //! assert!(library.get(Skill::SideGrasp).is_err());
 //! ```
 
+use crate::argn::geometry::TargetGeometry;
 use crate::argn::{
     self, Argn, ArgnConfig, ArgnError, EpochStats, PredictOptions, Prediction, ReadoutFit,
     ReadoutMode, Sample, Timings, TrainConfig,
@@ -149,20 +152,42 @@ pub struct SkillMeta {
 pub fn readout_summary(fit: Option<&ReadoutFit>) -> String {
     match fit {
         None => "gradient-trained".into(),
-        Some(f) => format!(
-            "ridge on {} features (λ {:.0e}{}, val MSE {:.3}{})",
-            match f.inputs {
-                argn::ReadoutInputs::All => "all",
-                argn::ReadoutInputs::Keypoints => "keypoint",
-                argn::ReadoutInputs::Target => "mask-only",
-            },
-            f.lambda,
-            f.lambda_target
-                .map_or(String::new(), |l| format!(", mask features {l:.0e}")),
-            f.val_mse,
-            f.val_mse_before
-                .map_or(String::new(), |b| format!(", {b:.3} before"))
-        ),
+        Some(f) => {
+            format!(
+                "ridge on {}{} features (λ {:.0e}{}, val MSE {:.3}{})",
+                match f.inputs {
+                    argn::ReadoutInputs::All => "all",
+                    argn::ReadoutInputs::Keypoints => "keypoint",
+                    argn::ReadoutInputs::Target => "mask-only",
+                },
+                if f.geometry.is_some() {
+                    " + GSS geometry"
+                } else {
+                    ""
+                },
+                f.lambda,
+                f.lambda_target
+                    .map_or(String::new(), |l| format!(", GSS features {l:.0e}")),
+                f.val_mse,
+                f.val_mse_before
+                    .map_or(String::new(), |b| format!(", {b:.3} before"))
+            ) + &network_shares(f)
+        }
+    }
+}
+
+/// The network's share of each output's variance, when recorded: `"; network 12/40/…%"`.
+fn network_shares(f: &ReadoutFit) -> String {
+    let shares: Vec<String> = f
+        .per_output
+        .iter()
+        .filter_map(|o| o.network_share)
+        .map(|v| format!("{:.0}", v * 100.0))
+        .collect();
+    if shares.len() == DOF && f.inputs != argn::ReadoutInputs::Target {
+        format!("; network's share per output {} %", shares.join("/"))
+    } else {
+        String::new()
     }
 }
 
@@ -181,8 +206,9 @@ pub enum Method {
     #[default]
     #[serde(rename = "argn")]
     Argn,
-    /// A baseline: a cubic in the GSS target mask's centroid plus its size and spread, fitted by
-    /// ridge regression. No network; it cannot see shape beyond the mask's extent.
+    /// A baseline: a cubic in the GSS target mask's centroid plus its size and spread, and GSS's
+    /// measured target geometry ([`crate::argn::geometry`]), fitted by ridge regression. No
+    /// network; it cannot see shape beyond the mask's extent and footprint.
     #[serde(rename = "mask-poly")]
     MaskPoly,
     /// A baseline: a ResNet-18-style CNN regressor ([`crate::baselines::cnn`]).
@@ -288,6 +314,9 @@ pub struct SkillTraining {
     /// Regress the grasp's tool pose and solve IK for the joints (the default), or regress the
     /// joints directly (the paper's output); see [`crate::tool_space`].
     pub tool_space: bool,
+    /// Let the readout read GSS's measured geometry of the target (the samples'
+    /// [`Sample::geometry`]; see [`crate::argn::geometry`]) beside the network's features.
+    pub geometry: bool,
     /// The table whose edges the demonstrations' images were stabilised by (recorded in
     /// `skill.json`; pass the same to [`demo_samples`]).
     pub stabilize: Option<TableEdges>,
@@ -302,6 +331,7 @@ impl Default for SkillTraining {
             gmm_k: 6,
             gmm_seed: 0,
             tool_space: true,
+            geometry: true,
             stabilize: Some(TableEdges::SIMULATED),
         }
     }
@@ -561,16 +591,38 @@ impl SkillModel {
         })
     }
 
-    /// a_in for an image (and, for networks with the target channel, the GSS mask): the
-    /// network's output, in a tool-space skill turned into joints by IK on `robot`.
+    /// a_in for an image (and, for networks with the target channel, the GSS mask; for a
+    /// readout that reads it, GSS's measured target geometry): the network's output, in a
+    /// tool-space skill turned into joints by IK on `robot`.
     pub fn predict(
         &self,
         robot: &Robot,
         image: &image::RgbImage,
         mask: Option<&image::GrayImage>,
+        geometry: Option<&TargetGeometry>,
         options: PredictOptions,
     ) -> Result<Prediction, ArgnError> {
         let mut p = self.predictor.predict_with(image, mask, options)?;
+        if let Some(readout) = self.meta.readout.as_ref().and_then(|r| r.geometry.as_ref()) {
+            let Some(g) = geometry else {
+                return Err(ArgnError::Data(format!(
+                    "the {} skill's readout reads the target's geometry (footprint centre, \
+                     height, axis), and GSS measured none for this image",
+                    self.meta.skill
+                )));
+            };
+            if !readout.is_valid() {
+                return Err(ArgnError::Data(format!(
+                    "skill.json of {}: readout.geometry needs {} finite rows of 6",
+                    self.meta.skill,
+                    argn::geometry::GEOMETRY_FEATURES
+                )));
+            }
+            let add = readout.contribution(g);
+            for (q, a) in p.joints.0.iter_mut().zip(add) {
+                *q += a;
+            }
+        }
         if self.meta.target_space != TargetSpace::Joints {
             p.joints = self
                 .meta
@@ -683,13 +735,14 @@ pub fn train_skill(
     };
     // The harness regresses six numbers per sample: here, the label in the skill's space.
     let labelled: Vec<Sample>;
-    let train_on: &[Sample] = if target_space == TargetSpace::Joints {
+    let train_on: &[Sample] = if target_space == TargetSpace::Joints && cfg.geometry {
         samples
     } else {
         labelled = samples
             .iter()
             .map(|s| Sample {
                 target: JointTarget(target_space.label(robot, &s.target)),
+                geometry: s.geometry.filter(|_| cfg.geometry),
                 ..s.clone()
             })
             .collect();
@@ -812,13 +865,16 @@ pub fn demo_samples(
             Some(s) => (&s.rgb, s.depth.as_deref()),
             None => (&e.rgb, raw_depth),
         };
-        let mask = match masks {
-            None => None,
+        let (mask, geometry) = match masks {
+            None => (None, None),
             Some(gss) => {
                 // Its depth when it has one: the same GSS path, with the same depth use, as
                 // the pipeline at run time.
                 match gss.select_with_depth(&e.meta.instruction, rgb, &camera, depth) {
-                    Ok(d) => Some(d.mask.to_image()),
+                    Ok(d) => (
+                        Some(d.mask.to_image()),
+                        argn::geometry::TargetGeometry::from_cues(&d.cues),
+                    ),
                     Err(err) => {
                         out.skipped.push(format!("episode {}: {err}", stored.index));
                         continue;
@@ -834,6 +890,7 @@ pub fn demo_samples(
         out.samples.push(Sample {
             image: rgb.clone(),
             mask,
+            geometry,
             target: e.label,
         });
     }
@@ -962,6 +1019,7 @@ mod save_tests {
             .map(|i| Sample {
                 image: image::RgbImage::from_pixel(40, 30, image::Rgb([30 * i as u8, 90, 200])),
                 mask: None,
+                geometry: None,
                 target: JointTarget([0.1 * i as f64, 0.2, -0.1 * i as f64, 0.0, 1.0, 0.0]),
             })
             .collect();
@@ -977,6 +1035,7 @@ mod save_tests {
             gmm_k: 2,
             gmm_seed: 0,
             tool_space: true,
+            geometry: true,
             stabilize: None,
         };
         train_skill(
@@ -988,6 +1047,107 @@ mod save_tests {
             &training,
         )
         .unwrap()
+    }
+
+    /// The label is a function of where the target stands, which the (uniform) images do not
+    /// show: the readout must take it from GSS's geometry, keep its weights in `skill.json`,
+    /// and the prediction must add them; a skill trained without geometry cannot fit it.
+    #[test]
+    fn the_readout_reads_gss_geometry_and_the_saved_skill_adds_it() {
+        use crate::argn::geometry::TargetGeometry;
+        let geometry = |i: usize| {
+            let (x, y) = (
+                0.3 + 0.01 * (i * 7 % 20) as f64,
+                -0.2 + 0.02 * (i * 3 % 20) as f64,
+            );
+            TargetGeometry::from_parts([x, y], 0.12, Some([0.0, 0.0]))
+        };
+        let samples: Vec<Sample> = (0..30)
+            .map(|i| {
+                let g = geometry(i);
+                Sample {
+                    image: image::RgbImage::from_pixel(40, 30, image::Rgb([90, 120, 150])),
+                    mask: None,
+                    geometry: Some(g),
+                    target: JointTarget([g.0[0], g.0[1], 0.5 * g.0[0] - g.0[1], 0.0, 1.0, 0.0]),
+                }
+            })
+            .collect();
+        let mut argn = ArgnConfig::preset(Preset::Tiny);
+        argn.input_size = 32;
+        argn.head = crate::argn::Head::Keypoints;
+        let training = |geometry: bool| SkillTraining {
+            method: Method::Argn,
+            argn: argn.clone(),
+            train: TrainConfig {
+                epochs: 2,
+                batch_size: 4,
+                progress: false,
+                ..Default::default()
+            },
+            gmm_k: 2,
+            gmm_seed: 0,
+            tool_space: false,
+            geometry,
+            stabilize: None,
+        };
+        let robot = Robot::default_arm().unwrap();
+        let with = train_skill(&robot, Skill::LiftUp, &samples, &[], &[], &training(true)).unwrap();
+        let fit = with.meta.readout.clone().expect("refit");
+        assert!(
+            fit.geometry.is_some() && fit.per_output.len() == DOF,
+            "{fit:?}"
+        );
+        let dir = tempfile::tempdir().unwrap();
+        with.save(dir.path()).unwrap();
+        let back = SkillModel::load(dir.path()).unwrap();
+        let g = geometry(31);
+        let p = back
+            .predict(
+                &robot,
+                &samples[0].image,
+                None,
+                Some(&g),
+                PredictOptions::default(),
+            )
+            .unwrap();
+        let want = [g.0[0], g.0[1], 0.5 * g.0[0] - g.0[1]];
+        for j in 0..3 {
+            assert!(
+                (p.joints.0[j] - want[j]).abs() < 5e-3,
+                "{:?} vs {want:?}",
+                p.joints
+            );
+        }
+        // It needs the geometry it was fitted on.
+        let err = back
+            .predict(
+                &robot,
+                &samples[0].image,
+                None,
+                None,
+                PredictOptions::default(),
+            )
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("geometry"), "{err}");
+        // Without it, the same images cannot tell the samples apart.
+        let without =
+            train_skill(&robot, Skill::LiftUp, &samples, &[], &[], &training(false)).unwrap();
+        let p = without
+            .predict(
+                &robot,
+                &samples[0].image,
+                None,
+                Some(&g),
+                PredictOptions::default(),
+            )
+            .unwrap();
+        assert!(
+            (p.joints.0[1] - want[1]).abs() > 0.02,
+            "{:?} vs {want:?}",
+            p.joints
+        );
     }
 
     #[test]

@@ -53,6 +53,7 @@ fn demonstrations(
             let sample = Sample {
                 image,
                 mask,
+                geometry: None,
                 target,
             };
             (scene, sample)

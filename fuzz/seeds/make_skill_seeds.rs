@@ -17,6 +17,7 @@ fn main() {
         .map(|i| Sample {
             image: image::RgbImage::from_pixel(40, 30, image::Rgb([30 * i as u8, 90, 200])),
             mask: None,
+            geometry: None,
             target: JointTarget([0.1 * i as f64, 0.2, -0.1 * i as f64, 0.0, 1.0, 0.0]),
         })
         .collect();

@@ -22,7 +22,8 @@ pub struct Args {
     #[arg(long)]
     pub out: PathBuf,
     /// How a_in is predicted: argn (the method), or a baseline: mask-poly (a ridge-fitted
-    /// cubic in the GSS target mask's centroid, size and spread; no network, implies
+    /// cubic in the GSS target mask's centroid, size and spread, with GSS's measured target
+    /// geometry unless --no-geometry; no network, implies
     /// --target-channel), cnn (ResNet-18-style), transformer (a small ViT) or diffusion (a
     /// Diffusion Policy-style denoiser, DDIM in 10 steps). The baselines train in ARGN's
     /// harness: the same split, image size (--size), input channels, augmentation, epochs.
@@ -61,6 +62,10 @@ pub struct Args {
     /// at run time: the camera's mounting error is measured in every image and undone.
     #[arg(long)]
     pub no_stabilize: bool,
+    /// Fit the readout on the network's features (and the mask's) only, without GSS's measured
+    /// geometry of the target (footprint centre, height, axis), which it reads by default.
+    #[arg(long)]
+    pub no_geometry: bool,
     /// Mixture components of the GMM.
     #[arg(long, default_value_t = 6)]
     pub gmm_k: usize,
@@ -136,6 +141,7 @@ pub fn run(args: Args) -> Result<()> {
         gmm_k: args.gmm_k,
         gmm_seed: args.seed,
         tool_space: !args.joint_space,
+        geometry: !args.no_geometry,
         stabilize,
     };
     let sources: Vec<String> = args.demos.iter().map(|p| p.display().to_string()).collect();

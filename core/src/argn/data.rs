@@ -17,11 +17,14 @@ use serde::{Deserialize, Serialize};
 use std::path::Path;
 
 /// One demonstration frame: an RGB image of any size, an optional target mask (same size,
-/// non-zero = target) and the joint target to regress.
+/// non-zero = target), optionally GSS's measured geometry of the target, and the joint target
+/// to regress.
 #[derive(Debug, Clone)]
 pub struct Sample {
     pub image: RgbImage,
     pub mask: Option<GrayImage>,
+    /// The readout reads it beside the network's features when every sample has one.
+    pub geometry: Option<super::geometry::TargetGeometry>,
     pub target: JointTarget,
 }
 

@@ -10,6 +10,7 @@
 //! - [`train()`](train::train): AdamW ([`optim`]), warm-up + cosine, photometric augmentation
 //!   (and an optional view shift), early stopping, the keypoint readout's ridge refit scored
 //!   on the validation split, and the `mask-poly` baseline ([`ReadoutMode`]);
+//! - [`geometry`]: GSS's measured target geometry, a named input of the readout;
 //! - [`checkpoint`]: `model.safetensors` + `config.json` + `normalization.json`.
 //!
 //! ```
@@ -21,6 +22,7 @@
 //!     .map(|i| Sample {
 //!         image: image::RgbImage::from_pixel(48, 36, image::Rgb([40 * i as u8, 90, 200])),
 //!         mask: None,
+//!         geometry: None,
 //!         target: JointTarget([0.1 * i as f64; 6]),
 //!     })
 //!     .collect();
@@ -34,6 +36,7 @@
 pub mod checkpoint;
 pub mod config;
 pub(crate) mod data;
+pub mod geometry;
 pub(crate) mod model;
 pub mod ops;
 pub mod optim;
@@ -47,7 +50,8 @@ pub use config::{ArgnConfig, Head, Preset};
 pub use data::{Augment, Normalization, Sample};
 pub use predict::{Argn, DecayMap, PredictOptions, Prediction, Timings};
 pub use train::{
-    train, EpochStats, ReadoutFit, ReadoutInputs, ReadoutMode, TrainConfig, TrainReport,
+    train, EpochStats, OutputReadout, ReadoutFit, ReadoutInputs, ReadoutMode, TrainConfig,
+    TrainReport,
 };
 
 use std::path::PathBuf;

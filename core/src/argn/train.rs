@@ -5,6 +5,7 @@
 //! count: parallel reductions are chunked per thread).
 
 use super::data::{to_planes, Augment, Normalization, Sample};
+use super::geometry::{GeometryReadout, TargetGeometry, GEOMETRY_FEATURES};
 use super::optim::AdamW;
 use super::predict::Argn;
 use super::{ArgnConfig, ArgnError};
@@ -63,7 +64,8 @@ pub enum ReadoutMode {
     #[default]
     Network,
     /// The `mask-poly` baseline: no gradient training; a ridge fit of the joints on the GSS
-    /// target mask's features alone (a cubic in its centroid, its size and spread). The
+    /// target mask's features alone (a cubic in its centroid, its size and spread) and, when
+    /// the samples have it, GSS's measured geometry ([`super::geometry`]). The
     /// network's weights play no part. Needs the keypoint head with the target channel and a
     /// validation split (it picks the ridge strength).
     MaskPoly,
@@ -145,21 +147,47 @@ pub struct ReadoutFit {
     /// Validation MSE of the gradient-trained readout (`None` for [`ReadoutMode::MaskPoly`],
     /// which trains none).
     pub val_mse_before: Option<f64>,
-    /// Validation MSE of the candidate fitted on the training split: the refit's estimate of
-    /// the error on new samples.
+    /// Validation MSE of the kept readout fitted on the training split (the mean over the six
+    /// outputs of each one's): the refit's estimate of the error on new samples.
     pub val_mse: f64,
     /// Samples of the final fit (training and validation split).
     pub samples: usize,
+    /// The weights of GSS's measured target geometry ([`super::geometry`]), when every
+    /// sample had it: the readout reads it beside the other features.
+    #[serde(default)]
+    pub geometry: Option<GeometryReadout>,
+    /// The features and ridge strengths each of the six outputs was fitted with (each output
+    /// is its own regression, and picks its own on the validation split); `lambda`,
+    /// `lambda_target` and `inputs` above are the single choice best over all six. Older
+    /// files: empty (all six used that choice).
+    #[serde(default)]
+    pub per_output: Vec<OutputReadout>,
+}
+
+/// How one output of a refit readout was fitted.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct OutputReadout {
+    pub inputs: ReadoutInputs,
+    pub lambda: f64,
+    pub lambda_target: Option<f64>,
+    /// Its validation MSE (standardised units).
+    pub val_mse: f64,
+    /// The share of its variance over the demonstrations that the network's own features
+    /// make, against the target mask's and GSS's geometry's (0 to 1; `None`: not recorded).
+    #[serde(default)]
+    pub network_share: Option<f64>,
 }
 
 /// The feature columns a refit readout may use.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum ReadoutInputs {
-    /// The hidden layer, the keypoints and (with the target channel) the target's position.
+    /// The hidden layer, the keypoints and (with the target channel) the target's position;
+    /// GSS's geometry when the samples have it (as with the others).
     #[default]
     All,
-    /// Only the target mask's features (the `mask-poly` baseline; never for ARGN).
+    /// Only the target mask's features and GSS's geometry (the `mask-poly` baseline; never
+    /// for ARGN).
     Target,
     /// The keypoints' monomials (and the target mask's position), not the hidden layer.
     Keypoints,
@@ -168,15 +196,24 @@ pub enum ReadoutInputs {
 /// Relative ridge strengths tried by the readout refit.
 const RIDGE_LAMBDAS: [f64; 7] = [1e-6, 1e-5, 1e-4, 1e-3, 1e-2, 1e-1, 1.0];
 
+/// The network's features may also be shrunk harder: with ~32 training samples and a hundred
+/// features, an output the features say little about is best left to the rest.
+const NETWORK_LAMBDAS: [f64; 9] = [1e-6, 1e-5, 1e-4, 1e-3, 1e-2, 1e-1, 1.0, 10.0, 100.0];
+
 /// A readout design matrix (rows: samples) and its standardised targets `(rows, 6)`.
 type Design = (DMatrix<f64>, DMatrix<f64>);
 
-/// Readout features (with a trailing 1 for the bias) and targets of the prepared sets, their
-/// samples in order, or `None` when the network's head has no linear readout.
+/// Mean and standard deviation of each geometry feature over a training split.
+type GeometryScale = ([f64; GEOMETRY_FEATURES], [f64; GEOMETRY_FEATURES]);
+
+/// Readout features (the network's, then GSS's geometry standardised by `geometry_scale` when
+/// given, then a trailing 1 for the bias) and targets of the prepared sets, their samples in
+/// order, or `None` when the network's head has no linear readout.
 fn readout_design(
     argn: &Argn,
     sets: &[&Prepared],
     batch: usize,
+    geometry_scale: Option<&GeometryScale>,
 ) -> Result<Option<Design>, ArgnError> {
     let mut rows: Vec<Vec<f64>> = Vec::new();
     let mut targets: Vec<[f64; DOF]> = Vec::new();
@@ -187,7 +224,16 @@ fn readout_design(
             let Some(f) = argn.net.readout_features(&x)? else {
                 return Ok(None);
             };
-            rows.extend(f.to_dtype(DType::F64)?.to_vec2::<f64>()?);
+            let mut chunk_rows = f.to_dtype(DType::F64)?.to_vec2::<f64>()?;
+            if let Some((mean, std)) = geometry_scale {
+                for (row, &i) in chunk_rows.iter_mut().zip(chunk) {
+                    let g = set.geometry[i].ok_or_else(|| {
+                        ArgnError::Data(format!("sample {i} has no target geometry"))
+                    })?;
+                    row.extend((0..GEOMETRY_FEATURES).map(|k| (g.0[k] - mean[k]) / std[k]));
+                }
+            }
+            rows.extend(chunk_rows);
         }
         targets.extend_from_slice(&set.targets);
     }
@@ -224,6 +270,7 @@ fn ridge_per_column(p: &DMatrix<f64>, y: &DMatrix<f64>, lambdas: &[f64]) -> Opti
 }
 
 /// Mean squared error of `p w` against `y`, over every entry.
+#[cfg(test)]
 fn mse(p: &DMatrix<f64>, w: &DMatrix<f64>, y: &DMatrix<f64>) -> f64 {
     let r = y - p * w;
     r.iter().map(|v| v * v).sum::<f64>() / (r.nrows() * r.ncols()).max(1) as f64
@@ -239,7 +286,27 @@ fn refit_readout(
     val_mse_before: Option<f64>,
     mode: ReadoutMode,
 ) -> Result<Option<ReadoutFit>, ArgnError> {
-    let Some((p_all, y_all)) = readout_design(argn, &[train_set, val_set], batch)? else {
+    // GSS's geometry joins when every sample has it, each feature standardised over the
+    // training split so that one ridge strength means the same for all of them.
+    let with_geometry = train_set
+        .geometry
+        .iter()
+        .chain(&val_set.geometry)
+        .all(Option::is_some)
+        && !train_set.geometry.is_empty();
+    let geometry_scale: Option<GeometryScale> = with_geometry.then(|| {
+        let n = train_set.geometry.len() as f64;
+        let column = |k: usize| train_set.geometry.iter().flatten().map(move |g| g.0[k]);
+        let mean: [f64; GEOMETRY_FEATURES] = std::array::from_fn(|k| column(k).sum::<f64>() / n);
+        let std = std::array::from_fn(|k| {
+            let var = column(k).map(|v| (v - mean[k]).powi(2)).sum::<f64>() / n;
+            var.sqrt().max(1e-6)
+        });
+        (mean, std)
+    });
+    let Some((p_all, y_all)) =
+        readout_design(argn, &[train_set, val_set], batch, geometry_scale.as_ref())?
+    else {
         return Ok(None);
     };
     let (nt, nv) = (train_set.planes.len(), val_set.planes.len());
@@ -248,8 +315,14 @@ fn refit_readout(
     // Candidate column sets. ARGN: every feature; or the keypoints' monomials and the target's
     // features without the hidden layer (a cubic in where things are, far fewer numbers to
     // fit; with a shaken camera, keypoints on fixed parts of the scene can undo the shake).
-    // The baseline: only the target mask's features.
+    // The baseline: only the target mask's features (and GSS's geometry). Either may add the
+    // geometry's columns (when the samples have it), which sit before the bias.
     let n = p_train.ncols();
+    let geometry_cols = if with_geometry {
+        n - 1 - GEOMETRY_FEATURES..n - 1
+    } else {
+        n - 1..n - 1
+    };
     let keypoints = argn.net.readout_hidden_columns().end;
     let subsets: Vec<(ReadoutInputs, Vec<usize>)> = match mode {
         ReadoutMode::Network => vec![
@@ -263,10 +336,14 @@ fn refit_readout(
                     problem: "the mask-poly readout needs the GSS target mask channel".into(),
                 });
             };
-            vec![(ReadoutInputs::Target, target.chain([n - 1]).collect())]
+            vec![(
+                ReadoutInputs::Target,
+                target.chain(geometry_cols.clone()).chain([n - 1]).collect(),
+            )]
         }
     };
-    /// The best candidate so far.
+    /// A candidate readout and its validation error, over all outputs or one.
+    #[derive(Clone, Copy)]
     struct Candidate<'a> {
         lambda: f64,
         lambda_target: Option<f64>,
@@ -274,7 +351,16 @@ fn refit_readout(
         inputs: ReadoutInputs,
         cols: &'a [usize],
     }
-    let target_cols = argn.net.readout_target_columns();
+    // The target mask's columns and the geometry's: what GSS says about the target.
+    let target_cols: Option<Vec<usize>> = match argn.net.readout_target_columns() {
+        None if !with_geometry => None,
+        t => Some(
+            t.into_iter()
+                .flatten()
+                .chain(geometry_cols.clone())
+                .collect(),
+        ),
+    };
     // ARGN's readouts may shrink the target mask's columns by their own strength.
     let target_lambdas: Vec<Option<f64>> = match (mode, &target_cols) {
         (ReadoutMode::Network, Some(_)) => std::iter::once(None)
@@ -291,53 +377,128 @@ fn refit_readout(
             })
             .collect()
     };
+    // Each output is its own ridge regression: the best candidate over all of them (what the
+    // summary reports), and the best for each (what the fit uses: a position may lean on
+    // GSS's geometry while a rotation leans on the network).
     let mut best: Option<Candidate> = None;
+    let mut best_out: [Option<Candidate>; DOF] = [None; DOF];
     for (inputs, cols) in &subsets {
         let (pt, pv) = (p_train.select_columns(cols), p_val.select_columns(cols));
         let (yt, yv) = (y_train.into_owned(), y_val.into_owned());
-        for lambda in RIDGE_LAMBDAS {
+        let lambdas: &[f64] = match mode {
+            ReadoutMode::Network => &NETWORK_LAMBDAS,
+            ReadoutMode::MaskPoly => &RIDGE_LAMBDAS,
+        };
+        for &lambda in lambdas {
             for &lambda_target in &target_lambdas {
                 let Some(w) = ridge_per_column(&pt, &yt, &strengths(cols, lambda, lambda_target))
                 else {
                     continue;
                 };
-                let val_mse = mse(&pv, &w, &yv);
+                let r = &yv - &pv * &w;
+                let rows = r.nrows().max(1) as f64;
+                let per: [f64; DOF] =
+                    std::array::from_fn(|j| r.column(j).iter().map(|v| v * v).sum::<f64>() / rows);
+                let val_mse = per.iter().sum::<f64>() / DOF as f64;
+                let candidate = |val_mse| Candidate {
+                    lambda,
+                    lambda_target,
+                    val_mse,
+                    inputs: *inputs,
+                    cols,
+                };
                 if val_mse.is_finite() && best.as_ref().is_none_or(|b| val_mse < b.val_mse) {
-                    best = Some(Candidate {
-                        lambda,
-                        lambda_target,
-                        val_mse,
-                        inputs: *inputs,
-                        cols,
-                    });
+                    best = Some(candidate(val_mse));
+                }
+                for j in 0..DOF {
+                    if per[j].is_finite() && best_out[j].is_none_or(|b| per[j] < b.val_mse) {
+                        best_out[j] = Some(candidate(per[j]));
+                    }
                 }
             }
         }
     }
-    let Some(best) = best.filter(|b| val_mse_before.is_none_or(|before| b.val_mse < before)) else {
+    let (Some(best), Some(per_output)) = (best, best_out.into_iter().collect::<Option<Vec<_>>>())
+    else {
         return Ok(None);
     };
-    // The kept candidate, fitted again on every demonstration.
-    let Some(w) = ridge_per_column(
-        &p_all.select_columns(best.cols),
-        &y_all,
-        &strengths(best.cols, best.lambda, best.lambda_target),
-    ) else {
+    let val_mse = per_output.iter().map(|c| c.val_mse).sum::<f64>() / DOF as f64;
+    if val_mse_before.is_some_and(|before| val_mse >= before) {
         return Ok(None);
-    };
-    let mut full = DMatrix::zeros(n, DOF);
-    for (r, &c) in best.cols.iter().enumerate() {
-        full.set_row(c, &w.row(r));
     }
-    // `full` is (n, 6) column-major, so its storage is the (6, n) row-major readout.
-    argn.net.set_readout(full.as_slice())?;
+    // Each output's candidate, fitted again on every demonstration.
+    let mut full = DMatrix::zeros(n, DOF);
+    for (j, c) in per_output.iter().enumerate() {
+        let Some(w) = ridge_per_column(
+            &p_all.select_columns(c.cols),
+            &y_all.columns(j, 1).into_owned(),
+            &strengths(c.cols, c.lambda, c.lambda_target),
+        ) else {
+            return Ok(None);
+        };
+        for (r, &col) in c.cols.iter().enumerate() {
+            full[(col, j)] = w[(r, 0)];
+        }
+    }
+    // How much of each output's spread over the demonstrations the network's own features make
+    // (the rest: the target mask's and the geometry's).
+    let gss_cols: Vec<usize> = target_cols.clone().unwrap_or_default();
+    let spread = |cols: &[usize], j: usize| -> f64 {
+        let part: Vec<f64> = (0..p_all.nrows())
+            .map(|r| cols.iter().map(|&c| p_all[(r, c)] * full[(c, j)]).sum())
+            .collect();
+        let m = part.iter().sum::<f64>() / part.len().max(1) as f64;
+        part.iter().map(|v| (v - m).powi(2)).sum::<f64>() / part.len().max(1) as f64
+    };
+    let net_cols: Vec<usize> = (0..n - 1).filter(|c| !gss_cols.contains(c)).collect();
+    let network_share: [f64; DOF] = std::array::from_fn(|j| {
+        let (a, b) = (spread(&net_cols, j), spread(&gss_cols, j));
+        if a + b > 0.0 {
+            a / (a + b)
+        } else {
+            0.0
+        }
+    });
+    // The geometry's rows leave for the skill's readout (in label units); the network keeps
+    // the rest. `net` is (n_net + 1, 6) column-major, so its storage is the (6, n_net + 1)
+    // row-major readout.
+    // Standardised geometry → raw: each weight over the feature's std, and the mean's share
+    // moved into the network's bias.
+    let geometry = geometry_scale.map(|(mean, std)| {
+        let weights = geometry_cols
+            .clone()
+            .enumerate()
+            .map(|(k, c)| std::array::from_fn(|j| full[(c, j)] / std[k] * argn.norm.joint_std[j]))
+            .collect();
+        for (k, c) in geometry_cols.clone().enumerate() {
+            for j in 0..DOF {
+                full[(n - 1, j)] -= full[(c, j)] * mean[k] / std[k];
+            }
+        }
+        GeometryReadout { weights }
+    });
+    let keep: Vec<usize> = (0..n).filter(|c| !geometry_cols.contains(c)).collect();
+    let net = full.select_rows(&keep);
+    argn.net.set_readout(net.as_slice())?;
     Ok(Some(ReadoutFit {
         lambda: best.lambda,
         lambda_target: best.lambda_target,
         inputs: best.inputs,
         val_mse_before,
-        val_mse: best.val_mse,
+        val_mse,
         samples: p_all.nrows(),
+        geometry,
+        per_output: per_output
+            .iter()
+            .zip(network_share)
+            .map(|(c, network_share)| OutputReadout {
+                inputs: c.inputs,
+                lambda: c.lambda,
+                lambda_target: c.lambda_target,
+                val_mse: c.val_mse,
+                network_share: Some(network_share),
+            })
+            .collect(),
     }))
 }
 
@@ -345,6 +506,7 @@ fn refit_readout(
 pub(crate) struct Prepared {
     pub(crate) planes: Vec<Vec<f32>>,
     pub(crate) targets: Vec<[f64; DOF]>,
+    pub(crate) geometry: Vec<Option<TargetGeometry>>,
 }
 
 /// A network the harness trains: ARGN or one of the baselines ([`crate::baselines`]). Every
@@ -540,6 +702,7 @@ pub(crate) fn split_and_prepare(
             .iter()
             .map(|&i| norm.standardize(&data[i].target))
             .collect(),
+        geometry: idx.iter().map(|&i| data[i].geometry).collect(),
     };
     let train_set = prepare(train_idx, train_planes);
     let val_set = prepare(val_idx, pick(val_idx));
@@ -841,6 +1004,7 @@ mod tests {
                 Sample {
                     image: RgbImage::from_pixel(40, 40, image::Rgb([v, v / 2, 255 - v])),
                     mask: None,
+                    geometry: None,
                     target: JointTarget([v as f64 / 100.0; DOF]),
                 }
             })
@@ -981,6 +1145,7 @@ mod tests {
                 Sample {
                     image: RgbImage::from_pixel(40, 40, image::Rgb([90, 120, 150])),
                     mask: Some(mask),
+                    geometry: None,
                     target: JointTarget([cx / 40.0, cy / 40.0, 0.3, cx * cy / 1600.0, 0.1, 0.2]),
                 }
             })
@@ -1007,9 +1172,11 @@ mod tests {
         let p = argn
             .predict_with(&data[3].image, data[3].mask.as_ref(), Default::default())
             .unwrap();
+        // Within a sixth of the labels' spread (each output picks its own ridge strength on
+        // 4 validation samples, and may shrink a little more than the best would).
         for (a, b) in p.joints.0.iter().zip(data[3].target.0) {
             assert!(
-                (a - b).abs() < 0.02,
+                (a - b).abs() < 0.04,
                 "{:?} vs {:?}",
                 p.joints,
                 data[3].target

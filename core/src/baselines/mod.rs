@@ -21,6 +21,7 @@
 //!     .map(|i| Sample {
 //!         image: image::RgbImage::from_pixel(40, 40, image::Rgb([40 * i as u8, 90, 200])),
 //!         mask: None,
+//!         geometry: None,
 //!         target: JointTarget([0.1 * i as f64; 6]),
 //!     })
 //!     .collect();
@@ -513,6 +514,7 @@ pub(crate) mod tests {
                 Sample {
                     image,
                     mask: None,
+                    geometry: None,
                     target: JointTarget([u, v, u + v, u - v, 0.5 * u, -v]),
                 }
             })

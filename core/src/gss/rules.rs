@@ -813,6 +813,8 @@ mod tests {
             shading_variation: 0.3,
             footprint_m: Some(width),
             center_world: Some([0.4, 0.0, 0.0]),
+            axis_world: None,
+            body_center_world: None,
             distance_m: Some(0.4),
             posture,
             clearance_m: clearance,

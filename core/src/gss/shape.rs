@@ -147,6 +147,18 @@ pub struct Cues {
     pub footprint_m: Option<f64>,
     /// Footprint centre on the table, world frame.
     pub center_world: Option<[f64; 3]>,
+    /// The footprint's long axis on the table as a doubled-angle vector scaled by its
+    /// elongation, `e · [cos 2θ, sin 2θ]`: θ the axis's angle from world x (an axis is a
+    /// line, so θ and θ + π are one), `e = (λ₁ − λ₂)/(λ₁ + λ₂)` of the visible points' x-y
+    /// covariance, 0 for a disc and 1 for a line. Depth only (older traces: `None`).
+    #[serde(default)]
+    pub axis_world: Option<[f64; 2]>,
+    /// Centre of the circle through the visible side points 20–60 % of the height up, on the
+    /// table (world x, y): an upright cylinder's axis, which the footprint's box centre misses
+    /// by up to half a radius when only the near side is seen (a bottle under a narrow head).
+    /// Depth only; `None` when the fit is degenerate (older traces: `None`).
+    #[serde(default)]
+    pub body_center_world: Option<[f64; 2]>,
     /// Horizontal distance of the footprint centre from the robot base, metres.
     pub distance_m: Option<f64>,
     pub posture: Posture,
@@ -177,6 +189,10 @@ struct Metric {
     /// Short and long side of the footprint's minimum-area rectangle on the table, whatever
     /// its yaw (depth only).
     footprint_sides: Option<[f64; 2]>,
+    /// See [`Cues::axis_world`] (depth only).
+    axis: Option<[f64; 2]>,
+    /// See [`Cues::body_center_world`] (depth only).
+    body_center: Option<[f64; 2]>,
 }
 
 /// Cues for every instance (clearance needs them all). `occluders` marks pixels that hide
@@ -278,6 +294,8 @@ fn single_cues(
         center_world: metric
             .as_ref()
             .map(|mm| [mm.center.x, mm.center.y, mm.center.z]),
+        axis_world: metric.as_ref().and_then(|mm| mm.axis),
+        body_center_world: metric.as_ref().and_then(|mm| mm.body_center),
         distance_m: metric
             .as_ref()
             .map(|mm| (mm.center.coords.xy() - base).norm()),
@@ -376,6 +394,58 @@ fn posture_from_depth(m: &Metric, params: &ShapeParams) -> Posture {
 }
 
 /// Short and long side of the minimum-area rectangle around points' table positions.
+/// [`Cues::body_center_world`]: an algebraic (Kåsa) circle fit in x-y to the points between 20
+/// and 60 % of `height`; `None` with fewer than 12 of them, a singular fit, or a radius over
+/// 15 cm (no cylinder there).
+fn body_center(pts: &[Point3<f64>], height: f64) -> Option<[f64; 2]> {
+    let band: Vec<&Point3<f64>> = pts
+        .iter()
+        .filter(|p| p.z >= 0.2 * height && p.z <= 0.6 * height)
+        .collect();
+    if band.len() < 12 {
+        return None;
+    }
+    // x² + y² + D x + E y + F = 0 in least squares, about the points' mean for conditioning.
+    let n = band.len() as f64;
+    let (mx, my) = band
+        .iter()
+        .fold((0.0, 0.0), |(x, y), p| (x + p.x / n, y + p.y / n));
+    let mut a = k::nalgebra::Matrix3::<f64>::zeros();
+    let mut b = k::nalgebra::Vector3::<f64>::zeros();
+    for p in &band {
+        let (x, y) = (p.x - mx, p.y - my);
+        let row = k::nalgebra::Vector3::new(x, y, 1.0);
+        a += row * row.transpose();
+        b -= row * (x * x + y * y);
+    }
+    let s = a.lu().solve(&b)?;
+    let (cx, cy) = (-s.x / 2.0, -s.y / 2.0);
+    let r2 = cx * cx + cy * cy - s.z;
+    (r2 > 0.0 && r2.sqrt() < 0.15 && cx.is_finite() && cy.is_finite()).then_some([cx + mx, cy + my])
+}
+
+/// The long axis of points' x-y spread, as [`Cues::axis_world`] gives it.
+fn footprint_axis(pts: &[Point3<f64>]) -> [f64; 2] {
+    let n = pts.len().max(1) as f64;
+    let (mx, my) = pts
+        .iter()
+        .fold((0.0, 0.0), |(x, y), p| (x + p.x / n, y + p.y / n));
+    let (mut sxx, mut syy, mut sxy) = (0.0, 0.0, 0.0);
+    for p in pts {
+        let (dx, dy) = (p.x - mx, p.y - my);
+        sxx += dx * dx;
+        syy += dy * dy;
+        sxy += dx * dy;
+    }
+    // For a 2×2 covariance, (sxx − syy, 2 sxy) points along the doubled long-axis angle and
+    // its length over the trace is the elongation.
+    let trace = sxx + syy;
+    if trace <= 0.0 {
+        return [0.0, 0.0];
+    }
+    [(sxx - syy) / trace, 2.0 * sxy / trace]
+}
+
 fn footprint_sides(pts: &[Point3<f64>]) -> [f64; 2] {
     // On a 2 mm grid: the hull of thousands of scattered points has hundreds of vertices
     // (and the rectangle search is quadratic in them); of grid points far fewer.
@@ -645,6 +715,8 @@ fn metric_from_table(m: &Mask, camera: &Camera) -> Option<Metric> {
         edge_heights: Some(edges),
         far_height: Some(far_height),
         footprint_sides: None,
+        axis: None,
+        body_center: None,
     })
 }
 
@@ -697,6 +769,8 @@ fn metric_from_depth(m: &Mask, camera: &Camera, depth: &[f32]) -> Option<Metric>
         edge_heights: None,
         far_height: None,
         footprint_sides: Some(footprint_sides(&pts)),
+        axis: Some(footprint_axis(&pts)),
+        body_center: body_center(&pts, height),
     })
 }
 
@@ -773,6 +847,43 @@ fn clearance(i: usize, all: &[Cues], params: &ShapeParams) -> (Option<f64>, Opti
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Only the near half of a can's side is seen: the box of those points is half a radius
+    /// short of the axis, the circle through them is not; the long axis of a lying can's top
+    /// is along it.
+    #[test]
+    fn body_centre_and_axis_from_visible_points() {
+        let (cx, cy, r) = (0.41, -0.12, 0.033);
+        let mut pts = vec![];
+        for i in 0..60 {
+            // The half facing a camera behind the robot (towards −x).
+            let a = std::f64::consts::FRAC_PI_2 + std::f64::consts::PI * i as f64 / 59.0;
+            for z in [0.02, 0.04, 0.06] {
+                pts.push(Point3::new(cx + r * a.cos(), cy + r * a.sin(), z));
+            }
+        }
+        let [bx, by] = body_center(&pts, 0.1).unwrap();
+        assert!(
+            (bx - cx).abs() < 1e-6 && (by - cy).abs() < 1e-6,
+            "{bx} {by}"
+        );
+        // Too few points in the band, or a straight wall: no centre.
+        assert!(body_center(&pts[..6], 0.1).is_none());
+        let wall: Vec<Point3<f64>> = (0..40)
+            .map(|i| Point3::new(0.3, -0.1 + 0.005 * i as f64, 0.04))
+            .collect();
+        assert!(body_center(&wall, 0.1).is_none());
+        // Points along a line at 30° to x: a doubled angle of 60°, elongation 1.
+        let t = 30f64.to_radians();
+        let line: Vec<Point3<f64>> = (0..40)
+            .map(|i| {
+                let d = -0.05 + 0.0025 * i as f64;
+                Point3::new(0.4 + d * t.cos(), d * t.sin(), 0.01)
+            })
+            .collect();
+        let [a1, a2] = footprint_axis(&line);
+        assert!((a1 - (2.0 * t).cos()).abs() < 1e-9 && (a2 - (2.0 * t).sin()).abs() < 1e-9);
+    }
 
     #[test]
     fn a_disc_mask_is_circular_and_solid() {

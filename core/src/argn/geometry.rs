@@ -1,0 +1,162 @@
+//! The target's geometry as GSS measured it, a named input of the readout: where the target
+//! stands on the table, how tall it is and which way its footprint runs, from the mask and the
+//! depth in the (stabilised) nominal camera.
+//!
+//! ARGN's readout is a ridge fit over the network's features; with [`TargetGeometry`] it reads
+//! these numbers beside them (their columns take the target mask's ridge strength), and the
+//! `mask-poly` baseline reads them beside the mask's moments. The network then has to supply
+//! what the geometry does not say: where on the object the grasp goes and how the tool turns,
+//! which depend on the object's shape and pose. The weights live in the skill's
+//! [`ReadoutFit`](super::ReadoutFit) (in label units), so a checkpoint's network is unchanged.
+//!
+//! ```
+//! use rgmp::argn::geometry::TargetGeometry;
+//! let g = TargetGeometry::from_parts([0.4, 0.1], 0.12, Some([0.5, 0.0]));
+//! // Bearing features are a unit vector.
+//! assert!((g.0[3].hypot(g.0[4]) - 1.0).abs() < 1e-12);
+//! ```
+
+use crate::gss::Cues;
+use crate::types::DOF;
+use serde::{Deserialize, Serialize};
+
+/// Elongations over which the footprint's axis fades in ([`TargetGeometry`]).
+pub const AXIS_FADE: [f64; 2] = [0.1, 0.2];
+
+/// Number of geometry features.
+pub const GEOMETRY_FEATURES: usize = 13;
+
+/// `[x, y, height, cos b, sin b, a∥, a⊥, a∥ cos b, a∥ sin b, −a⊥ sin b, a⊥ cos b, x_b, y_b]`:
+/// the footprint centre on the table (m), the height (m), the bearing `b` of the centre from the
+/// robot base, and the footprint's elongated axis ([`Cues::axis_world`]) turned into the
+/// bearing frame (a doubled-angle unit vector, faded out for round footprints ([`AXIS_FADE`]):
+/// `a∥ = 1` for an object lying along the line of sight, `−1` across it), then that axis's
+/// components along the line of sight and across it in the
+/// world frame. In the bearing frame a grasp's tool pose is nearly the same wherever the
+/// object stands, so a linear readout can use these: a grasp point set off along or across an
+/// elongated object (a hand's fingers) moves the world position by those four; last, an
+/// upright object's body centre ([`Cues::body_center_world`]; the footprint centre for others).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TargetGeometry(pub [f64; GEOMETRY_FEATURES]);
+
+impl TargetGeometry {
+    /// From a footprint centre, a height and an axis (`None`, e.g. without depth: no axis);
+    /// the body centre is the footprint centre (see [`TargetGeometry::with_body_center`]).
+    pub fn from_parts(center: [f64; 2], height: f64, axis: Option<[f64; 2]>) -> Self {
+        let b = center[1].atan2(center[0]);
+        let (s2, c2) = (2.0 * b).sin_cos();
+        let (sb, cb) = b.sin_cos();
+        // The axis's direction, faded in between elongations 0.1 and 0.2: an upright can's
+        // footprint (e < 0.08) has no axis worth the name, a lying can's (0.3–0.4), a spray
+        // bottle's (0.3–0.5) and a hand's (≈ 0.97) have one, and the grasp turns with it
+        // whatever the elongation.
+        let [a1, a2] = match axis {
+            Some([x, y]) if x.hypot(y) > 0.0 => {
+                let e = x.hypot(y);
+                let gate = ((e - AXIS_FADE[0]) / (AXIS_FADE[1] - AXIS_FADE[0])).clamp(0.0, 1.0);
+                [x / e * gate, y / e * gate]
+            }
+            _ => [0.0, 0.0],
+        };
+        let along = a1 * c2 + a2 * s2;
+        let across = -a1 * s2 + a2 * c2;
+        TargetGeometry([
+            center[0],
+            center[1],
+            height,
+            cb,
+            sb,
+            along,
+            across,
+            along * cb,
+            along * sb,
+            -across * sb,
+            across * cb,
+            center[0],
+            center[1],
+        ])
+    }
+
+    /// The same with an upright object's body centre (world x, y).
+    pub fn with_body_center(mut self, body: [f64; 2]) -> Self {
+        self.0[11] = body[0];
+        self.0[12] = body[1];
+        self
+    }
+
+    /// From GSS's cues of the target; `None` when GSS measured no metric footprint.
+    pub fn from_cues(cues: &Cues) -> Option<Self> {
+        let c = cues.center_world?;
+        let h = cues.height_m?;
+        let mut g = Self::from_parts([c[0], c[1]], h, cues.axis_world);
+        if let (crate::gss::Posture::Upright, Some(b)) = (cues.posture, cues.body_center_world) {
+            g = g.with_body_center(b);
+        }
+        g.0.iter().all(|v| v.is_finite()).then_some(g)
+    }
+}
+
+/// The geometry part of a fitted readout: `label += Σ_k weights[k] · g_k`, in the label's own
+/// units (the network's standardisation undone).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct GeometryReadout {
+    /// One row of six per feature of [`TargetGeometry`].
+    pub weights: Vec<[f64; DOF]>,
+}
+
+impl GeometryReadout {
+    /// What the geometry adds to the network's label.
+    pub fn contribution(&self, g: &TargetGeometry) -> [f64; DOF] {
+        let mut out = [0.0; DOF];
+        for (row, v) in self.weights.iter().zip(g.0) {
+            for j in 0..DOF {
+                out[j] += row[j] * v;
+            }
+        }
+        out
+    }
+
+    /// Whether it has a row per feature and only finite weights.
+    pub fn is_valid(&self) -> bool {
+        self.weights.len() == GEOMETRY_FEATURES
+            && self.weights.iter().flatten().all(|v| v.is_finite())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_axis_is_measured_from_the_line_of_sight() {
+        // A can lying along the line of sight at bearing 45°: its axis at 45° too.
+        let b = std::f64::consts::FRAC_PI_4;
+        let along = TargetGeometry::from_parts(
+            [0.3, 0.3],
+            0.03,
+            Some([0.8 * (2.0 * b).cos(), 0.8 * (2.0 * b).sin()]),
+        );
+        assert!((along.0[5] - 1.0).abs() < 1e-12 && along.0[6].abs() < 1e-12);
+        // Across it.
+        let across = TargetGeometry::from_parts(
+            [0.3, 0.3],
+            0.03,
+            Some([-0.8 * (2.0 * b).cos(), -0.8 * (2.0 * b).sin()]),
+        );
+        assert!((across.0[5] + 1.0).abs() < 1e-12);
+        // A round footprint has no axis.
+        let round = TargetGeometry::from_parts([0.3, 0.3], 0.12, Some([0.05, 0.0]));
+        assert_eq!(&round.0[5..11], &[0.0; 6]);
+        assert_eq!(&round.0[11..], &[0.3, 0.3]);
+        let r = GeometryReadout {
+            weights: vec![[1.0, 0.0, 0.0, 0.0, 0.0, 0.0]; GEOMETRY_FEATURES],
+        };
+        assert!(r.is_valid());
+        let sum: f64 = along.0.iter().sum();
+        assert!((r.contribution(&along)[0] - sum).abs() < 1e-12);
+        let bad = GeometryReadout {
+            weights: vec![[f64::NAN; DOF]; GEOMETRY_FEATURES],
+        };
+        assert!(!bad.is_valid());
+    }
+}
