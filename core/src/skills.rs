@@ -1054,7 +1054,6 @@ mod save_tests {
     /// and the prediction must add them; a skill trained without geometry cannot fit it.
     #[test]
     fn the_readout_reads_gss_geometry_and_the_saved_skill_adds_it() {
-        use crate::argn::geometry::TargetGeometry;
         let geometry = |i: usize| {
             let (x, y) = (
                 0.3 + 0.01 * (i * 7 % 20) as f64,
@@ -1102,15 +1101,16 @@ mod save_tests {
         with.save(dir.path()).unwrap();
         let back = SkillModel::load(dir.path()).unwrap();
         let g = geometry(31);
-        let p = back
-            .predict(
+        let predict = |m: &SkillModel, g: Option<&TargetGeometry>| {
+            m.predict(
                 &robot,
                 &samples[0].image,
                 None,
-                Some(&g),
+                g,
                 PredictOptions::default(),
             )
-            .unwrap();
+        };
+        let p = predict(&back, Some(&g)).unwrap();
         let want = [g.0[0], g.0[1], 0.5 * g.0[0] - g.0[1]];
         for j in 0..3 {
             assert!(
@@ -1120,29 +1120,12 @@ mod save_tests {
             );
         }
         // It needs the geometry it was fitted on.
-        let err = back
-            .predict(
-                &robot,
-                &samples[0].image,
-                None,
-                None,
-                PredictOptions::default(),
-            )
-            .unwrap_err()
-            .to_string();
+        let err = predict(&back, None).unwrap_err().to_string();
         assert!(err.contains("geometry"), "{err}");
         // Without it, the same images cannot tell the samples apart.
         let without =
             train_skill(&robot, Skill::LiftUp, &samples, &[], &[], &training(false)).unwrap();
-        let p = without
-            .predict(
-                &robot,
-                &samples[0].image,
-                None,
-                Some(&g),
-                PredictOptions::default(),
-            )
-            .unwrap();
+        let p = predict(&without, Some(&g)).unwrap();
         assert!(
             (p.joints.0[1] - want[1]).abs() > 0.02,
             "{:?} vs {want:?}",

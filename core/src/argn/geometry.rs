@@ -24,24 +24,27 @@ use serde::{Deserialize, Serialize};
 pub const AXIS_FADE: [f64; 2] = [0.1, 0.2];
 
 /// Number of geometry features.
-pub const GEOMETRY_FEATURES: usize = 13;
+pub const GEOMETRY_FEATURES: usize = 14;
 
-/// `[x, y, height, cos b, sin b, a∥, a⊥, a∥ cos b, a∥ sin b, −a⊥ sin b, a⊥ cos b, x_b, y_b]`:
-/// the footprint centre on the table (m), the height (m), the bearing `b` of the centre from the
+/// `[x, y, height, cos b, sin b, a∥, a⊥, a∥ cos b, a∥ sin b, −a⊥ sin b, a⊥ cos b, x_b − x,
+/// y_b − y, c]`: the footprint centre on the table (m), the height (m), the bearing `b` of the centre from the
 /// robot base, and the footprint's elongated axis ([`Cues::axis_world`]) turned into the
 /// bearing frame (a doubled-angle unit vector, faded out for round footprints ([`AXIS_FADE`]):
 /// `a∥ = 1` for an object lying along the line of sight, `−1` across it), then that axis's
 /// components along the line of sight and across it in the
 /// world frame. In the bearing frame a grasp's tool pose is nearly the same wherever the
 /// object stands, so a linear readout can use these: a grasp point set off along or across an
-/// elongated object (a hand's fingers) moves the world position by those four; last, an
-/// upright object's body centre ([`Cues::body_center_world`]; the footprint centre for others).
+/// elongated object (a hand's fingers) moves the world position by those four. Last, for an
+/// upright cylinder (`c = 1`: GSS found its side points on a circle,
+/// [`Cues::body_center_world`]) the offset of its axis from the footprint centre, which its
+/// grasp point sits on; the axis features are then 0 (a bottle's head makes its footprint
+/// elongated, but the grasp does not turn with it). For anything else `c = 0` and no offset.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct TargetGeometry(pub [f64; GEOMETRY_FEATURES]);
 
 impl TargetGeometry {
-    /// From a footprint centre, a height and an axis (`None`, e.g. without depth: no axis);
-    /// the body centre is the footprint centre (see [`TargetGeometry::with_body_center`]).
+    /// From a footprint centre, a height and an axis (`None`, e.g. without depth: no axis); not
+    /// a cylinder (see [`TargetGeometry::with_body_center`]).
     pub fn from_parts(center: [f64; 2], height: f64, axis: Option<[f64; 2]>) -> Self {
         let b = center[1].atan2(center[0]);
         let (s2, c2) = (2.0 * b).sin_cos();
@@ -72,15 +75,18 @@ impl TargetGeometry {
             along * sb,
             -across * sb,
             across * cb,
-            center[0],
-            center[1],
+            0.0,
+            0.0,
+            0.0,
         ])
     }
 
-    /// The same with an upright object's body centre (world x, y).
+    /// The same for an upright cylinder whose axis stands at `body` (world x, y).
     pub fn with_body_center(mut self, body: [f64; 2]) -> Self {
-        self.0[11] = body[0];
-        self.0[12] = body[1];
+        self.0[5..11].fill(0.0);
+        self.0[11] = body[0] - self.0[0];
+        self.0[12] = body[1] - self.0[1];
+        self.0[13] = 1.0;
         self
     }
 
@@ -146,8 +152,11 @@ mod tests {
         assert!((across.0[5] + 1.0).abs() < 1e-12);
         // A round footprint has no axis.
         let round = TargetGeometry::from_parts([0.3, 0.3], 0.12, Some([0.05, 0.0]));
-        assert_eq!(&round.0[5..11], &[0.0; 6]);
-        assert_eq!(&round.0[11..], &[0.3, 0.3]);
+        assert_eq!(&round.0[5..], &[0.0; 9]);
+        // A cylinder: its axis's offset, no footprint axis.
+        let bottle = along.with_body_center([0.31, 0.29]);
+        assert!((bottle.0[11] - 0.01).abs() < 1e-12 && (bottle.0[12] + 0.01).abs() < 1e-12);
+        assert_eq!((&bottle.0[5..11], bottle.0[13]), (&[0.0; 6][..], 1.0));
         let r = GeometryReadout {
             weights: vec![[1.0, 0.0, 0.0, 0.0, 0.0, 0.0]; GEOMETRY_FEATURES],
         };

@@ -156,7 +156,8 @@ pub struct Cues {
     /// Centre of the circle through the visible side points 20–60 % of the height up, on the
     /// table (world x, y): an upright cylinder's axis, which the footprint's box centre misses
     /// by up to half a radius when only the near side is seen (a bottle under a narrow head).
-    /// Depth only; `None` when the fit is degenerate (older traces: `None`).
+    /// Depth only; `None` when the points are not on a circle (RMS off it over 2 mm: not a
+    /// cylinder) or the fit is degenerate (older traces: `None`).
     #[serde(default)]
     pub body_center_world: Option<[f64; 2]>,
     /// Horizontal distance of the footprint centre from the robot base, metres.
@@ -395,8 +396,8 @@ fn posture_from_depth(m: &Metric, params: &ShapeParams) -> Posture {
 
 /// Short and long side of the minimum-area rectangle around points' table positions.
 /// [`Cues::body_center_world`]: an algebraic (Kåsa) circle fit in x-y to the points between 20
-/// and 60 % of `height`; `None` with fewer than 12 of them, a singular fit, or a radius over
-/// 15 cm (no cylinder there).
+/// and 60 % of `height`; `None` with fewer than 12 of them, a singular fit, a radius over
+/// 15 cm, or points more than [`BODY_FIT_RMS_M`] off the circle (no cylinder there).
 fn body_center(pts: &[Point3<f64>], height: f64) -> Option<[f64; 2]> {
     let band: Vec<&Point3<f64>> = pts
         .iter()
@@ -421,8 +422,21 @@ fn body_center(pts: &[Point3<f64>], height: f64) -> Option<[f64; 2]> {
     let s = a.lu().solve(&b)?;
     let (cx, cy) = (-s.x / 2.0, -s.y / 2.0);
     let r2 = cx * cx + cy * cy - s.z;
-    (r2 > 0.0 && r2.sqrt() < 0.15 && cx.is_finite() && cy.is_finite()).then_some([cx + mx, cy + my])
+    if !(r2 > 0.0 && r2.sqrt() < 0.15 && cx.is_finite() && cy.is_finite()) {
+        return None;
+    }
+    let r = r2.sqrt();
+    let rms = (band
+        .iter()
+        .map(|p| ((p.x - mx - cx).hypot(p.y - my - cy) - r).powi(2))
+        .sum::<f64>()
+        / n)
+        .sqrt();
+    (rms <= BODY_FIT_RMS_M).then_some([cx + mx, cy + my])
 }
+
+/// How far (RMS) side points may lie off their circle for [`Cues::body_center_world`], metres.
+const BODY_FIT_RMS_M: f64 = 0.002;
 
 /// The long axis of points' x-y spread, as [`Cues::axis_world`] gives it.
 fn footprint_axis(pts: &[Point3<f64>]) -> [f64; 2] {
@@ -873,6 +887,14 @@ mod tests {
             .map(|i| Point3::new(0.3, -0.1 + 0.005 * i as f64, 0.04))
             .collect();
         assert!(body_center(&wall, 0.1).is_none());
+        // A square prism's corner is not a circle.
+        let corner: Vec<Point3<f64>> = (0..40)
+            .flat_map(|i| {
+                let d = 0.0015 * i as f64;
+                [Point3::new(0.3 + d, 0.0, 0.04), Point3::new(0.3, d, 0.04)]
+            })
+            .collect();
+        assert!(body_center(&corner, 0.1).is_none());
         // Points along a line at 30° to x: a doubled angle of 60°, elongation 1.
         let t = 30f64.to_radians();
         let line: Vec<Point3<f64>> = (0..40)
