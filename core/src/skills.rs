@@ -458,6 +458,17 @@ impl SkillModel {
             path: here.join(GMM_FILE),
             source,
         })?;
+        if let Some(g) = meta.readout.as_ref().and_then(|r| r.geometry.as_ref()) {
+            if !g.is_valid() {
+                return Err(SkillError::Invalid {
+                    path: here.join(META_FILE),
+                    problem: format!(
+                        "readout.geometry needs {} finite rows of 6",
+                        argn::geometry::GEOMETRY_FEATURES
+                    ),
+                });
+            }
+        }
         let baseline = matches!(predictor, Predictor::Baseline(_));
         if baseline != meta.method.baseline().is_some() {
             return Err(SkillError::Invalid {
@@ -611,13 +622,6 @@ impl SkillModel {
                     self.meta.skill
                 )));
             };
-            if !readout.is_valid() {
-                return Err(ArgnError::Data(format!(
-                    "skill.json of {}: readout.geometry needs {} finite rows of 6",
-                    self.meta.skill,
-                    argn::geometry::GEOMETRY_FEATURES
-                )));
-            }
             let add = readout.contribution(g);
             for (q, a) in p.joints.0.iter_mut().zip(add) {
                 *q += a;

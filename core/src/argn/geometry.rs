@@ -27,12 +27,12 @@ pub const AXIS_FADE: [f64; 2] = [0.1, 0.2];
 pub const GEOMETRY_FEATURES: usize = 14;
 
 /// `[x, y, height, cos b, sin b, a∥, a⊥, a∥ cos b, a∥ sin b, −a⊥ sin b, a⊥ cos b, x_b − x,
-/// y_b − y, c]`: the footprint centre on the table (m), the height (m), the bearing `b` of the centre from the
-/// robot base, and the footprint's elongated axis ([`Cues::axis_world`]) turned into the
-/// bearing frame (a doubled-angle unit vector, faded out for round footprints ([`AXIS_FADE`]):
-/// `a∥ = 1` for an object lying along the line of sight, `−1` across it), then that axis's
-/// components along the line of sight and across it in the
-/// world frame. In the bearing frame a grasp's tool pose is nearly the same wherever the
+/// y_b − y, c]`: the footprint centre on the table (m), the height (m), the bearing `b` of the
+/// centre from the robot base, and the footprint's elongated axis ([`Cues::axis_world`])
+/// turned into the bearing frame (a doubled-angle unit vector, faded out for round footprints
+/// ([`AXIS_FADE`]): `a∥ = 1` for an object lying along the line of sight, `−1` across it), then
+/// that axis's components along the line of sight and across it in the world frame. In the
+/// bearing frame a grasp's tool pose is nearly the same wherever the
 /// object stands, so a linear readout can use these: a grasp point set off along or across an
 /// elongated object (a hand's fingers) moves the world position by those four. Last, for an
 /// upright cylinder (`c = 1`: GSS found its side points on a circle,
@@ -53,9 +53,8 @@ impl TargetGeometry {
         // footprint (e < 0.08) has no axis worth the name, a lying can's (0.3–0.4), a spray
         // bottle's (0.3–0.5) and a hand's (≈ 0.97) have one, and the grasp turns with it
         // whatever the elongation.
-        let [a1, a2] = match axis {
-            Some([x, y]) if x.hypot(y) > 0.0 => {
-                let e = x.hypot(y);
+        let [a1, a2] = match axis.map(|[x, y]| (x, y, x.hypot(y))) {
+            Some((x, y, e)) if e > 0.0 => {
                 let gate = ((e - AXIS_FADE[0]) / (AXIS_FADE[1] - AXIS_FADE[0])).clamp(0.0, 1.0);
                 [x / e * gate, y / e * gate]
             }

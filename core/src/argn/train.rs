@@ -269,11 +269,27 @@ fn ridge_per_column(p: &DMatrix<f64>, y: &DMatrix<f64>, lambdas: &[f64]) -> Opti
     w.iter().all(|v| v.is_finite()).then_some(w)
 }
 
-/// Mean squared error of `p w` against `y`, over every entry.
-#[cfg(test)]
-fn mse(p: &DMatrix<f64>, w: &DMatrix<f64>, y: &DMatrix<f64>) -> f64 {
+/// Mean squared error of `p w` against `y`, per column of `y`.
+fn column_mse(p: &DMatrix<f64>, w: &DMatrix<f64>, y: &DMatrix<f64>) -> Vec<f64> {
     let r = y - p * w;
-    r.iter().map(|v| v * v).sum::<f64>() / (r.nrows() * r.ncols()).max(1) as f64
+    let rows = r.nrows().max(1) as f64;
+    r.column_iter()
+        .map(|c| c.iter().map(|v| v * v).sum::<f64>() / rows)
+        .collect()
+}
+
+/// Mean of a list (0 for none).
+fn mean(values: &[f64]) -> f64 {
+    values.iter().sum::<f64>() / values.len().max(1) as f64
+}
+
+/// Mean and (population) variance of a list.
+fn mean_and_variance(values: &[f64]) -> (f64, f64) {
+    let m = mean(values);
+    (
+        m,
+        mean(&values.iter().map(|v| (v - m).powi(2)).collect::<Vec<_>>()),
+    )
 }
 
 /// The ridge refit of [`ReadoutFit`] (or, for [`ReadoutMode::MaskPoly`], the baseline's only
@@ -295,14 +311,19 @@ fn refit_readout(
         .all(Option::is_some)
         && !train_set.geometry.is_empty();
     let geometry_scale: Option<GeometryScale> = with_geometry.then(|| {
-        let n = train_set.geometry.len() as f64;
-        let column = |k: usize| train_set.geometry.iter().flatten().map(move |g| g.0[k]);
-        let mean: [f64; GEOMETRY_FEATURES] = std::array::from_fn(|k| column(k).sum::<f64>() / n);
-        let std = std::array::from_fn(|k| {
-            let var = column(k).map(|v| (v - mean[k]).powi(2)).sum::<f64>() / n;
-            var.sqrt().max(1e-6)
+        let stats: [(f64, f64); GEOMETRY_FEATURES] = std::array::from_fn(|k| {
+            let column: Vec<f64> = train_set
+                .geometry
+                .iter()
+                .flatten()
+                .map(|g| g.0[k])
+                .collect();
+            mean_and_variance(&column)
         });
-        (mean, std)
+        (
+            stats.map(|(m, _)| m),
+            stats.map(|(_, var)| var.sqrt().max(1e-6)),
+        )
     });
     let Some((p_all, y_all)) =
         readout_design(argn, &[train_set, val_set], batch, geometry_scale.as_ref())?
@@ -382,24 +403,21 @@ fn refit_readout(
     // GSS's geometry while a rotation leans on the network).
     let mut best: Option<Candidate> = None;
     let mut best_out: [Option<Candidate>; DOF] = [None; DOF];
+    let lambdas: &[f64] = match mode {
+        ReadoutMode::Network => &NETWORK_LAMBDAS,
+        ReadoutMode::MaskPoly => &RIDGE_LAMBDAS,
+    };
+    let (yt, yv) = (y_train.into_owned(), y_val.into_owned());
     for (inputs, cols) in &subsets {
         let (pt, pv) = (p_train.select_columns(cols), p_val.select_columns(cols));
-        let (yt, yv) = (y_train.into_owned(), y_val.into_owned());
-        let lambdas: &[f64] = match mode {
-            ReadoutMode::Network => &NETWORK_LAMBDAS,
-            ReadoutMode::MaskPoly => &RIDGE_LAMBDAS,
-        };
         for &lambda in lambdas {
             for &lambda_target in &target_lambdas {
                 let Some(w) = ridge_per_column(&pt, &yt, &strengths(cols, lambda, lambda_target))
                 else {
                     continue;
                 };
-                let r = &yv - &pv * &w;
-                let rows = r.nrows().max(1) as f64;
-                let per: [f64; DOF] =
-                    std::array::from_fn(|j| r.column(j).iter().map(|v| v * v).sum::<f64>() / rows);
-                let val_mse = per.iter().sum::<f64>() / DOF as f64;
+                let per = column_mse(&pv, &w, &yv);
+                let val_mse = mean(&per);
                 let candidate = |val_mse| Candidate {
                     lambda,
                     lambda_target,
@@ -422,7 +440,7 @@ fn refit_readout(
     else {
         return Ok(None);
     };
-    let val_mse = per_output.iter().map(|c| c.val_mse).sum::<f64>() / DOF as f64;
+    let val_mse = mean(&per_output.iter().map(|c| c.val_mse).collect::<Vec<_>>());
     if val_mse_before.is_some_and(|before| val_mse >= before) {
         return Ok(None);
     }
@@ -447,8 +465,7 @@ fn refit_readout(
         let part: Vec<f64> = (0..p_all.nrows())
             .map(|r| cols.iter().map(|&c| p_all[(r, c)] * full[(c, j)]).sum())
             .collect();
-        let m = part.iter().sum::<f64>() / part.len().max(1) as f64;
-        part.iter().map(|v| (v - m).powi(2)).sum::<f64>() / part.len().max(1) as f64
+        mean_and_variance(&part).1
     };
     let net_cols: Vec<usize> = (0..n - 1).filter(|c| !gss_cols.contains(c)).collect();
     let network_share: [f64; DOF] = std::array::from_fn(|j| {
@@ -459,11 +476,10 @@ fn refit_readout(
             0.0
         }
     });
-    // The geometry's rows leave for the skill's readout (in label units); the network keeps
-    // the rest. `net` is (n_net + 1, 6) column-major, so its storage is the (6, n_net + 1)
-    // row-major readout.
-    // Standardised geometry → raw: each weight over the feature's std, and the mean's share
-    // moved into the network's bias.
+    // The geometry's rows leave for the skill's readout, turned from standardised features
+    // and targets into raw ones (each weight over the feature's std, times the target's; the
+    // mean's share moved into the network's bias); the network keeps the rest. `net` is
+    // (n_net + 1, 6) column-major, so its storage is the (6, n_net + 1) row-major readout.
     let geometry = geometry_scale.map(|(mean, std)| {
         let weights = geometry_cols
             .clone()
@@ -1096,7 +1112,7 @@ mod tests {
             "{w}"
         );
         assert!((w[(3, 0)] - 0.3).abs() < 0.1, "{w}");
-        assert!(mse(&p, &w, &y) < 0.01);
+        assert!(mean(&column_mse(&p, &w, &y)) < 0.01);
     }
 
     #[test]

@@ -394,7 +394,6 @@ fn posture_from_depth(m: &Metric, params: &ShapeParams) -> Posture {
     }
 }
 
-/// Short and long side of the minimum-area rectangle around points' table positions.
 /// [`Cues::body_center_world`]: an algebraic (Kåsa) circle fit in x-y to the points between 20
 /// and 60 % of `height`; `None` with fewer than 12 of them, a singular fit, a radius over
 /// 15 cm, or points more than [`BODY_FIT_RMS_M`] off the circle (no cylinder there).
@@ -408,9 +407,7 @@ fn body_center(pts: &[Point3<f64>], height: f64) -> Option<[f64; 2]> {
     }
     // x² + y² + D x + E y + F = 0 in least squares, about the points' mean for conditioning.
     let n = band.len() as f64;
-    let (mx, my) = band
-        .iter()
-        .fold((0.0, 0.0), |(x, y), p| (x + p.x / n, y + p.y / n));
+    let [mx, my] = xy_mean(band.iter().copied());
     let mut a = k::nalgebra::Matrix3::<f64>::zeros();
     let mut b = k::nalgebra::Vector3::<f64>::zeros();
     for p in &band {
@@ -435,15 +432,19 @@ fn body_center(pts: &[Point3<f64>], height: f64) -> Option<[f64; 2]> {
     (rms <= BODY_FIT_RMS_M).then_some([cx + mx, cy + my])
 }
 
+/// Mean x and y of points (0 for none).
+fn xy_mean<'a>(pts: impl ExactSizeIterator<Item = &'a Point3<f64>>) -> [f64; 2] {
+    let n = pts.len().max(1) as f64;
+    let (x, y) = pts.fold((0.0, 0.0), |(x, y), p| (x + p.x / n, y + p.y / n));
+    [x, y]
+}
+
 /// How far (RMS) side points may lie off their circle for [`Cues::body_center_world`], metres.
 const BODY_FIT_RMS_M: f64 = 0.002;
 
 /// The long axis of points' x-y spread, as [`Cues::axis_world`] gives it.
 fn footprint_axis(pts: &[Point3<f64>]) -> [f64; 2] {
-    let n = pts.len().max(1) as f64;
-    let (mx, my) = pts
-        .iter()
-        .fold((0.0, 0.0), |(x, y), p| (x + p.x / n, y + p.y / n));
+    let [mx, my] = xy_mean(pts.iter());
     let (mut sxx, mut syy, mut sxy) = (0.0, 0.0, 0.0);
     for p in pts {
         let (dx, dy) = (p.x - mx, p.y - my);
@@ -460,6 +461,7 @@ fn footprint_axis(pts: &[Point3<f64>]) -> [f64; 2] {
     [(sxx - syy) / trace, 2.0 * sxy / trace]
 }
 
+/// Short and long side of the minimum-area rectangle around points' table positions.
 fn footprint_sides(pts: &[Point3<f64>]) -> [f64; 2] {
     // On a 2 mm grid: the hull of thousands of scattered points has hundreds of vertices
     // (and the rectangle search is quadratic in them); of grid points far fewer.
