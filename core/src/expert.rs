@@ -372,11 +372,23 @@ pub fn trajectory(
     to: &JointTarget,
     rate_hz: f64,
 ) -> Vec<TrajectoryPoint> {
+    trajectory_lasting(robot, from, to, rate_hz, 1.0)
+}
+
+/// [`trajectory`] lasting at least `min_s` seconds instead of 1 s (a short motion such as the
+/// 5 cm lift after a grasp).
+pub fn trajectory_lasting(
+    robot: &Robot,
+    from: &JointTarget,
+    to: &JointTarget,
+    rate_hz: f64,
+    min_s: f64,
+) -> Vec<TrajectoryPoint> {
     let limits = robot.limits();
     // Peak speed of a minimum-jerk profile is 1.875 × Δq / T.
     let duration = (0..6)
         .map(|i| 1.875 * (to.0[i] - from.0[i]).abs() / (0.6 * limits[i].velocity))
-        .fold(1.0, f64::max);
+        .fold(min_s, f64::max);
     let n = (duration * rate_hz).ceil() as usize;
     (0..=n)
         .map(|k| {

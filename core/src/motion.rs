@@ -35,6 +35,10 @@ pub const CHECK_STEP_RAD: f64 = 0.02;
 /// metres; the reach in to the grasp may come as close as the collision model allows.
 pub const APPROACH_CLEARANCE_M: f64 = 0.01;
 
+/// The lift after the close lasts at least this long, seconds: 5 cm at a peak of 0.19 m/s
+/// and 1.2 m/s² (an eighth of g added to what the grip holds).
+pub const LIFT_S: f64 = 0.5;
+
 /// What a route is planned for.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct RouteOptions {
@@ -106,6 +110,12 @@ pub struct Route {
     pub lift: Vec<JointTarget>,
     /// The first collision of the collision model along the approach and reach (`None`: clear).
     pub blocked: Option<String>,
+    /// How many leading samples of the approach followed by the reach keep
+    /// [`APPROACH_CLEARANCE_M`] from the table and every object, the target included: no
+    /// contact can begin on them. For a clear route, the whole approach and the reach's first
+    /// part, until the open fingers come within the margin of the target; none for a blocked
+    /// one.
+    pub free_samples: usize,
 }
 
 impl Route {
@@ -183,7 +193,7 @@ pub fn plan_route_among(
             why: e.to_string(),
         })?
         .joints;
-    let lift = joint_leg(robot, target, &lifted, opts.rate_hz);
+    let lift = joint_leg_lasting(robot, target, &lifted, opts.rate_hz, LIFT_S);
     let home = robot.home();
 
     // The approach keeps a margin from everything: a sweep that grazes an object in the
@@ -226,9 +236,16 @@ pub fn plan_route_among(
                 reach,
                 lift: lift.clone(),
                 blocked,
+                free_samples: 0,
             };
             if route.is_clear() {
-                return Ok(route);
+                // The approach kept the margin; the reach keeps it until the fingers near the
+                // target.
+                let free = clear_prefix(robot, &clear_of, opening, &route.reach);
+                return Ok(Route {
+                    free_samples: route.approach.len() + free,
+                    ..route
+                });
             }
             if first.is_none() {
                 first = Some(route);
@@ -239,6 +256,35 @@ pub fn plan_route_among(
         pose: "pre-grasp",
         why,
     })
+}
+
+/// How many leading `samples` are clear in `world`, checked as [`first_collision`] checks
+/// them: samples between two clear checks count as clear, those after the last clear check
+/// before a collision do not.
+fn clear_prefix(
+    robot: &Robot,
+    world: &CollisionWorld,
+    opening: f64,
+    samples: &[JointTarget],
+) -> usize {
+    let mut clear = 0;
+    let mut last: Option<&JointTarget> = None;
+    for (i, q) in samples.iter().enumerate() {
+        let due =
+            i + 1 == samples.len() || last.is_none_or(|l| l.max_abs_diff(q) >= CHECK_STEP_RAD);
+        if !due {
+            continue;
+        }
+        if robot
+            .first_collision(&robot.fk(q, opening), world, None)
+            .is_some()
+        {
+            break;
+        }
+        clear = i + 1;
+        last = Some(q);
+    }
+    clear
 }
 
 /// The approach and reach legs of one route kind, or `None` when a waypoint or a straight
@@ -285,7 +331,18 @@ fn legs(
 
 /// A minimum-jerk joint path, without its first sample; it ends exactly at `to`.
 fn joint_leg(robot: &Robot, from: &JointTarget, to: &JointTarget, rate: f64) -> Vec<JointTarget> {
-    let mut leg: Vec<JointTarget> = expert::trajectory(robot, from, to, rate)
+    joint_leg_lasting(robot, from, to, rate, 1.0)
+}
+
+/// [`joint_leg`] lasting at least `min_s` seconds.
+fn joint_leg_lasting(
+    robot: &Robot,
+    from: &JointTarget,
+    to: &JointTarget,
+    rate: f64,
+    min_s: f64,
+) -> Vec<JointTarget> {
+    let mut leg: Vec<JointTarget> = expert::trajectory_lasting(robot, from, to, rate, min_s)
         .into_iter()
         .skip(1)
         .map(|p| p.position)

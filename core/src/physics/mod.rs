@@ -6,13 +6,15 @@
 //! motors, and runs the skill:
 //!
 //! home → over the clutter → the pre-grasp (8 cm back along the tool axis) → the joint target
-//! → close → lift 5 cm → hold 1 s, along the route [`crate::motion::plan_route`] plans (the
-//! first of a few candidate routes that the collision model finds clear).
+//! → close → lift 5 cm (in 0.5 s) → hold 1 s, along the route [`crate::motion::plan_route`]
+//! plans (the first of a few candidate routes that the collision model finds clear).
 //!
 //! Everything runs at the control rate (240 Hz) but two stretches where nothing can happen:
-//! a clear approach (the collision model keeps 1 cm from everything at every sample) is
-//! stepped six samples at a time, and the close ends once both fingers have stalled, as a
-//! gripper's grasp command returns when its fingers stop (at most 1 s).
+//! a clear route's free samples (the approach and the reach until the open fingers come within
+//! 1 cm of the target: the collision model keeps 1 cm from everything at each of them,
+//! [`crate::motion::Route::free_samples`]) are stepped six samples at a time, and the close
+//! ends once both fingers have stalled, as a gripper's grasp command returns when its fingers
+//! stop (at most 1 s).
 //!
 //! The trial succeeds when the target ends at least 3 cm above where it stood, held between
 //! both fingers; when nothing but the fingers touched it on the way, and they did not shove it
@@ -418,8 +420,8 @@ pub enum PhysicsError {
     NoGripper,
 }
 
-/// Control samples per physics step on a clear approach (see [`execute`]).
-const CLEAR_APPROACH_STRIDE: usize = 6;
+/// Control samples per physics step on a route's free samples (see [`execute`]).
+const FREE_STRIDE: usize = 6;
 /// The fingers have stalled when neither moved more than [`STALL_MOTION_M`] in the palm's
 /// frame over the last [`STALL_WINDOW_S`]; the close lasts at least [`MIN_CLOSE_S`].
 const STALL_WINDOW_S: f64 = 0.1;
@@ -534,21 +536,24 @@ pub fn execute(
     let rate = opts.rate_hz;
     let dt = 1.0 / rate;
 
-    // The motion as (phase, joint configuration, steps of `dt` it lasts) per physics step. A
-    // clear approach keeps `APPROACH_CLEARANCE_M` from everything at every sample, so no
-    // contact can begin on it: it is stepped `CLEAR_APPROACH_STRIDE` samples at a time (the
-    // resting objects and the open fingers do not need the control rate). A blocked one, and
-    // everything from the reach on, runs at the full rate.
+    // The motion as (phase, joint configuration, steps of `dt` it lasts) per physics step. The
+    // route's free samples (the approach and the reach's first part) keep
+    // `APPROACH_CLEARANCE_M` from everything, so no contact can begin on them: they are stepped
+    // `FREE_STRIDE` samples at a time (the resting objects and the open fingers do not need
+    // the control rate). Everything from the first sample within the margin on runs at the
+    // full rate.
     let mut plan: Vec<(Phase, JointTarget, usize)> = Vec::new();
-    let stride = if route.is_clear() {
-        CLEAR_APPROACH_STRIDE
-    } else {
-        1
-    };
-    for chunk in route.approach.chunks(stride) {
-        plan.push((Phase::Approach, chunk[chunk.len() - 1], chunk.len()));
+    let free_approach = route.free_samples.min(route.approach.len());
+    let free_reach = route.free_samples - free_approach;
+    for (phase, leg, free) in [
+        (Phase::Approach, &route.approach, free_approach),
+        (Phase::Reach, &route.reach, free_reach),
+    ] {
+        for chunk in leg[..free].chunks(FREE_STRIDE) {
+            plan.push((phase, chunk[chunk.len() - 1], chunk.len()));
+        }
+        plan.extend(leg[free..].iter().map(|&q| (phase, q, 1)));
     }
-    plan.extend(route.reach.iter().map(|&q| (Phase::Reach, q, 1)));
     let close_steps = (opts.close_s * rate).ceil() as usize;
     let close_start = plan.len();
     plan.extend(std::iter::repeat_n((Phase::Close, *joints, 1), close_steps));

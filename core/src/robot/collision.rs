@@ -16,18 +16,36 @@ use k::nalgebra::{Isometry3, Point3, Vector3};
 /// Surface sample spacing of obstacles, metres.
 const OBSTACLE_SPACING_M: f64 = 0.006;
 
+/// Consecutive surface samples per cluster (see [`SampledShape::clusters`]).
+const CLUSTER_LEN: usize = 16;
+
 /// A primitive with its surface samples, in one frame.
 #[derive(Debug, Clone)]
 pub(crate) struct SampledShape {
     pub shape: Shape,
     /// Surface samples, in the same frame as `shape`.
     pub samples: Vec<Point3<f64>>,
+    /// A bounding sphere (centre, radius) of each run of [`CLUSTER_LEN`] consecutive samples
+    /// (neighbours on the surface), so a check skips a run whose sphere is out of reach.
+    clusters: Vec<(Point3<f64>, f64)>,
 }
 
 impl SampledShape {
     pub(crate) fn new(shape: Shape, spacing: f64) -> Self {
+        let samples = shape.surface_points(spacing);
+        let clusters = samples
+            .chunks(CLUSTER_LEN)
+            .map(|run| {
+                let c = Point3::from(
+                    run.iter().map(|p| p.coords).sum::<Vector3<f64>>() / run.len() as f64,
+                );
+                let r = run.iter().map(|p| (p - c).norm()).fold(0.0, f64::max);
+                (c, r)
+            })
+            .collect();
         SampledShape {
-            samples: shape.surface_points(spacing),
+            samples,
+            clusters,
             shape,
         }
     }
@@ -207,10 +225,13 @@ impl Robot {
             if p.sphere.0.z - p.sphere.1 >= world.table_z - tol {
                 continue;
             }
+            // Nor can a part's samples, when its own sphere is above it.
             let depth = p
                 .parts
                 .iter()
-                .flat_map(|part| part.samples.iter())
+                .zip(&p.spheres)
+                .filter(|(_, (c, r))| c.z - r < world.table_z - tol)
+                .flat_map(|(part, _)| part.samples.iter())
                 .map(|s| p.world_from_link * s)
                 .filter(|q| q.x >= x0 && q.x <= x1 && q.y >= y0 && q.y <= y1)
                 .map(|q| world.table_z - q.z)
@@ -247,14 +268,14 @@ impl Robot {
                         // The link's samples in the object's primitive, and the object's in
                         // the link's.
                         depth = depth.max(deepest(
-                            &link_part.samples,
+                            link_part,
                             p.world_from_link,
                             &ob_part.shape,
                             &identity,
                             margin,
                         ));
                         depth = depth.max(deepest(
-                            &ob_part.samples,
+                            ob_part,
                             &identity,
                             &link_part.shape,
                             p.world_from_link,
@@ -293,14 +314,14 @@ impl Robot {
                         continue;
                     }
                     depth = depth.max(deepest(
-                        &part_a.samples,
+                        part_a,
                         pa.world_from_link,
                         &part_b.shape,
                         pb.world_from_link,
                         margin,
                     ));
                     depth = depth.max(deepest(
-                        &part_b.samples,
+                        part_b,
                         pb.world_from_link,
                         &part_a.shape,
                         pa.world_from_link,
@@ -324,10 +345,11 @@ impl Robot {
 }
 
 /// The deepest penetration (`-sdf`) into `shape` (posed by `world_from_shape_parent`) of the
-/// `samples` (posed by `world_from_samples`) that lie within `margin` of its bounding sphere;
-/// `-∞` when none does. A sample outside that sphere is more than `margin` from the shape.
+/// samples of `sampled` (posed by `world_from_samples`) that lie within `margin` of its
+/// bounding sphere; `-∞` when none does. A sample outside that sphere is more than `margin`
+/// from the shape, and so is every sample of a cluster whose sphere is outside it.
 fn deepest(
-    samples: &[Point3<f64>],
+    sampled: &SampledShape,
     world_from_samples: &Isometry3<f64>,
     shape: &Shape,
     world_from_shape_parent: &Isometry3<f64>,
@@ -339,11 +361,19 @@ fn deepest(
     let centre = shape_from_samples.inverse_transform_point(&Point3::origin());
     let reach = shape.kind.bounding_radius() + margin;
     let reach2 = reach * reach;
-    samples
-        .iter()
-        .filter(|s| (*s - centre).norm_squared() <= reach2)
-        .map(|s| -shape.kind.sdf_local(&(shape_from_samples * s)))
-        .fold(f64::NEG_INFINITY, f64::max)
+    let mut depth = f64::NEG_INFINITY;
+    for (run, &(c, r)) in sampled.samples.chunks(CLUSTER_LEN).zip(&sampled.clusters) {
+        let near = reach + r;
+        if (c - centre).norm_squared() > near * near {
+            continue;
+        }
+        depth = run
+            .iter()
+            .filter(|s| (*s - centre).norm_squared() <= reach2)
+            .map(|s| -shape.kind.sdf_local(&(shape_from_samples * s)))
+            .fold(depth, f64::max);
+    }
+    depth
 }
 
 fn spheres_near(a: (Point3<f64>, f64), b: (Point3<f64>, f64), margin: f64) -> bool {
