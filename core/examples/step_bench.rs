@@ -59,8 +59,9 @@ fn main() {
     for (text, obs) in observations.iter().take(6) {
         rgmp.step(text, obs).unwrap();
     }
-    let (mut calib, mut gss, mut argn, mut gmm, mut fk, mut total) =
-        (vec![], vec![], vec![], vec![], vec![], vec![]);
+    let (mut calib, mut gss, mut argn, mut network, mut gmm, mut fk, mut total) =
+        (vec![], vec![], vec![], vec![], vec![], vec![], vec![]);
+    let (mut segment, mut cues, mut ground) = (vec![], vec![], vec![]);
     for i in 0..steps {
         let (text, obs) = &observations[i % observations.len()];
         let t = Instant::now();
@@ -68,7 +69,11 @@ fn main() {
         total.push(t.elapsed().as_secs_f64() * 1e3);
         calib.push(tr.timings.calib_ms);
         gss.push(tr.timings.gss_ms);
+        segment.push(tr.gss.timings.segment_ms);
+        cues.push(tr.gss.timings.cues_ms);
+        ground.push(tr.gss.timings.ground_ms + tr.gss.timings.select_ms);
         argn.push(tr.timings.argn_ms);
+        network.push(tr.timings.argn_network_ms);
         gmm.push(tr.timings.gmm_ms);
         fk.push(tr.timings.fk_ms);
     }
@@ -83,13 +88,19 @@ fn main() {
         .unwrap_or_default();
     println!(
         "{steps} steps on 640x480 with depth ({} threads, ARGN widths {preset}): median total \
-         {:.1} ms (goal <= 16 ms): camera correction {:.1} ms, GSS {:.1} ms, ARGN {:.1} ms, \
-         GMM {:.3} ms, FK {:.3} ms",
+         {:.1} ms (goal <= 16 ms): camera correction {:.1} ms, GSS {:.1} ms \
+         (segmentation {:.1} ms, shape cues {:.1} ms, grounding and rules {:.1} ms), ARGN {:.1} ms \
+         (network {:.1} ms, readout and IK {:.1} ms), GMM {:.3} ms, FK {:.3} ms",
         rayon::current_num_threads(),
         median(total),
         median(calib),
         median(gss),
-        median(argn),
+        median(segment),
+        median(cues),
+        median(ground),
+        median(argn.clone()),
+        median(network.clone()),
+        median(argn.iter().zip(&network).map(|(a, n)| a - n).collect()),
         median(gmm),
         median(fk)
     );

@@ -84,7 +84,11 @@ pub struct StepTimings {
     /// Measuring the camera's mounting error and warping the image ([`crate::calib`]).
     pub calib_ms: f64,
     pub gss_ms: f64,
+    /// The network and its readout to a_in in joints ([`crate::skills::SkillModel::predict`]).
     pub argn_ms: f64,
+    /// Of `argn_ms`, the network: the image's resize and normalisation and the forward pass;
+    /// the rest is the geometry readout and, for a tool-pose skill, the IK to joints.
+    pub argn_network_ms: f64,
     pub gmm_ms: f64,
     pub fk_ms: f64,
     /// Physics execution of `a*` and `a_in` and the explanations (steps with ground truth).
@@ -260,6 +264,7 @@ impl Rgmp {
             )
             .map_err(|source| PipelineError::Argn { skill, source })?;
         timings.argn_ms = ms(t);
+        timings.argn_network_ms = prediction.timings.total.as_secs_f64() * 1e3;
         let a_in = prediction.joints;
         if !a_in.is_finite() {
             return Err(PipelineError::Argn {

@@ -235,12 +235,12 @@ fn run_finds_the_target_and_picks_its_skill() {
 }
 
 /// The CI floor on `rgmp demo --quick`'s evaluation (18 trials, 6 objects): GSS picks the right
-/// skill in at least 90 % of the trials (measured 18/18; it is deterministic) and at least 5
-/// trials in 18 lift their object end to end in physics (measured 8/18 on 2026-12-20, with
-/// the tool-space label and the camera correction; 3/18 before them, which this floor fails).
-/// The floor is what a broken pipeline (wrong camera, masks, label space, physics or skills)
-/// would miss, with room for the quick training's variation. The scores must also agree with
-/// the trials.
+/// skill in at least 90 % of the trials (measured 18/18; it is deterministic) and at least 8
+/// trials in 18 lift their object end to end in physics (measured 11/18 on 2026-12-20 with
+/// GSS's geometry in the readout and the faster physics; 8/18 with the tool-space label and
+/// the camera correction alone; 3/18 before them). The floor is what a broken pipeline (wrong
+/// camera, masks, label space, geometry, physics or skills) would miss, with room for the
+/// quick training's variation. The scores must also agree with the trials.
 #[test]
 fn demo_quick_evaluation_reaches_its_floor() {
     let r: serde_json::Value =
@@ -260,8 +260,8 @@ fn demo_quick_evaluation_reaches_its_floor() {
     assert_eq!((n, n2), (18, 18), "{r}");
     assert!(right as f64 >= 0.9 * n as f64, "Acc_s {right}/{n}");
     assert!(
-        lifted >= 5,
-        "Acc {lifted}/{n}: fewer than 5 trials lifted their object"
+        lifted >= 8,
+        "Acc {lifted}/{n}: fewer than 8 trials lifted their object"
     );
 }
 
