@@ -38,6 +38,11 @@
 //!   the lower of the two, and the table (varnished wood, 0.4) is never grippier than the pads;
 //! - 50 g per finger (the URDF's inertial mass).
 //!
+//! **Known defect** (2026-12-20, see the README's physics section): the closing servo aims at
+//! fully closed from the start, so the fingers close at about 0.6 m/s rather than the closing
+//! speed, and [`PhysicsOptions::grip_force`] sets only the servo's damping, not its force limit
+//! (20 N for every skill, the pinch included).
+//!
 //! At 20 N and μ = 0.5, two fingers hold up to 2 · 0.5 · 20 N / g ≈ 2 kg: a full 350 g can
 //! lifts when both pads press on it, and nothing lifts that is touched by one finger only.
 //!
