@@ -38,10 +38,10 @@
 //!   the lower of the two, and the table (varnished wood, 0.4) is never grippier than the pads;
 //! - 50 g per finger (the URDF's inertial mass).
 //!
-//! **Known defect** (2026-12-20, see the README's physics section): the closing servo aims at
-//! fully closed from the start, so the fingers close at about 0.6 m/s rather than the closing
-//! speed, and [`PhysicsOptions::grip_force`] sets only the servo's damping, not its force limit
-//! (20 N for every skill, the pinch included).
+//! - the gripper closes as its speed and force settings say: the servo tracks a setpoint that
+//!   moves closed at the closing speed, and the skill's force is the motor's limit (until
+//!   2026-12-20 the servo aimed at fully closed from the start, so the fingers struck at about
+//!   0.6 m/s, and every skill, the pinch included, squeezed with up to 20 N).
 //!
 //! At 20 N and μ = 0.5, two fingers hold up to 2 · 0.5 · 20 N / g ≈ 2 kg: a full 350 g can
 //! lifts when both pads press on it, and nothing lifts that is touched by one finger only.
@@ -590,10 +590,17 @@ pub fn execute(
     let stall_window = (STALL_WINDOW_S * rate).ceil() as usize;
     let mut finger_track: Vec<Vec<Point3<f64>>> = Vec::new();
     let mut step = 0;
+    let mut close_t0: Option<f64> = None;
     while step < plan.len() {
         let (phase, q, samples) = plan[step];
         if step == close_start {
-            w.close_fingers(opts.close_speed_m_s, opts.grip_force(skill));
+            w.close_fingers(opts.grip_force(skill));
+            close_t0 = Some(t);
+        }
+        if let Some(t0) = close_t0 {
+            // Where the setpoint is at the end of this step.
+            let travelled = opts.close_speed_m_s * (t + samples as f64 * dt - t0);
+            w.move_close_setpoint(opening / 2.0 - travelled, opts.close_speed_m_s);
         }
         if step == lift_start {
             grasp_in_palm = Some(w.pose(palm_body).inverse() * w.pose(w.objects[target]));

@@ -20,10 +20,14 @@ pub const LINK_FRICTION: f64 = 0.3;
 /// (N/m, N·s/m; force-based, capped at the grip force).
 const FINGER_STIFFNESS: f32 = 2000.0;
 const FINGER_DAMPING: f32 = 40.0;
-/// The closing servo's target (1 cm past fully closed, so that anything between the fingers
-/// is squeezed) and stiffness (N/m): a finger blocked 2 mm short already pushes the force limit.
-const CLOSE_TARGET: f32 = -0.01;
+/// The closing servo tracks a setpoint that moves closed at the closing speed and stops
+/// [`CLOSE_TARGET`] past fully closed (so anything between the fingers stays squeezed). Its
+/// stiffness (N/m) makes a finger blocked 2 mm short of the setpoint push the 20 N force limit
+/// (0.5 mm for 5 N). Damping (N·s/m): 45 (about critical for a 50 g finger) lets the hand
+/// pivot into the gripper base in the hold; 400 squeezes cans out upwards; 150 is between.
+const CLOSE_TARGET: f64 = -0.01;
 const CLOSE_STIFFNESS: f32 = 10_000.0;
+const CLOSE_DAMPING: f32 = 150.0;
 
 /// Who owns a collider (stored in its `user_data`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -349,18 +353,36 @@ impl TrialWorld {
         }
     }
 
-    /// Switches the finger motors to closing: a servo towards fully closed whose damping
-    /// `force / speed` caps the free closing speed at `speed` m/s, and whose stiffness saturates
-    /// the force limit as soon as a finger is blocked a few millimetres short (like a real
-    /// gripper's speed and force settings).
-    pub fn close_fingers(&mut self, speed: f64, force: f64) {
+    /// Switches the finger motors to closing with at most `force` newtons each (the grasp
+    /// command's force setting); [`TrialWorld::move_close_setpoint`] then moves them.
+    pub fn close_fingers(&mut self, force: f64) {
         for f in &self.fingers {
             if let Some(j) = self.world.impulse_joints.get_mut(f.joint, true) {
-                j.data.set_motor_position(
+                j.data.set_motor_max_force(JointAxis::LinX, force as f32);
+            }
+        }
+    }
+
+    /// Moves the closing servo's setpoint to `half_opening` (each finger's joint position,
+    /// metres) as it closes at `speed` m/s, as a real gripper's speed and force settings do:
+    /// a free finger follows the setpoint at the closing speed, and a blocked one is pushed
+    /// with the force limit. (Until 2026-12-20 the servo aimed at fully closed from the start,
+    /// so the force limit, not the speed, set how fast the fingers moved: they struck at about
+    /// 1 m/s instead of 50 mm/s, and the pinch's 5 N limit was never applied.)
+    pub fn move_close_setpoint(&mut self, half_opening: f64, speed: f64) {
+        let (target, velocity) = if half_opening > CLOSE_TARGET {
+            (half_opening, -speed)
+        } else {
+            (CLOSE_TARGET, 0.0)
+        };
+        for f in &self.fingers {
+            if let Some(j) = self.world.impulse_joints.get_mut(f.joint, true) {
+                j.data.set_motor(
                     JointAxis::LinX,
-                    CLOSE_TARGET,
+                    target as f32,
+                    velocity as f32,
                     CLOSE_STIFFNESS,
-                    (force / speed) as f32,
+                    CLOSE_DAMPING,
                 );
             }
         }

@@ -357,8 +357,11 @@ pub fn entry(name: &str) -> Option<CatalogEntry> {
                         skin,
                     ),
                 ],
+                // The fingers' outer half (they span x 0.045–0.125): grasped at their middle,
+                // the gripper base stood about 1 mm off the fingertips and touched the hand
+                // as it settled in the hold.
                 grasp: side(
-                    Point3::new(0.085, 0.0, 0.04),
+                    Point3::new(0.093, 0.0, 0.04),
                     Approach::Fixed(-Vector3::x()),
                     0.09,
                 ),
