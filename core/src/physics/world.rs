@@ -368,7 +368,7 @@ impl TrialWorld {
     /// a free finger follows the setpoint at the closing speed, and a blocked one is pushed
     /// with the force limit. (Until 2026-12-20 the servo aimed at fully closed from the start,
     /// so the force limit, not the speed, set how fast the fingers moved: they struck at about
-    /// 1 m/s instead of 50 mm/s, and the pinch's 5 N limit was never applied.)
+    /// 0.6 m/s instead of 50 mm/s, and the pinch's 5 N limit was never applied.)
     pub fn move_close_setpoint(&mut self, half_opening: f64, speed: f64) {
         let (target, velocity) = if half_opening > CLOSE_TARGET {
             (half_opening, -speed)
