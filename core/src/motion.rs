@@ -221,13 +221,14 @@ pub fn plan_route_among(
                 continue;
             };
             let grasp = reach.last().or(approach.last());
-            let blocked = first_collision(robot, &clear_of, None, opening, approach.iter())
+            let blocked = first_collision(robot, &clear_of, None, opening, &approach)
                 .or_else(|| {
                     let before_grasp = reach.len().saturating_sub(1);
-                    first_collision(robot, world, None, opening, reach.iter().take(before_grasp))
+                    first_collision(robot, world, None, opening, &reach[..before_grasp])
                 })
                 .or_else(|| {
-                    first_collision(robot, world, Some(grasped), opening, grasp.into_iter())
+                    let grasp = grasp.map(std::slice::from_ref).unwrap_or_default();
+                    first_collision(robot, world, Some(grasped), opening, grasp)
                 });
             let route = Route {
                 kind,
@@ -268,21 +269,14 @@ fn clear_prefix(
     samples: &[JointTarget],
 ) -> usize {
     let mut clear = 0;
-    let mut last: Option<&JointTarget> = None;
-    for (i, q) in samples.iter().enumerate() {
-        let due =
-            i + 1 == samples.len() || last.is_none_or(|l| l.max_abs_diff(q) >= CHECK_STEP_RAD);
-        if !due {
-            continue;
-        }
+    for i in checked_indices(samples) {
         if robot
-            .first_collision(&robot.fk(q, opening), world, None)
+            .first_collision(&robot.fk(&samples[i], opening), world, None)
             .is_some()
         {
             break;
         }
         clear = i + 1;
-        last = Some(q);
     }
     clear
 }
@@ -406,34 +400,32 @@ fn line_leg(
     Some(out)
 }
 
-/// The first collision of the arm's collision model along `samples`, checked whenever some
-/// joint has moved [`CHECK_STEP_RAD`] since the last check, and at the last sample. The
-/// fingers may touch object `grasped`.
-pub fn first_collision<'a>(
+/// The indices of `samples` a route check tests: the first, each one after which some joint
+/// has moved [`CHECK_STEP_RAD`] since the last tested, and the last.
+fn checked_indices(samples: &[JointTarget]) -> impl Iterator<Item = usize> + '_ {
+    let mut last: Option<usize> = None;
+    (0..samples.len()).filter(move |&i| {
+        let due = i + 1 == samples.len()
+            || last.is_none_or(|l| samples[l].max_abs_diff(&samples[i]) >= CHECK_STEP_RAD);
+        if due {
+            last = Some(i);
+        }
+        due
+    })
+}
+
+/// The first collision of the arm's collision model along `samples`, checked at
+/// [`checked_indices`]. The fingers may touch object `grasped`.
+pub fn first_collision(
     robot: &Robot,
     world: &CollisionWorld,
     grasped: Option<usize>,
     opening: f64,
-    samples: impl Iterator<Item = &'a JointTarget>,
+    samples: &[JointTarget],
 ) -> Option<String> {
-    let mut last: Option<JointTarget> = None;
-    let mut pending: Option<JointTarget> = None;
-    let check = |q: &JointTarget| {
+    checked_indices(samples).find_map(|i| {
         robot
-            .first_collision(&robot.fk(q, opening), world, grasped)
+            .first_collision(&robot.fk(&samples[i], opening), world, grasped)
             .map(|c| c.to_string())
-    };
-    for q in samples {
-        let due = last.is_none_or(|l| l.max_abs_diff(q) >= CHECK_STEP_RAD);
-        if due {
-            if let Some(c) = check(q) {
-                return Some(c);
-            }
-            last = Some(*q);
-            pending = None;
-        } else {
-            pending = Some(*q);
-        }
-    }
-    pending.and_then(|q| check(&q))
+    })
 }
