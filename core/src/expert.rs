@@ -120,6 +120,33 @@ pub(crate) fn frame(p: Point3<f64>, z: Vector3<f64>, y: Vector3<f64>) -> Isometr
 /// How far a side grasp's tool axis may pitch down from level, in the order tried, degrees.
 pub const SIDE_PITCHES_DEG: [f64; 3] = [0.0, 25.0, 45.0];
 
+/// A side grasp point lower than this above the table is tried steepest pitch first
+/// ([`side_pitches_deg`]), metres.
+pub const LOW_GRASP_M: f64 = 0.05;
+
+/// The pitches a side grasp at grasp-point height `height` (metres above the table) tries, in
+/// order: level first, except for a grasp point below [`LOW_GRASP_M`], where a level tool puts
+/// the wrist on the table and the steepest pitch goes first.
+///
+/// The order is what makes the demonstrations one grasp rather than several: the expert takes
+/// the first pitch with a clear route. For the hand (fingers 4 cm up) level first, then 25°,
+/// gave 25° in 38 of 60 probe scenes, 45° in 14 and a blocked level fallback in 8 (which
+/// failed), so a regressor averaged two or three grasps; 45° first gives 45° in 60 of 60, all
+/// lifted (`expert_probe`, `OBJ=hand DISTRACT=2`).
+///
+/// ```
+/// use rgmp::expert::side_pitches_deg;
+/// assert_eq!(side_pitches_deg(0.06)[0], 0.0);
+/// assert_eq!(side_pitches_deg(0.04)[0], 45.0);
+/// ```
+pub fn side_pitches_deg(height: f64) -> [f64; 3] {
+    let mut pitches = SIDE_PITCHES_DEG;
+    if height < LOW_GRASP_M {
+        pitches.reverse();
+    }
+    pitches
+}
+
 /// Candidate TCP frames for a grasp, best first, each with its yaw offset in degrees.
 pub fn candidate_frames(
     scene: &Scene,
@@ -167,9 +194,10 @@ pub fn candidate_frames(
                 _ => &[0.0, 10.0, -10.0, 20.0, -20.0, 30.0, -30.0],
             };
             // Level first; then the tool pitched down, which lifts the wrist off the table for
-            // a grasp point low on the object (the hand's fingers, 4 cm up). The closing axis
-            // stays horizontal.
-            for pitch in SIDE_PITCHES_DEG {
+            // a grasp point low on the object (the hand's fingers, 4 cm up, go steepest
+            // first: [`side_pitches_deg`]). The closing axis stays horizontal.
+            // The table top is z = 0.
+            for pitch in side_pitches_deg(p.z) {
                 for &d in offsets {
                     let a = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), d.to_radians())
                         * nominal;

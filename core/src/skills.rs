@@ -727,15 +727,16 @@ pub fn train_skill(
         )));
     }
     let started = std::time::Instant::now();
-    let train_cfg = TrainConfig {
-        readout: cfg.method.readout_mode(),
-        ..cfg.train.clone()
-    };
     let demo_targets: Vec<JointTarget> = samples.iter().map(|s| s.target).collect();
     let target_space = if cfg.tool_space {
         TargetSpace::fit_tool(robot, &demo_targets)
     } else {
         TargetSpace::Joints
+    };
+    let train_cfg = TrainConfig {
+        readout: cfg.method.readout_mode(),
+        world_xy_outputs: target_space != TargetSpace::Joints,
+        ..cfg.train.clone()
     };
     // The harness regresses six numbers per sample: here, the label in the skill's space.
     let labelled: Vec<Sample>;

@@ -24,10 +24,14 @@ use serde::{Deserialize, Serialize};
 pub const AXIS_FADE: [f64; 2] = [0.1, 0.2];
 
 /// Number of geometry features.
-pub const GEOMETRY_FEATURES: usize = 14;
+pub const GEOMETRY_FEATURES: usize = 15;
+
+/// The features that say the footprint's axis in the bearing frame (`a∥`, `a⊥`), which the
+/// readout of a world-frame position leaves out ([`super::TrainConfig::world_xy_outputs`]).
+pub const BEARING_AXIS: [usize; 2] = [5, 6];
 
 /// `[x, y, height, cos b, sin b, a∥, a⊥, a∥ cos b, a∥ sin b, −a⊥ sin b, a⊥ cos b, x_b − x,
-/// y_b − y, c]`: the footprint centre on the table (m), the height (m), the bearing `b` of the
+/// y_b − y, c, t]`: the footprint centre on the table (m), the height (m), the bearing `b` of the
 /// centre from the robot base, and the footprint's elongated axis ([`Cues::axis_world`])
 /// turned into the bearing frame (a doubled-angle unit vector, faded out for round footprints
 /// ([`AXIS_FADE`]): `a∥ = 1` for an object lying along the line of sight, `−1` across it), then
@@ -39,6 +43,10 @@ pub const GEOMETRY_FEATURES: usize = 14;
 /// [`Cues::body_center_world`]) the offset of its axis from the footprint centre, which its
 /// grasp point sits on; the axis features are then 0 (a bottle's head makes its footprint
 /// elongated, but the grasp does not turn with it). For anything else `c = 0` and no offset.
+/// Last, `t`: the turn of a side grasp's approach from radial that GSS finds free of the other
+/// objects ([`Cues::approach_turn_deg`], radians; 0 when unknown). The scripted expert turns
+/// the same way when a neighbour blocks the straight way in, and a readout without it
+/// averages the turned grasps with the straight ones.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct TargetGeometry(pub [f64; GEOMETRY_FEATURES]);
 
@@ -77,6 +85,7 @@ impl TargetGeometry {
             0.0,
             0.0,
             0.0,
+            0.0,
         ])
     }
 
@@ -89,6 +98,12 @@ impl TargetGeometry {
         self
     }
 
+    /// The same with the approach turned by `turn` (radians) to find a free way in.
+    pub fn with_turn(mut self, turn: f64) -> Self {
+        self.0[14] = turn;
+        self
+    }
+
     /// From GSS's cues of the target; `None` when GSS measured no metric footprint.
     pub fn from_cues(cues: &Cues) -> Option<Self> {
         let c = cues.center_world?;
@@ -96,6 +111,9 @@ impl TargetGeometry {
         let mut g = Self::from_parts([c[0], c[1]], h, cues.axis_world);
         if let (crate::gss::Posture::Upright, Some(b)) = (cues.posture, cues.body_center_world) {
             g = g.with_body_center(b);
+        }
+        if let Some(t) = cues.approach_turn_deg {
+            g = g.with_turn(t.to_radians());
         }
         g.0.iter().all(|v| v.is_finite()).then_some(g)
     }
@@ -151,11 +169,12 @@ mod tests {
         assert!((across.0[5] + 1.0).abs() < 1e-12);
         // A round footprint has no axis.
         let round = TargetGeometry::from_parts([0.3, 0.3], 0.12, Some([0.05, 0.0]));
-        assert_eq!(&round.0[5..], &[0.0; 9]);
+        assert_eq!(&round.0[5..], &[0.0; 10]);
         // A cylinder: its axis's offset, no footprint axis.
         let bottle = along.with_body_center([0.31, 0.29]);
         assert!((bottle.0[11] - 0.01).abs() < 1e-12 && (bottle.0[12] + 0.01).abs() < 1e-12);
         assert_eq!((&bottle.0[5..11], bottle.0[13]), (&[0.0; 6][..], 1.0));
+        assert_eq!(bottle.with_turn(0.35).0[14], 0.35);
         let r = GeometryReadout {
             weights: vec![[1.0, 0.0, 0.0, 0.0, 0.0, 0.0]; GEOMETRY_FEATURES],
         };

@@ -5,7 +5,7 @@
 //! count: parallel reductions are chunked per thread).
 
 use super::data::{to_planes, Augment, Normalization, Sample};
-use super::geometry::{GeometryReadout, TargetGeometry, GEOMETRY_FEATURES};
+use super::geometry::{GeometryReadout, TargetGeometry, BEARING_AXIS, GEOMETRY_FEATURES};
 use super::optim::AdamW;
 use super::predict::Argn;
 use super::{ArgnConfig, ArgnError};
@@ -52,6 +52,14 @@ pub struct TrainConfig {
     /// or only the GSS mask's (the `mask-poly` baseline).
     #[serde(default)]
     pub readout: ReadoutMode,
+    /// The first two outputs are the world x and y of a position (the tool-pose labels of
+    /// [`crate::tool_space`]): their readouts leave out GSS's bearing-frame axis features
+    /// ([`super::geometry::BEARING_AXIS`]), which shift a world position only through their
+    /// world-frame parts (also features) and, for objects near bearing 0, are collinear with
+    /// them. Fitted on ~8 hands per skill, the two sets' weights grew large and opposite and
+    /// put a hand at bearing −38° 40–65 mm off.
+    #[serde(default)]
+    pub world_xy_outputs: bool,
 }
 
 /// What the keypoint head's joint readout is fitted on.
@@ -87,6 +95,7 @@ impl Default for TrainConfig {
             progress: true,
             csv: None,
             readout: ReadoutMode::Network,
+            world_xy_outputs: false,
         }
     }
 }
@@ -301,6 +310,7 @@ fn refit_readout(
     batch: usize,
     val_mse_before: Option<f64>,
     mode: ReadoutMode,
+    world_xy_outputs: bool,
 ) -> Result<Option<ReadoutFit>, ArgnError> {
     // GSS's geometry joins when every sample has it, each feature standardised over the
     // training split so that one ridge strength means the same for all of them.
@@ -408,29 +418,58 @@ fn refit_readout(
         ReadoutMode::MaskPoly => &RIDGE_LAMBDAS,
     };
     let (yt, yv) = (y_train.into_owned(), y_val.into_owned());
-    for (inputs, cols) in &subsets {
-        let (pt, pv) = (p_train.select_columns(cols), p_val.select_columns(cols));
-        for &lambda in lambdas {
-            for &lambda_target in &target_lambdas {
-                let Some(w) = ridge_per_column(&pt, &yt, &strengths(cols, lambda, lambda_target))
-                else {
-                    continue;
-                };
-                let per = column_mse(&pv, &w, &yv);
-                let val_mse = mean(&per);
-                let candidate = |val_mse| Candidate {
-                    lambda,
-                    lambda_target,
-                    val_mse,
-                    inputs: *inputs,
-                    cols,
-                };
-                if val_mse.is_finite() && best.as_ref().is_none_or(|b| val_mse < b.val_mse) {
-                    best = Some(candidate(val_mse));
-                }
-                for j in 0..DOF {
-                    if per[j].is_finite() && best_out[j].is_none_or(|b| per[j] < b.val_mse) {
-                        best_out[j] = Some(candidate(per[j]));
+    // The columns outputs 0 and 1 read, per subset: without the bearing-frame axis features
+    // when they are a world position.
+    let xy_subsets: Vec<Vec<usize>> = subsets
+        .iter()
+        .map(|(_, cols)| {
+            cols.iter()
+                .copied()
+                .filter(|c| {
+                    !(world_xy_outputs
+                        && with_geometry
+                        && BEARING_AXIS.contains(&(c.wrapping_sub(geometry_cols.start))))
+                })
+                .collect()
+        })
+        .collect();
+    for ((inputs, all_cols), xy_cols) in subsets.iter().zip(&xy_subsets) {
+        // Every output from `all_cols`; outputs 0 and 1 again from `xy_cols` when it differs.
+        let fits: &[(&[usize], std::ops::Range<usize>)] = if xy_cols.len() == all_cols.len() {
+            &[(all_cols, 0..DOF)]
+        } else {
+            &[(xy_cols, 0..2), (all_cols, 2..DOF)]
+        };
+        for (cols, outputs) in fits {
+            let cols: &[usize] = cols;
+            let (pt, pv) = (p_train.select_columns(cols), p_val.select_columns(cols));
+            for &lambda in lambdas {
+                for &lambda_target in &target_lambdas {
+                    let Some(w) =
+                        ridge_per_column(&pt, &yt, &strengths(cols, lambda, lambda_target))
+                    else {
+                        continue;
+                    };
+                    let per = column_mse(&pv, &w, &yv);
+                    let candidate = |val_mse| Candidate {
+                        lambda,
+                        lambda_target,
+                        val_mse,
+                        inputs: *inputs,
+                        cols,
+                    };
+                    // The summary's single best: over all six outputs, from the full set.
+                    let val_mse = mean(&per);
+                    if cols.len() == all_cols.len()
+                        && val_mse.is_finite()
+                        && best.as_ref().is_none_or(|b| val_mse < b.val_mse)
+                    {
+                        best = Some(candidate(val_mse));
+                    }
+                    for j in outputs.clone() {
+                        if per[j].is_finite() && best_out[j].is_none_or(|b| per[j] < b.val_mse) {
+                            best_out[j] = Some(candidate(per[j]));
+                        }
                     }
                 }
             }
@@ -918,6 +957,7 @@ pub fn train(
             tc.batch_size,
             best_score,
             tc.readout,
+            tc.world_xy_outputs,
         )?
     };
     if let Some(r) = &readout {

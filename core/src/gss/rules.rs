@@ -819,6 +819,7 @@ mod tests {
             posture,
             clearance_m: clearance,
             blocker: clearance.map(|_| 1),
+            approach_turn_deg: None,
             occluded: false,
             metric_source: MetricSource::TablePlane,
         }

@@ -169,6 +169,12 @@ pub struct Cues {
     pub clearance_m: Option<f64>,
     /// Index of that nearest object among the instances.
     pub blocker: Option<usize>,
+    /// How far a side grasp's approach turns from radial to find a free corridor, degrees:
+    /// the first direction in the scripted expert's order (0°, +10°, −10°, +20°, … ±30°)
+    /// whose corridor is clear, or the widest one's when none is. `None` without a metric
+    /// footprint (older traces: `None`).
+    #[serde(default)]
+    pub approach_turn_deg: Option<f64>,
     /// The mask's lower edge touches the arm or another object: the table contact is hidden
     /// and the metric cues are less reliable.
     pub occluded: bool,
@@ -221,9 +227,10 @@ pub fn cues_for_all(
         })
         .collect();
     for i in 0..out.len() {
-        let (c, b) = clearance(i, &out, params);
-        out[i].clearance_m = c;
-        out[i].blocker = b;
+        let corridor = clearance(i, &out, params);
+        out[i].clearance_m = corridor.gap;
+        out[i].blocker = corridor.blocker;
+        out[i].approach_turn_deg = corridor.turn_deg;
     }
     out
 }
@@ -303,6 +310,7 @@ fn single_cues(
         posture,
         clearance_m: None,
         blocker: None,
+        approach_turn_deg: None,
         occluded,
         metric_source,
     }
@@ -790,32 +798,50 @@ fn metric_from_depth(m: &Mask, camera: &Camera, depth: &[f32]) -> Option<Metric>
     })
 }
 
-/// Free gap on the robot-facing side of instance `i` and the object that limits it.
+/// What the approach corridor of one instance leaves free ([`clearance`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Corridor {
+    /// The best direction's gap to its nearest obstacle; `None` when some direction is clear.
+    gap: Option<f64>,
+    /// The object that limits that gap.
+    blocker: Option<usize>,
+    /// The first clear direction's turn from radial (the widest's when none is clear).
+    turn_deg: Option<f64>,
+}
+
+/// Free gap on the robot-facing side of instance `i`, the object that limits it and the turn
+/// that finds a free way in.
 ///
 /// A side grasp comes in horizontally from the robot at the target's mid-height; like the
 /// scripted expert it may turn the approach up to ±30° from radial. For each approach
-/// direction (0°, ±10°, ±20°, ±30°) the corridor is the strip as wide as the gripper leading
-/// to the target; an object inside it is an obstacle when it reaches up to the gripper
-/// (taller than the target's mid-height minus half the gripper's height). The clearance is the
-/// best direction's gap to its nearest obstacle; `None` when some direction has no obstacle
-/// within the corridor's length.
-fn clearance(i: usize, all: &[Cues], params: &ShapeParams) -> (Option<f64>, Option<usize>) {
+/// direction (0°, +10°, −10°, +20°, −20°, +30°, −30°: the expert's order) the corridor is the
+/// strip as wide as the gripper leading to the target; an object inside it is an obstacle when
+/// it reaches up to the gripper (taller than the target's mid-height minus half the gripper's
+/// height). The clearance is the best direction's gap to its nearest obstacle, `None` when
+/// some direction has no obstacle within the corridor's length; the turn is the first such
+/// direction's (the best one's when every direction is blocked).
+fn clearance(i: usize, all: &[Cues], params: &ShapeParams) -> Corridor {
     const YAWS_DEG: [f64; 7] = [0.0, 10.0, -10.0, 20.0, -20.0, 30.0, -30.0];
+    let unknown = Corridor {
+        gap: None,
+        blocker: None,
+        turn_deg: None,
+    };
     let t = &all[i];
     let (Some(ct), Some(ft), Some(ht)) = (t.center_world, t.footprint_m, t.height_m) else {
-        return (None, None);
+        return unknown;
     };
     let base = Vector2::from(params.robot_base_xy);
     let ct = Vector2::new(ct[0], ct[1]);
     let to_robot = base - ct;
     let dist = to_robot.norm();
     if dist < 1e-6 {
-        return (None, None);
+        return unknown;
     }
     let radial = to_robot / dist;
     let rt = ft / 2.0;
     let reach_height = ht / 2.0 - params.gripper_half_height_m;
-    let mut best: Option<(f64, usize)> = None;
+    let mut best: Option<(f64, usize, f64)> = None;
     for yaw in YAWS_DEG {
         let (s, c) = yaw.to_radians().sin_cos();
         let a = Vector2::new(c * radial.x - s * radial.y, s * radial.x + c * radial.y);
@@ -846,17 +872,27 @@ fn clearance(i: usize, all: &[Cues], params: &ShapeParams) -> (Option<f64>, Opti
             }
         }
         match nearest {
-            None => return (None, None), // a clear way in
+            // A clear way in.
+            None => {
+                return Corridor {
+                    turn_deg: Some(yaw),
+                    ..unknown
+                }
+            }
             Some((g, j)) => {
-                if best.is_none_or(|(bg, _)| g > bg) {
-                    best = Some((g, j));
+                if best.is_none_or(|(bg, _, _)| g > bg) {
+                    best = Some((g, j, yaw));
                 }
             }
         }
     }
     match best {
-        Some((g, j)) => (Some(g), Some(j)),
-        None => (None, None),
+        Some((g, j, yaw)) => Corridor {
+            gap: Some(g),
+            blocker: Some(j),
+            turn_deg: Some(yaw),
+        },
+        None => unknown,
     }
 }
 
@@ -929,5 +965,46 @@ mod tests {
         );
         assert_eq!(c.clearance_m, None);
         assert!(c.shading_variation < 1e-6, "{}", c.shading_variation);
+    }
+
+    /// The approach turns to the first direction, in the expert's order, whose corridor is
+    /// free: a can 10 cm in front of the target and 7 cm to its right blocks 0°, ±10° and
+    /// +20°, not −20°.
+    #[test]
+    fn the_approach_turns_to_the_first_free_corridor() {
+        let cam = Camera::head(640, 480);
+        let m = Mask::from_fn([640, 480], [0, 0, 640, 480], |x, y| {
+            (x as f64 - 320.0).hypot(y as f64 - 240.0) < 30.0
+        });
+        let img = RgbImage::from_pixel(640, 480, image::Rgb([200, 200, 200]));
+        let params = ShapeParams::default();
+        let can = |x: f64, y: f64| Cues {
+            center_world: Some([x, y, 0.0]),
+            footprint_m: Some(0.066),
+            height_m: Some(0.12),
+            ..cues_for_all(&img, &[&m], &cam, None, None, &params)[0].clone()
+        };
+        let alone = [can(0.4, 0.0)];
+        let c = clearance(0, &alone, &params);
+        assert_eq!((c.gap, c.turn_deg), (None, Some(0.0)));
+        let beside = [can(0.4, 0.0), can(0.3, -0.07)];
+        let c = clearance(0, &beside, &params);
+        assert_eq!((c.gap, c.blocker, c.turn_deg), (None, None, Some(-20.0)));
+        // Boxed in: the widest direction's gap and turn.
+        let boxed = [
+            can(0.4, 0.0),
+            can(0.33, 0.0),
+            can(0.35, -0.09),
+            can(0.35, 0.09),
+        ];
+        let c = clearance(0, &boxed, &params);
+        assert!(c.gap.is_some() && c.blocker.is_some(), "{c:?}");
+        assert!(c.turn_deg.is_some_and(|t| t.abs() <= 30.0));
+        // No metric footprint: nothing known.
+        let unknown = [Cues {
+            center_world: None,
+            ..can(0.4, 0.0)
+        }];
+        assert_eq!(clearance(0, &unknown, &params).turn_deg, None);
     }
 }
