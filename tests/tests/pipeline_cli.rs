@@ -236,8 +236,9 @@ fn run_finds_the_target_and_picks_its_skill() {
 
 /// The CI floor on `rgmp demo --quick`'s evaluation (18 trials, 6 objects): GSS picks the right
 /// skill in at least 90 % of the trials (measured 18/18; it is deterministic) and at least 14
-/// trials in 18 lift their object end to end in physics (measured 17/18 on 2026-12-21 with the
-/// hand's demonstrations one grasp and GSS's approach turn in the readout; 13/18 and 11/18 on
+/// trials in 18 lift their object end to end in physics (measured 16/18 and 17/18 on 2026-12-21
+/// with the hand's demonstrations one grasp and GSS's approach turn and near-reach kink in the
+/// readout; 13/18 and 11/18 on
 /// 2026-12-20 with GSS's geometry and the faster physics; 8/18 with the tool-space label and
 /// the camera correction alone; 3/18 before them). The floor is what a broken pipeline (wrong
 /// camera, masks, label space, geometry, physics or skills) would miss, with room for the

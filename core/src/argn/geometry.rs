@@ -24,14 +24,18 @@ use serde::{Deserialize, Serialize};
 pub const AXIS_FADE: [f64; 2] = [0.1, 0.2];
 
 /// Number of geometry features.
-pub const GEOMETRY_FEATURES: usize = 15;
+pub const GEOMETRY_FEATURES: usize = 16;
+
+/// How far from the robot base a target stands before a side grasp's straight approach stops
+/// being the expert's, metres ([`TargetGeometry`]'s last feature).
+pub const NEAR_REACH_M: f64 = 0.40;
 
 /// The features that say the footprint's axis in the bearing frame (`a∥`, `a⊥`), which the
 /// readout of a world-frame position leaves out ([`super::TrainConfig::world_xy_outputs`]).
 pub const BEARING_AXIS: [usize; 2] = [5, 6];
 
 /// `[x, y, height, cos b, sin b, a∥, a⊥, a∥ cos b, a∥ sin b, −a⊥ sin b, a⊥ cos b, x_b − x,
-/// y_b − y, c, t]`: the footprint centre on the table (m), the height (m), the bearing `b` of the
+/// y_b − y, c, t, n]`: the footprint centre on the table (m), the height (m), the bearing `b` of the
 /// centre from the robot base, and the footprint's elongated axis ([`Cues::axis_world`])
 /// turned into the bearing frame (a doubled-angle unit vector, faded out for round footprints
 /// ([`AXIS_FADE`]): `a∥ = 1` for an object lying along the line of sight, `−1` across it), then
@@ -46,7 +50,12 @@ pub const BEARING_AXIS: [usize; 2] = [5, 6];
 /// Last, `t`: the turn of a side grasp's approach from radial that GSS finds free of the other
 /// objects ([`Cues::approach_turn_deg`], radians; 0 when unknown). The scripted expert turns
 /// the same way when a neighbour blocks the straight way in, and a readout without it
-/// averages the turned grasps with the straight ones.
+/// averages the turned grasps with the straight ones. And `n = max(0, NEAR_REACH_M − r)`, how
+/// far inside [`NEAR_REACH_M`] of the robot base the footprint centre stands (metres): there the
+/// expert's straight approach folds the arm onto itself and it turns 10–20° instead, with no
+/// neighbour in the way (9 of the 28 turned Fanta grasps in 150 probe scenes, every one at
+/// 352–377 mm: `cargo run -p rgmp --example turn_probe` with `SHOW=1`), a kink in the distance
+/// that a linear readout of `x, y` cannot draw.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct TargetGeometry(pub [f64; GEOMETRY_FEATURES]);
 
@@ -86,6 +95,7 @@ impl TargetGeometry {
             0.0,
             0.0,
             0.0,
+            (NEAR_REACH_M - center[0].hypot(center[1])).max(0.0),
         ])
     }
 
@@ -169,7 +179,10 @@ mod tests {
         assert!((across.0[5] + 1.0).abs() < 1e-12);
         // A round footprint has no axis.
         let round = TargetGeometry::from_parts([0.3, 0.3], 0.12, Some([0.05, 0.0]));
-        assert_eq!(&round.0[5..], &[0.0; 10]);
+        assert_eq!(&round.0[5..], &[0.0; 11]);
+        // Near the base: how far inside the near reach.
+        let near = TargetGeometry::from_parts([0.3, 0.0], 0.12, None);
+        assert!((near.0[15] - (NEAR_REACH_M - 0.3)).abs() < 1e-12);
         // A cylinder: its axis's offset, no footprint axis.
         let bottle = along.with_body_center([0.31, 0.29]);
         assert!((bottle.0[11] - 0.01).abs() < 1e-12 && (bottle.0[12] + 0.01).abs() < 1e-12);

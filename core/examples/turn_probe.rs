@@ -1,0 +1,93 @@
+//! Tuning aid (not a test): how often GSS's approach turn ([`rgmp::gss::Cues::approach_turn_deg`],
+//! from the rendered image and depth) is the turn the scripted expert's route check takes, for
+//! side grasps among distractors. Env: OBJ (fanta), N (200), SEED0, HW and LEN (the corridor's
+//! half width and length, metres; the defaults of `ShapeParams` when unset).
+//!
+//! `cargo run --release -p rgmp --example turn_probe`
+
+use rayon::prelude::*;
+use rgmp::expert;
+use rgmp::gss::{box_iou, Gss};
+use rgmp::robot::Robot;
+use rgmp::scene::{RenderOptions, Scene, SceneConfig};
+use std::collections::BTreeMap;
+
+fn env<T: std::str::FromStr>(k: &str, d: T) -> T {
+    std::env::var(k)
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(d)
+}
+
+fn main() {
+    let robot = Robot::default_arm().expect("robot");
+    let obj: String = env("OBJ", "fanta".to_string());
+    let n: u64 = env("N", 200);
+    let seed0: u64 = env("SEED0", 9_300_000);
+    let mut gss = Gss::offline();
+    gss.shape.corridor_half_width_m = env("HW", gss.shape.corridor_half_width_m);
+    gss.shape.corridor_length_m = env("LEN", gss.shape.corridor_length_m);
+    let pool = ["cup", "box", "sprite", "fanta", "spray", "hand", "coke"];
+    let rows: Vec<(i64, i64)> = (0..n)
+        .into_par_iter()
+        .filter_map(|k| {
+            let mut names = vec![obj.as_str()];
+            for d in 0..(k % 3) as usize {
+                let c = pool[(k as usize * 3 + d) % pool.len()];
+                if c != obj && !rgmp::collect::confusable(c, &obj) && !names.contains(&c) {
+                    names.push(c);
+                }
+            }
+            let sc = Scene::generate(&SceneConfig::new(seed0 + k, &names), &robot).ok()?;
+            let plan = expert::plan(&sc, &robot, 0, sc.objects[0].skill).ok()?;
+            let f = sc.render(&robot, &RenderOptions::default());
+            let p = gss.perceive(&f.rgb, &sc.camera, Some(&f.depth)).ok()?;
+            let (i, iou) = p
+                .segmentation
+                .instances
+                .iter()
+                .enumerate()
+                .map(|(i, inst)| (i, box_iou(&inst.bbox_px, &sc.objects[0].bbox_px)))
+                .max_by(|a, b| a.1.total_cmp(&b.1))?;
+            (iou >= 0.5).then_some(())?;
+            let turn = p.cues[i].approach_turn_deg?;
+            if std::env::var("SHOW").is_ok() && plan.yaw_offset_deg != turn {
+                // Where the neighbours stand in the target's bearing frame: towards the robot,
+                // to the left (mm), and their footprint radius.
+                let t = sc.objects[0].position();
+                let b = t.y.atan2(t.x);
+                let near: Vec<String> = sc.objects[1..]
+                    .iter()
+                    .map(|o| {
+                        let v = o.position() - t;
+                        let to_robot = -(v.x * b.cos() + v.y * b.sin());
+                        let left = -v.x * b.sin() + v.y * b.cos();
+                        format!("{} ({:.0}, {:.0})", o.name, to_robot * 1e3, left * 1e3)
+                    })
+                    .collect();
+                println!(
+                    "seed {} expert {} gss {} at ({:.0}, {:.0}) mm, r {:.0}: {near:?}",
+                    sc.seed,
+                    plan.yaw_offset_deg,
+                    turn,
+                    t.x * 1e3,
+                    t.y * 1e3,
+                    t.x.hypot(t.y) * 1e3
+                );
+            }
+            Some((plan.yaw_offset_deg.round() as i64, turn.round() as i64))
+        })
+        .collect();
+    let mut pairs: BTreeMap<(i64, i64), usize> = BTreeMap::new();
+    for r in &rows {
+        *pairs.entry(*r).or_default() += 1;
+    }
+    let agree = rows.iter().filter(|(e, g)| e == g).count();
+    let turned = rows.iter().filter(|(e, _)| *e != 0).count();
+    let turned_agree = rows.iter().filter(|(e, g)| *e != 0 && e == g).count();
+    println!("(expert, gss) -> scenes: {pairs:?}");
+    println!(
+        "{obj}: {agree}/{} agree; expert turned in {turned}, gss the same turn in {turned_agree}",
+        rows.len()
+    );
+}
