@@ -8,12 +8,8 @@ use rgmp::physics::{self, PhysicsOptions};
 use rgmp::robot::Robot;
 use rgmp::scene::{Scene, SceneConfig};
 
-fn env<T: std::str::FromStr>(k: &str, d: T) -> T {
-    std::env::var(k)
-        .ok()
-        .and_then(|v| v.parse().ok())
-        .unwrap_or(d)
-}
+mod probe;
+use probe::env;
 
 fn main() {
     let robot = Robot::default_arm().expect("robot");

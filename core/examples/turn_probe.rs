@@ -1,7 +1,8 @@
 //! Tuning aid (not a test): how often GSS's approach turn ([`rgmp::gss::Cues::approach_turn_deg`],
 //! from the rendered image and depth) is the turn the scripted expert's route check takes, for
 //! side grasps among distractors. Env: OBJ (fanta), N (200), SEED0, HW and LEN (the corridor's
-//! half width and length, metres; the defaults of `ShapeParams` when unset).
+//! half width and length, metres; the defaults of `ShapeParams` when unset), SHOW (print each
+//! disagreement with where the neighbours stand).
 //!
 //! `cargo run --release -p rgmp --example turn_probe`
 
@@ -12,12 +13,8 @@ use rgmp::robot::Robot;
 use rgmp::scene::{RenderOptions, Scene, SceneConfig};
 use std::collections::BTreeMap;
 
-fn env<T: std::str::FromStr>(k: &str, d: T) -> T {
-    std::env::var(k)
-        .ok()
-        .and_then(|v| v.parse().ok())
-        .unwrap_or(d)
-}
+mod probe;
+use probe::env;
 
 fn main() {
     let robot = Robot::default_arm().expect("robot");
