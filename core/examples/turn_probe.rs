@@ -49,8 +49,8 @@ fn main() {
             (iou >= 0.5).then_some(())?;
             let turn = p.cues[i].approach_turn_deg?;
             if std::env::var("SHOW").is_ok() && plan.yaw_offset_deg != turn {
-                // Where the neighbours stand in the target's bearing frame: towards the robot,
-                // to the left (mm), and their footprint radius.
+                // Where the neighbours stand in the target's bearing frame: towards the robot
+                // and to the left (mm).
                 let t = sc.objects[0].position();
                 let b = t.y.atan2(t.x);
                 let near: Vec<String> = sc.objects[1..]

@@ -195,8 +195,8 @@ pub fn candidate_frames(
             };
             // Level first; then the tool pitched down, which lifts the wrist off the table for
             // a grasp point low on the object (the hand's fingers, 4 cm up, go steepest
-            // first: [`side_pitches_deg`]). The closing axis stays horizontal.
-            // The table top is z = 0.
+            // first: [`side_pitches_deg`]; the table top is z = 0). The closing axis stays
+            // horizontal.
             for pitch in side_pitches_deg(p.z) {
                 for &d in offsets {
                     let a = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), d.to_radians())

@@ -425,10 +425,10 @@ fn refit_readout(
         .map(|(_, cols)| {
             cols.iter()
                 .copied()
-                .filter(|c| {
+                .filter(|&c| {
                     !(world_xy_outputs
-                        && with_geometry
-                        && BEARING_AXIS.contains(&(c.wrapping_sub(geometry_cols.start))))
+                        && geometry_cols.contains(&c)
+                        && BEARING_AXIS.contains(&(c - geometry_cols.start)))
                 })
                 .collect()
         })
