@@ -275,13 +275,61 @@ pub fn write_atomically(path: &Path, text: &[u8]) -> Result<(), BuildError> {
     std::fs::rename(&tmp, path).map_err(io)
 }
 
-/// The demonstrations of each skill: the objects the expert grasps with it.
+/// The demonstrations of each skill: the objects the expert grasps with it, in the order the
+/// episodes take them (episode `k` grasps entry `k % len`), **balanced by shape** rather than
+/// by name. Objects of one shape (Fanta, Sprite and Coke are one can in three liveries: the
+/// same parts and grasp) share a turn, so each shape gets the same share of the
+/// demonstrations: for `side_grasp` the can, the spray bottle and the hand a third each
+/// (14, 13, 13 of 40), where a turn per name gave the cans 24 and the hand 8. The readout
+/// fits each shape's grasp offset from that shape's demonstrations alone.
+///
+/// ```
+/// use rgmp::library::skill_targets;
+/// use rgmp::Skill;
+/// let t = skill_targets(Skill::SideGrasp);
+/// let hands = t.iter().filter(|n| *n == "hand").count();
+/// let cans = t.iter().filter(|n| ["fanta", "sprite", "coke"].contains(&n.as_str())).count();
+/// assert_eq!(hands, cans);
+/// ```
 pub fn skill_targets(skill: Skill) -> Vec<String> {
-    OBJECT_NAMES
+    use crate::scene::catalog::{entry, CatalogEntry};
+    let same_shape = |a: &CatalogEntry, b: &CatalogEntry| {
+        a.grasp == b.grasp
+            && a.parts.len() == b.parts.len()
+            && a.parts
+                .iter()
+                .zip(&b.parts)
+                .all(|(p, q)| p.shape == q.shape)
+    };
+    let mut classes: Vec<(CatalogEntry, Vec<String>)> = Vec::new();
+    for name in OBJECT_NAMES {
+        let Some(e) = entry(name).filter(|e| e.skill == skill) else {
+            continue;
+        };
+        if matches!(name, "cup" | "box") {
+            continue;
+        }
+        match classes.iter_mut().find(|(c, _)| same_shape(c, &e)) {
+            Some((_, names)) => names.push(name.to_string()),
+            None => classes.push((e, vec![name.to_string()])),
+        }
+    }
+    // One cycle visits every class once per turn and every member of every class equally:
+    // `classes × lcm(class sizes)` entries.
+    let gcd = |mut a: usize, mut b: usize| {
+        while b != 0 {
+            (a, b) = (b, a % b);
+        }
+        a
+    };
+    let lcm = classes
         .iter()
-        .filter(|n| crate::scene::catalog::entry(n).is_some_and(|e| e.skill == skill))
-        .filter(|n| !matches!(**n, "cup" | "box"))
-        .map(|s| s.to_string())
+        .fold(1, |l, (_, m)| l / gcd(l, m.len()) * m.len());
+    (0..classes.len() * lcm)
+        .map(|j| {
+            let members = &classes[j % classes.len()].1;
+            members[(j / classes.len()) % members.len()].clone()
+        })
         .collect()
 }
 

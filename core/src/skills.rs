@@ -628,10 +628,11 @@ impl SkillModel {
             }
         }
         if self.meta.target_space != TargetSpace::Joints {
+            let turn = geometry.map_or(0.0, TargetGeometry::approach_turn);
             p.joints = self
                 .meta
                 .target_space
-                .joints(robot, &p.joints.0)
+                .joints_at(robot, &p.joints.0, turn)
                 .map_err(|e| ArgnError::Data(e.to_string()))?;
         }
         Ok(p)
@@ -728,7 +729,17 @@ pub fn train_skill(
     }
     let started = std::time::Instant::now();
     let demo_targets: Vec<JointTarget> = samples.iter().map(|s| s.target).collect();
-    let target_space = if cfg.tool_space {
+    // With GSS's geometry, a side grasp's rotation is labelled in the approach frame GSS
+    // measured in each demonstration's image (see `TargetSpace::Tool`'s `turned`).
+    let turn_of = |s: &Sample| {
+        s.geometry
+            .filter(|_| cfg.geometry)
+            .map_or(0.0, |g| g.approach_turn())
+    };
+    let target_space = if cfg.tool_space && cfg.geometry {
+        let turns: Vec<f64> = samples.iter().map(turn_of).collect();
+        TargetSpace::fit_tool_turned(robot, &demo_targets, &turns)
+    } else if cfg.tool_space {
         TargetSpace::fit_tool(robot, &demo_targets)
     } else {
         TargetSpace::Joints
@@ -746,7 +757,7 @@ pub fn train_skill(
         labelled = samples
             .iter()
             .map(|s| Sample {
-                target: JointTarget(target_space.label(robot, &s.target)),
+                target: JointTarget(target_space.label_at(robot, &s.target, turn_of(s))),
                 geometry: s.geometry.filter(|_| cfg.geometry),
                 ..s.clone()
             })

@@ -60,6 +60,17 @@ pub enum TargetSpace {
         /// The demonstrations' mean wrist roll, radians: of the two wrist rolls a symmetric
         /// gripper can grasp with, decoding picks the nearer.
         wrist_roll: f64,
+        /// The rotation is relative to the *approach frame*: the bearing frame turned about z
+        /// by the approach turn GSS found free of the other objects
+        /// ([`crate::gss::Cues::approach_turn_deg`]), passed to [`TargetSpace::label_at`] and
+        /// [`TargetSpace::joints_at`]. The scripted expert turns its whole grasp about the
+        /// vertical through the grasp point when a neighbour blocks the straight way in; in
+        /// this frame a turn GSS sees is no longer something the readout must learn from the
+        /// few turned demonstrations (a skill with none had a weight of 0 on the turn and
+        /// went straight into the neighbour). `false` (skills written before): the bearing
+        /// frame, the turn ignored.
+        #[serde(default)]
+        turned: bool,
     },
 }
 
@@ -110,6 +121,30 @@ impl TargetSpace {
     /// reference orientation their mean in the bearing frame (two rounds of averaging rotation
     /// vectors about the first).
     pub fn fit_tool(robot: &Robot, demos: &[JointTarget]) -> TargetSpace {
+        Self::fit(robot, demos, None)
+    }
+
+    /// [`TargetSpace::fit_tool`] in the approach frame ([`TargetSpace::Tool`]'s `turned`):
+    /// `turns[i]` is the approach turn GSS measured in demonstration `i`'s image, radians.
+    ///
+    /// ```
+    /// use rgmp::robot::Robot;
+    /// use rgmp::tool_space::TargetSpace;
+    /// use rgmp::JointTarget;
+    /// let robot = Robot::default_arm().unwrap();
+    /// let q = JointTarget([0.3, 0.5, 1.0, 0.0, 0.8, 0.1]);
+    /// let space = TargetSpace::fit_tool_turned(&robot, &[q], &[0.2]);
+    /// // Labelled with the turn and decoded with it: the same tool pose.
+    /// let back = space.joints_at(&robot, &space.label_at(&robot, &q, 0.2), 0.2).unwrap();
+    /// let (a, b) = (robot.tcp(&q), robot.tcp(&back));
+    /// assert!((a.translation.vector - b.translation.vector).norm() < 2e-3);
+    /// ```
+    pub fn fit_tool_turned(robot: &Robot, demos: &[JointTarget], turns: &[f64]) -> TargetSpace {
+        Self::fit(robot, demos, Some(turns))
+    }
+
+    fn fit(robot: &Robot, demos: &[JointTarget], turns: Option<&[f64]>) -> TargetSpace {
+        let turn = |i: usize| turns.and_then(|t| t.get(i).copied()).unwrap_or(0.0);
         let (s, c) = demos.iter().fold((0.0, 0.0), |(s, c), q| {
             (s + q.0[DOF - 1].sin(), c + q.0[DOF - 1].cos())
         });
@@ -123,9 +158,10 @@ impl TargetSpace {
         }
         let locals: Vec<UnitQuaternion<f64>> = demos
             .iter()
-            .map(|q| {
+            .enumerate()
+            .map(|(i, q)| {
                 let t = robot.tcp(q);
-                turn_z(-bearing(&t.translation.vector)) * t.rotation
+                turn_z(-bearing(&t.translation.vector) - turn(i)) * t.rotation
             })
             .collect();
         let mut reference = locals
@@ -144,6 +180,7 @@ impl TargetSpace {
         TargetSpace::Tool {
             reference: [q.w, q.i, q.j, q.k],
             wrist_roll,
+            turned: turns.is_some(),
         }
     }
 
@@ -173,6 +210,12 @@ impl TargetSpace {
 
     /// The label a network is trained to regress for the joint target `q`.
     pub fn label(&self, robot: &Robot, q: &JointTarget) -> [f64; DOF] {
+        self.label_at(robot, q, 0.0)
+    }
+
+    /// The label of `q` for an image in which GSS measured the approach turn `turn` (radians;
+    /// used only by a `turned` tool space).
+    pub fn label_at(&self, robot: &Robot, q: &JointTarget, turn: f64) -> [f64; DOF] {
         match self {
             TargetSpace::Joints => q.0,
             TargetSpace::Overhead { .. } => {
@@ -182,10 +225,13 @@ impl TargetSpace {
                 let phi = y.y.atan2(y.x);
                 [p.x, p.y, p.z, (2.0 * phi).cos(), (2.0 * phi).sin(), 0.0]
             }
-            TargetSpace::Tool { reference, .. } => {
+            TargetSpace::Tool {
+                reference, turned, ..
+            } => {
                 let t = robot.tcp(q);
                 let p = t.translation.vector;
-                let local = turn_z(-bearing(&p)) * t.rotation;
+                let turn = if *turned { turn } else { 0.0 };
+                let local = turn_z(-bearing(&p) - turn) * t.rotation;
                 let r = relative(&Self::reference(reference), &local);
                 [p.x, p.y, p.z, r.x, r.y, r.z]
             }
@@ -194,6 +240,12 @@ impl TargetSpace {
 
     /// The tool frame a label stands for (`None` for joint labels).
     pub fn tool_frame(&self, label: &[f64; DOF]) -> Option<Isometry3<f64>> {
+        self.tool_frame_at(label, 0.0)
+    }
+
+    /// The tool frame a label stands for, predicted for an image with the approach turn
+    /// `turn` (radians; see [`TargetSpace::label_at`]).
+    pub fn tool_frame_at(&self, label: &[f64; DOF], turn: f64) -> Option<Isometry3<f64>> {
         match self {
             TargetSpace::Joints => None,
             TargetSpace::Overhead { .. } => {
@@ -202,9 +254,12 @@ impl TargetSpace {
                 let y = turn_z(bearing(&p)) * Vector3::new(phi.cos(), phi.sin(), 0.0);
                 Some(frame(p.into(), -Vector3::z(), y))
             }
-            TargetSpace::Tool { reference, .. } => {
+            TargetSpace::Tool {
+                reference, turned, ..
+            } => {
                 let p = Vector3::new(label[0], label[1], label[2]);
-                let rot = turn_z(bearing(&p))
+                let turn = if *turned { turn } else { 0.0 };
+                let rot = turn_z(bearing(&p) + turn)
                     * Self::reference(reference)
                     * UnitQuaternion::from_scaled_axis(Vector3::new(label[3], label[4], label[5]));
                 Some(Isometry3::from_parts(Translation3::from(p), rot))
@@ -217,13 +272,24 @@ impl TargetSpace {
     /// pulled back onto it, and one IK cannot reach within the joint limits gives IK's nearest
     /// configuration: the arm goes as near as it can and execution decides.
     pub fn joints(&self, robot: &Robot, label: &[f64; DOF]) -> Result<JointTarget, ToolSpaceError> {
+        self.joints_at(robot, label, 0.0)
+    }
+
+    /// [`TargetSpace::joints`] of a label predicted for an image with the approach turn `turn`
+    /// (radians; see [`TargetSpace::label_at`]).
+    pub fn joints_at(
+        &self,
+        robot: &Robot,
+        label: &[f64; DOF],
+        turn: f64,
+    ) -> Result<JointTarget, ToolSpaceError> {
         if !label.iter().all(|v| v.is_finite()) {
             return Err(ToolSpaceError::NonFinite(*label));
         }
         let (
             TargetSpace::Tool { wrist_roll, .. } | TargetSpace::Overhead { wrist_roll },
             Some(mut tcp),
-        ) = (self, self.tool_frame(label))
+        ) = (self, self.tool_frame_at(label, turn))
         else {
             return Ok(JointTarget(*label));
         };
@@ -315,6 +381,53 @@ mod tests {
                 );
             }
         }
+    }
+
+    /// A side grasp turned about the vertical through its grasp point (as the expert turns
+    /// around a neighbour) has, in the approach frame of that turn, the rotation label of the
+    /// straight grasp; decoded with the turn it is the turned grasp again.
+    #[test]
+    fn a_turned_grasp_in_its_approach_frame_is_the_straight_grasp() {
+        let robot = Robot::default_arm().unwrap();
+        let scene = Scene::generate(&SceneConfig::new(4_400, &["fanta"]), &robot).unwrap();
+        let straight = expert::plan(&scene, &robot, 0, Skill::SideGrasp)
+            .unwrap()
+            .joints;
+        let space = TargetSpace::fit_tool_turned(&robot, &[straight], &[0.0]);
+        let tcp = robot.tcp(&straight);
+        for turn in [-20f64.to_radians(), 15f64.to_radians()] {
+            let turned_tcp = Isometry3::from_parts(tcp.translation, turn_z(turn) * tcp.rotation);
+            let seed = expert::seed_for(&robot, &turned_tcp);
+            let turned = robot
+                .ik(&turned_tcp, &seed, &IkOptions::default())
+                .unwrap()
+                .joints;
+            let (a, b) = (
+                space.label_at(&robot, &straight, 0.0),
+                space.label_at(&robot, &turned, turn),
+            );
+            for k in 3..DOF {
+                assert!((a[k] - b[k]).abs() < 1e-3, "turn {turn}: {a:?} vs {b:?}");
+            }
+            // Without the turn the label differs by it.
+            let plain = space.label_at(&robot, &turned, 0.0);
+            let d = Vector3::new(plain[3] - a[3], plain[4] - a[4], plain[5] - a[5]).norm();
+            assert!((d - turn.abs()).abs() < 0.05, "turn {turn}: {d}");
+            let back = space.joints_at(&robot, &b, turn).unwrap();
+            let angle = (robot.tcp(&back).rotation.inverse() * turned_tcp.rotation).angle();
+            let mirrored =
+                (robot.tcp(&back).rotation.inverse() * turned_tcp.rotation * turn_z(PI)).angle();
+            assert!(
+                angle.min(mirrored) < 1f64.to_radians(),
+                "turn {turn}: {angle}"
+            );
+        }
+        // A space fitted without turns ignores them.
+        let plain = TargetSpace::fit_tool(&robot, &[straight]);
+        assert_eq!(
+            plain.label_at(&robot, &straight, 0.3),
+            plain.label(&robot, &straight)
+        );
     }
 
     #[test]

@@ -32,6 +32,26 @@ pub fn rgmp_bin() -> &'static Path {
         let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
         let manifest = Path::new(env!("CARGO_MANIFEST_DIR")).join("../Cargo.toml");
         let mut cmd = Command::new(cargo);
+        // Cargo runs this test with the package's variables set (CARGO_PKG_NAME,
+        // CARGO_MANIFEST_DIR, OUT_DIR, ...). Build scripts that read them through
+        // `rerun-if-env-changed` (ring's does) would see other values than in a plain shell
+        // and rebuild ring, rustls, the rerun stack and `rgmp` here, and again at the next
+        // `cargo build` outside the tests: minutes each in CI.
+        for (key, _) in std::env::vars_os() {
+            let key = key.to_string_lossy();
+            let set_for_tests = [
+                "CARGO_PKG_",
+                "CARGO_MANIFEST_",
+                "CARGO_CRATE_",
+                "CARGO_BIN_",
+                "CARGO_PRIMARY_PACKAGE",
+                "CARGO_TARGET_TMPDIR",
+                "OUT_DIR",
+            ];
+            if set_for_tests.iter().any(|p| key.starts_with(p)) {
+                cmd.env_remove(key.as_ref());
+            }
+        }
         cmd.args(["build", "--quiet", "--workspace", "--bins"])
             .arg("--manifest-path")
             .arg(&manifest)

@@ -114,6 +114,11 @@ impl TargetGeometry {
         self
     }
 
+    /// The approach turn ([`TargetGeometry::with_turn`]), radians.
+    pub fn approach_turn(&self) -> f64 {
+        self.0[14]
+    }
+
     /// From GSS's cues of the target; `None` when GSS measured no metric footprint.
     pub fn from_cues(cues: &Cues) -> Option<Self> {
         let c = cues.center_world?;
