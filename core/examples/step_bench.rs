@@ -61,7 +61,7 @@ fn main() {
     }
     let (mut calib, mut gss, mut argn, mut network, mut gmm, mut fk, mut total) =
         (vec![], vec![], vec![], vec![], vec![], vec![], vec![]);
-    let (mut segment, mut cues, mut ground) = (vec![], vec![], vec![]);
+    let (mut segment, mut cues, mut ground, mut resize) = (vec![], vec![], vec![], vec![]);
     for i in 0..steps {
         let (text, obs) = &observations[i % observations.len()];
         let t = Instant::now();
@@ -74,6 +74,7 @@ fn main() {
         ground.push(tr.gss.timings.ground_ms + tr.gss.timings.select_ms);
         argn.push(tr.timings.argn_ms);
         network.push(tr.timings.argn_network_ms);
+        resize.push(tr.timings.argn_preprocess_ms);
         gmm.push(tr.timings.gmm_ms);
         fk.push(tr.timings.fk_ms);
     }
@@ -90,7 +91,7 @@ fn main() {
         "{steps} steps on 640x480 with depth ({} threads, ARGN widths {preset}): median total \
          {:.1} ms (goal <= 16 ms): camera correction {:.1} ms, GSS {:.1} ms \
          (segmentation {:.1} ms, shape cues {:.1} ms, grounding and rules {:.1} ms), ARGN {:.1} ms \
-         (network {:.1} ms, readout and IK {:.1} ms), GMM {:.3} ms, FK {:.3} ms",
+         (network {:.1} ms of which the input's resize {:.1} ms, readout and IK {:.1} ms), GMM {:.3} ms, FK {:.3} ms",
         rayon::current_num_threads(),
         median(total),
         median(calib),
@@ -100,6 +101,7 @@ fn main() {
         median(ground),
         median(argn.clone()),
         median(network.clone()),
+        median(resize),
         median(argn.iter().zip(&network).map(|(a, n)| a - n).collect()),
         median(gmm),
         median(fk)

@@ -89,6 +89,8 @@ pub struct StepTimings {
     /// Of `argn_ms`, the network: the image's resize and normalisation and the forward pass;
     /// the rest is the geometry readout and, for a tool-pose skill, the IK to joints.
     pub argn_network_ms: f64,
+    /// Of `argn_network_ms`, the image's resize to the network's input and normalisation.
+    pub argn_preprocess_ms: f64,
     pub gmm_ms: f64,
     pub fk_ms: f64,
     /// Physics execution of `a*` and `a_in` and the explanations (steps with ground truth).
@@ -265,6 +267,7 @@ impl Rgmp {
             .map_err(|source| PipelineError::Argn { skill, source })?;
         timings.argn_ms = ms(t);
         timings.argn_network_ms = prediction.timings.total.as_secs_f64() * 1e3;
+        timings.argn_preprocess_ms = prediction.timings.preprocess.as_secs_f64() * 1e3;
         let a_in = prediction.joints;
         if !a_in.is_finite() {
             return Err(PipelineError::Argn {
