@@ -195,7 +195,10 @@ impl TargetSpace {
             TargetSpace::Overhead { .. } => {
                 "the tool position and doubled closing-axis angle (IK gives the joints)"
             }
-            TargetSpace::Tool { .. } => "the tool pose (IK gives the joints)",
+            TargetSpace::Tool { turned: false, .. } => "the tool pose (IK gives the joints)",
+            TargetSpace::Tool { turned: true, .. } => {
+                "the tool pose, turned by GSS's approach turn (IK gives the joints)"
+            }
         }
     }
 
