@@ -731,11 +731,7 @@ pub fn train_skill(
     let demo_targets: Vec<JointTarget> = samples.iter().map(|s| s.target).collect();
     // With GSS's geometry, a side grasp's rotation is labelled in the approach frame GSS
     // measured in each demonstration's image (see `TargetSpace::Tool`'s `turned`).
-    let turn_of = |s: &Sample| {
-        s.geometry
-            .filter(|_| cfg.geometry)
-            .map_or(0.0, |g| g.approach_turn())
-    };
+    let turn_of = |s: &Sample| s.geometry.map_or(0.0, |g| g.approach_turn());
     let target_space = if cfg.tool_space && cfg.geometry {
         let turns: Vec<f64> = samples.iter().map(turn_of).collect();
         TargetSpace::fit_tool_turned(robot, &demo_targets, &turns)

@@ -98,6 +98,15 @@ fn turn_z(angle: f64) -> UnitQuaternion<f64> {
     UnitQuaternion::from_axis_angle(&Vector3::z_axis(), angle)
 }
 
+/// The approach turn a tool space applies: `turn` when its labels are `turned`, else none.
+fn applied(turned: bool, turn: f64) -> f64 {
+    if turned {
+        turn
+    } else {
+        0.0
+    }
+}
+
 fn bearing(p: &Vector3<f64>) -> f64 {
     p.y.atan2(p.x)
 }
@@ -139,12 +148,20 @@ impl TargetSpace {
     /// let (a, b) = (robot.tcp(&q), robot.tcp(&back));
     /// assert!((a.translation.vector - b.translation.vector).norm() < 2e-3);
     /// ```
+    ///
+    /// # Panics
+    /// When `turns` and `demos` differ in length.
     pub fn fit_tool_turned(robot: &Robot, demos: &[JointTarget], turns: &[f64]) -> TargetSpace {
+        assert_eq!(
+            turns.len(),
+            demos.len(),
+            "one approach turn per demonstration"
+        );
         Self::fit(robot, demos, Some(turns))
     }
 
     fn fit(robot: &Robot, demos: &[JointTarget], turns: Option<&[f64]>) -> TargetSpace {
-        let turn = |i: usize| turns.and_then(|t| t.get(i).copied()).unwrap_or(0.0);
+        let turn = |i: usize| turns.map_or(0.0, |t| t[i]);
         let (s, c) = demos.iter().fold((0.0, 0.0), |(s, c), q| {
             (s + q.0[DOF - 1].sin(), c + q.0[DOF - 1].cos())
         });
@@ -233,8 +250,7 @@ impl TargetSpace {
             } => {
                 let t = robot.tcp(q);
                 let p = t.translation.vector;
-                let turn = if *turned { turn } else { 0.0 };
-                let local = turn_z(-bearing(&p) - turn) * t.rotation;
+                let local = turn_z(-bearing(&p) - applied(*turned, turn)) * t.rotation;
                 let r = relative(&Self::reference(reference), &local);
                 [p.x, p.y, p.z, r.x, r.y, r.z]
             }
@@ -261,8 +277,7 @@ impl TargetSpace {
                 reference, turned, ..
             } => {
                 let p = Vector3::new(label[0], label[1], label[2]);
-                let turn = if *turned { turn } else { 0.0 };
-                let rot = turn_z(bearing(&p) + turn)
+                let rot = turn_z(bearing(&p) + applied(*turned, turn))
                     * Self::reference(reference)
                     * UnitQuaternion::from_scaled_axis(Vector3::new(label[3], label[4], label[5]));
                 Some(Isometry3::from_parts(Translation3::from(p), rot))

@@ -37,17 +37,17 @@ pub fn rgmp_bin() -> &'static Path {
         // `rerun-if-env-changed` (ring's does) would see other values than in a plain shell
         // and rebuild ring, rustls, the rerun stack and `rgmp` here, and again at the next
         // `cargo build` outside the tests: minutes each in CI.
+        let set_for_tests = [
+            "CARGO_PKG_",
+            "CARGO_MANIFEST_",
+            "CARGO_CRATE_",
+            "CARGO_BIN_",
+            "CARGO_PRIMARY_PACKAGE",
+            "CARGO_TARGET_TMPDIR",
+            "OUT_DIR",
+        ];
         for (key, _) in std::env::vars_os() {
             let key = key.to_string_lossy();
-            let set_for_tests = [
-                "CARGO_PKG_",
-                "CARGO_MANIFEST_",
-                "CARGO_CRATE_",
-                "CARGO_BIN_",
-                "CARGO_PRIMARY_PACKAGE",
-                "CARGO_TARGET_TMPDIR",
-                "OUT_DIR",
-            ];
             if set_for_tests.iter().any(|p| key.starts_with(p)) {
                 cmd.env_remove(key.as_ref());
             }
