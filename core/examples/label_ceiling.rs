@@ -230,7 +230,7 @@ fn main() {
                 .iter()
                 .map(|c| {
                     if task {
-                        space.label(&robot, &c.joints)
+                        space.label(&robot, &c.joints).expect("an unanchored space")
                     } else {
                         c.joints.0
                     }

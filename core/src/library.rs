@@ -76,6 +76,7 @@ impl LibraryBuild {
             gmm_seed: self.seed,
             tool_space: true,
             geometry: true,
+            anchored: true,
             stabilize: Some(crate::calib::TableEdges::SIMULATED),
         }
     }

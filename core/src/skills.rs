@@ -25,6 +25,7 @@
 //!     gmm_seed: 0,
 //!     tool_space: true,
 //!     geometry: true,
+//!     anchored: true,
 //!     stabilize: None,
 //! };
 //! let robot = rgmp::robot::Robot::default_arm().unwrap();
@@ -47,7 +48,7 @@ use crate::gmm::{Data, Dims, FitParams, Gmm, GmmError, RefineMode, Refinement, R
 use crate::gss::Gss;
 use crate::robot::Robot;
 use crate::scene::Camera;
-use crate::tool_space::TargetSpace;
+use crate::tool_space::{LabelFrame, TargetSpace};
 use crate::types::{JointTarget, Skill, DOF};
 use k::nalgebra::{Matrix3, Matrix3x6, Matrix6};
 use serde::{Deserialize, Serialize};
@@ -317,6 +318,10 @@ pub struct SkillTraining {
     /// Let the readout read GSS's measured geometry of the target (the samples'
     /// [`Sample::geometry`]; see [`crate::argn::geometry`]) beside the network's features.
     pub geometry: bool,
+    /// With `geometry` and the tool space, measure a side grasp's tool position from GSS's
+    /// grasp anchor in each image ([`TargetSpace::Tool`]'s `anchored`), when every
+    /// demonstration has one; otherwise in the world frame.
+    pub anchored: bool,
     /// The table whose edges the demonstrations' images were stabilised by (recorded in
     /// `skill.json`; pass the same to [`demo_samples`]).
     pub stabilize: Option<TableEdges>,
@@ -332,6 +337,7 @@ impl Default for SkillTraining {
             gmm_seed: 0,
             tool_space: true,
             geometry: true,
+            anchored: true,
             stabilize: Some(TableEdges::SIMULATED),
         }
     }
@@ -628,11 +634,11 @@ impl SkillModel {
             }
         }
         if self.meta.target_space != TargetSpace::Joints {
-            let turn = geometry.map_or(0.0, TargetGeometry::approach_turn);
+            let frame = geometry.map_or(LabelFrame::default(), TargetGeometry::label_frame);
             p.joints = self
                 .meta
                 .target_space
-                .joints_at(robot, &p.joints.0, turn)
+                .joints_at(robot, &p.joints.0, &frame)
                 .map_err(|e| ArgnError::Data(e.to_string()))?;
         }
         Ok(p)
@@ -731,10 +737,16 @@ pub fn train_skill(
     let demo_targets: Vec<JointTarget> = samples.iter().map(|s| s.target).collect();
     // With GSS's geometry, a side grasp's rotation is labelled in the approach frame GSS
     // measured in each demonstration's image (see `TargetSpace::Tool`'s `turned`).
-    let turn_of = |s: &Sample| s.geometry.map_or(0.0, |g| g.approach_turn());
+    // With an anchor in every one, its position is measured from GSS's grasp anchor.
+    let frame_of = |s: &Sample| {
+        s.geometry
+            .map_or(LabelFrame::default(), |g| g.label_frame())
+    };
     let target_space = if cfg.tool_space && cfg.geometry {
-        let turns: Vec<f64> = samples.iter().map(turn_of).collect();
-        TargetSpace::fit_tool_turned(robot, &demo_targets, &turns)
+        let frames: Vec<LabelFrame> = samples.iter().map(frame_of).collect();
+        let anchored = cfg.anchored && frames.iter().all(|f| f.anchor.is_some());
+        TargetSpace::fit_tool_framed(robot, &demo_targets, &frames, anchored)
+            .map_err(|e| training(e.to_string()))?
     } else if cfg.tool_space {
         TargetSpace::fit_tool(robot, &demo_targets)
     } else {
@@ -742,7 +754,10 @@ pub fn train_skill(
     };
     let train_cfg = TrainConfig {
         readout: cfg.method.readout_mode(),
-        world_xy_outputs: target_space != TargetSpace::Joints,
+        world_xy_outputs: !matches!(
+            target_space,
+            TargetSpace::Joints | TargetSpace::Tool { anchored: true, .. }
+        ),
         ..cfg.train.clone()
     };
     // The harness regresses six numbers per sample: here, the label in the skill's space.
@@ -752,12 +767,17 @@ pub fn train_skill(
     } else {
         labelled = samples
             .iter()
-            .map(|s| Sample {
-                target: JointTarget(target_space.label_at(robot, &s.target, turn_of(s))),
-                geometry: s.geometry.filter(|_| cfg.geometry),
-                ..s.clone()
+            .map(|s| {
+                let label = target_space
+                    .label_at(robot, &s.target, &frame_of(s))
+                    .map_err(|e| training(e.to_string()))?;
+                Ok(Sample {
+                    target: JointTarget(label),
+                    geometry: s.geometry.filter(|_| cfg.geometry),
+                    ..s.clone()
+                })
             })
-            .collect();
+            .collect::<Result<_, SkillError>>()?;
         &labelled
     };
     let (predictor, report) = match cfg.method.baseline() {
@@ -1048,6 +1068,7 @@ mod save_tests {
             gmm_seed: 0,
             tool_space: true,
             geometry: true,
+            anchored: true,
             stabilize: None,
         };
         train_skill(
@@ -1080,7 +1101,14 @@ mod save_tests {
                     image: image::RgbImage::from_pixel(40, 30, image::Rgb([90, 120, 150])),
                     mask: None,
                     geometry: Some(g),
-                    target: JointTarget([g.0[0], g.0[1], 0.5 * g.0[0] - g.0[1], 0.0, 1.0, 0.0]),
+                    target: JointTarget([
+                        g.features[0],
+                        g.features[1],
+                        0.5 * g.features[0] - g.features[1],
+                        0.0,
+                        1.0,
+                        0.0,
+                    ]),
                 }
             })
             .collect();
@@ -1100,6 +1128,7 @@ mod save_tests {
             gmm_seed: 0,
             tool_space: false,
             geometry,
+            anchored: true,
             stabilize: None,
         };
         let robot = Robot::default_arm().unwrap();
@@ -1123,7 +1152,11 @@ mod save_tests {
             )
         };
         let p = predict(&back, Some(&g)).unwrap();
-        let want = [g.0[0], g.0[1], 0.5 * g.0[0] - g.0[1]];
+        let want = [
+            g.features[0],
+            g.features[1],
+            0.5 * g.features[0] - g.features[1],
+        ];
         for j in 0..3 {
             assert!(
                 (p.joints.0[j] - want[j]).abs() < 5e-3,

@@ -24,13 +24,13 @@
 //!     JointTarget([-0.2, 0.6, 0.9, 0.0, 0.9, -0.1]),
 //! ];
 //! let space = TargetSpace::fit_tool(&robot, &demos);
-//! let label = space.label(&robot, &demos[0]);
+//! let label = space.label(&robot, &demos[0]).unwrap();
 //! let back = space.joints(&robot, &label).unwrap();
 //! let (a, b) = (robot.tcp(&demos[0]), robot.tcp(&back));
 //! assert!((a.translation.vector - b.translation.vector).norm() < 2e-3);
 //! ```
 
-use crate::expert::{frame, wrap};
+use crate::expert::wrap;
 use crate::robot::{IkError, IkOptions, Robot};
 use crate::types::{JointTarget, DOF};
 use k::nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
@@ -71,7 +71,27 @@ pub enum TargetSpace {
         /// frame, the turn ignored.
         #[serde(default)]
         turned: bool,
+        /// The position is measured from GSS's grasp anchor ([`crate::gss::Cues::grasp_anchor_world`],
+        /// in [`LabelFrame::anchor`]) in the approach frame: `[along, across, up]`, metres, the
+        /// approach frame here turned by the anchor's bearing. A side grasp is then nearly a
+        /// constant: a fixed depth past the near face at mid-height, on a can, a bottle or a
+        /// hand's fingers alike. In the world frame the readout must learn from the shapes it
+        /// saw where each one's grasp point lies, and a skill trained on Fanta alone grasps a
+        /// spray bottle or a hand where a can's centre would be (the paper's Table 2: 0 of 40).
+        /// `false` (skills written before, or demonstrations without depth): the world position.
+        #[serde(default)]
+        anchored: bool,
     },
+}
+
+/// What GSS measured in an image that a tool label is relative to ([`TargetSpace::Tool`]'s
+/// `turned` and `anchored`).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct LabelFrame {
+    /// The approach turn GSS found free of the other objects, radians.
+    pub turn: f64,
+    /// GSS's grasp anchor, world frame (m).
+    pub anchor: Option<[f64; 3]>,
 }
 
 impl Default for TargetSpace {
@@ -92,6 +112,11 @@ pub enum ToolSpaceError {
     NonFinite(ToolPose),
     #[error("inverse kinematics of the predicted tool pose: {0}")]
     Ik(IkError),
+    #[error(
+        "the skill's tool labels are measured from GSS's grasp anchor, and GSS measured none \
+         for this image (it needs depth and the target's side points at mid-height)"
+    )]
+    NoAnchor,
 }
 
 fn turn_z(angle: f64) -> UnitQuaternion<f64> {
@@ -109,6 +134,16 @@ fn applied(turned: bool, turn: f64) -> f64 {
 
 fn bearing(p: &Vector3<f64>) -> f64 {
     p.y.atan2(p.x)
+}
+
+/// The yaw of a tool label's frame: the bearing of the anchor (anchored) or of the TCP at `p`,
+/// plus the approach turn when the space is `turned`.
+fn approach_yaw(p: &Vector3<f64>, frame: &LabelFrame, turned: bool, anchored: bool) -> f64 {
+    let b = match (anchored, frame.anchor) {
+        (true, Some(a)) => a[1].atan2(a[0]),
+        _ => bearing(p),
+    };
+    b + applied(turned, frame.turn)
 }
 
 /// The tool rotation in the bearing frame relative to `reference`, of the two mirror-image
@@ -130,38 +165,63 @@ impl TargetSpace {
     /// reference orientation their mean in the bearing frame (two rounds of averaging rotation
     /// vectors about the first).
     pub fn fit_tool(robot: &Robot, demos: &[JointTarget]) -> TargetSpace {
-        Self::fit(robot, demos, None)
+        Self::fit(robot, demos, None, false)
     }
 
-    /// [`TargetSpace::fit_tool`] in the approach frame ([`TargetSpace::Tool`]'s `turned`):
-    /// `turns[i]` is the approach turn GSS measured in demonstration `i`'s image, radians.
+    /// [`TargetSpace::fit_tool`] in the approach frame ([`TargetSpace::Tool`]'s `turned`), and
+    /// measured from GSS's grasp anchor when `anchored` (`anchored`): `frames[i]` is what GSS
+    /// measured in demonstration `i`'s image.
     ///
     /// ```
     /// use rgmp::robot::Robot;
-    /// use rgmp::tool_space::TargetSpace;
+    /// use rgmp::tool_space::{LabelFrame, TargetSpace};
     /// use rgmp::JointTarget;
     /// let robot = Robot::default_arm().unwrap();
     /// let q = JointTarget([0.3, 0.5, 1.0, 0.0, 0.8, 0.1]);
-    /// let space = TargetSpace::fit_tool_turned(&robot, &[q], &[0.2]);
-    /// // Labelled with the turn and decoded with it: the same tool pose.
-    /// let back = space.joints_at(&robot, &space.label_at(&robot, &q, 0.2), 0.2).unwrap();
+    /// let p = robot.tcp(&q).translation.vector;
+    /// // GSS's anchor 3 cm nearer the robot base than the tool, on its bearing.
+    /// let a = p - p.xy().normalize().push(0.0) * 0.03;
+    /// let frame = LabelFrame { turn: 0.2, anchor: Some([a.x, a.y, a.z]) };
+    /// let space = TargetSpace::fit_tool_framed(&robot, &[q], &[frame], true).unwrap();
+    /// // Labelled in the frame and decoded in it: the same tool pose.
+    /// let label = space.label_at(&robot, &q, &frame).unwrap();
+    /// let back = space.joints_at(&robot, &label, &frame).unwrap();
     /// let (a, b) = (robot.tcp(&q), robot.tcp(&back));
     /// assert!((a.translation.vector - b.translation.vector).norm() < 2e-3);
+    /// // 3 cm past the anchor, measured along the approach turned by 0.2 rad.
+    /// assert!((label[0] - 0.03 * 0.2f64.cos()).abs() < 1e-9);
+    /// assert!((label[1] + 0.03 * 0.2f64.sin()).abs() < 1e-9 && label[2].abs() < 1e-9);
     /// ```
     ///
+    /// # Errors
+    /// [`ToolSpaceError::NoAnchor`] when `anchored` and a frame has no anchor.
+    ///
     /// # Panics
-    /// When `turns` and `demos` differ in length.
-    pub fn fit_tool_turned(robot: &Robot, demos: &[JointTarget], turns: &[f64]) -> TargetSpace {
+    /// When `frames` and `demos` differ in length.
+    pub fn fit_tool_framed(
+        robot: &Robot,
+        demos: &[JointTarget],
+        frames: &[LabelFrame],
+        anchored: bool,
+    ) -> Result<TargetSpace, ToolSpaceError> {
         assert_eq!(
-            turns.len(),
+            frames.len(),
             demos.len(),
-            "one approach turn per demonstration"
+            "one label frame per demonstration"
         );
-        Self::fit(robot, demos, Some(turns))
+        if anchored && frames.iter().any(|f| f.anchor.is_none()) {
+            return Err(ToolSpaceError::NoAnchor);
+        }
+        Ok(Self::fit(robot, demos, Some(frames), anchored))
     }
 
-    fn fit(robot: &Robot, demos: &[JointTarget], turns: Option<&[f64]>) -> TargetSpace {
-        let turn = |i: usize| turns.map_or(0.0, |t| t[i]);
+    fn fit(
+        robot: &Robot,
+        demos: &[JointTarget],
+        frames: Option<&[LabelFrame]>,
+        anchored: bool,
+    ) -> TargetSpace {
+        let frame = |i: usize| frames.map_or(LabelFrame::default(), |f| f[i]);
         let (s, c) = demos.iter().fold((0.0, 0.0), |(s, c), q| {
             (s + q.0[DOF - 1].sin(), c + q.0[DOF - 1].cos())
         });
@@ -178,7 +238,8 @@ impl TargetSpace {
             .enumerate()
             .map(|(i, q)| {
                 let t = robot.tcp(q);
-                turn_z(-bearing(&t.translation.vector) - turn(i)) * t.rotation
+                let f = frame(i);
+                turn_z(-approach_yaw(&t.translation.vector, &f, true, anchored)) * t.rotation
             })
             .collect();
         let mut reference = locals
@@ -197,7 +258,8 @@ impl TargetSpace {
         TargetSpace::Tool {
             reference: [q.w, q.i, q.j, q.k],
             wrist_roll,
-            turned: turns.is_some(),
+            turned: frames.is_some(),
+            anchored,
         }
     }
 
@@ -213,8 +275,13 @@ impl TargetSpace {
                 "the tool position and doubled closing-axis angle (IK gives the joints)"
             }
             TargetSpace::Tool { turned: false, .. } => "the tool pose (IK gives the joints)",
-            TargetSpace::Tool { turned: true, .. } => {
-                "the tool pose, turned by GSS's approach turn (IK gives the joints)"
+            TargetSpace::Tool {
+                turned: true,
+                anchored: false,
+                ..
+            } => "the tool pose, turned by GSS's approach turn (IK gives the joints)",
+            TargetSpace::Tool { anchored: true, .. } => {
+                "the tool pose from GSS's grasp anchor, in the approach frame (IK gives the joints)"
             }
         }
     }
@@ -228,15 +295,21 @@ impl TargetSpace {
         ))
     }
 
-    /// The label a network is trained to regress for the joint target `q`.
-    pub fn label(&self, robot: &Robot, q: &JointTarget) -> [f64; DOF] {
-        self.label_at(robot, q, 0.0)
+    /// The label a network is trained to regress for the joint target `q`
+    /// ([`TargetSpace::label_at`] with no turn and no anchor).
+    pub fn label(&self, robot: &Robot, q: &JointTarget) -> Result<[f64; DOF], ToolSpaceError> {
+        self.label_at(robot, q, &LabelFrame::default())
     }
 
-    /// The label of `q` for an image in which GSS measured the approach turn `turn` (radians;
-    /// used only by a `turned` tool space).
-    pub fn label_at(&self, robot: &Robot, q: &JointTarget, turn: f64) -> [f64; DOF] {
-        match self {
+    /// The label of `q` for an image in which GSS measured `frame` (its turn used only by a
+    /// `turned` tool space, its anchor only, and then needed, by an `anchored` one).
+    pub fn label_at(
+        &self,
+        robot: &Robot,
+        q: &JointTarget,
+        frame: &LabelFrame,
+    ) -> Result<[f64; DOF], ToolSpaceError> {
+        Ok(match self {
             TargetSpace::Joints => q.0,
             TargetSpace::Overhead { .. } => {
                 let t = robot.tcp(q);
@@ -246,38 +319,57 @@ impl TargetSpace {
                 [p.x, p.y, p.z, (2.0 * phi).cos(), (2.0 * phi).sin(), 0.0]
             }
             TargetSpace::Tool {
-                reference, turned, ..
+                reference,
+                turned,
+                anchored,
+                ..
             } => {
                 let t = robot.tcp(q);
                 let p = t.translation.vector;
-                let local = turn_z(-bearing(&p) - applied(*turned, turn)) * t.rotation;
+                let yaw = approach_yaw(&p, frame, *turned, *anchored);
+                let local = turn_z(-yaw) * t.rotation;
                 let r = relative(&Self::reference(reference), &local);
+                let p = match (anchored, frame.anchor) {
+                    (false, _) => p,
+                    (true, Some(a)) => turn_z(-yaw) * (p - Vector3::from(a)),
+                    (true, None) => return Err(ToolSpaceError::NoAnchor),
+                };
                 [p.x, p.y, p.z, r.x, r.y, r.z]
             }
-        }
+        })
     }
 
-    /// The tool frame a label stands for (`None` for joint labels).
+    /// The tool frame a label stands for (`None` for joint labels, and for an anchored label
+    /// without its anchor).
     pub fn tool_frame(&self, label: &[f64; DOF]) -> Option<Isometry3<f64>> {
-        self.tool_frame_at(label, 0.0)
+        self.tool_frame_at(label, &LabelFrame::default())
     }
 
-    /// The tool frame a label stands for, predicted for an image with the approach turn
-    /// `turn` (radians; see [`TargetSpace::label_at`]).
-    pub fn tool_frame_at(&self, label: &[f64; DOF], turn: f64) -> Option<Isometry3<f64>> {
+    /// The tool frame a label stands for, predicted for an image in which GSS measured
+    /// `frame` (see [`TargetSpace::label_at`]).
+    pub fn tool_frame_at(&self, label: &[f64; DOF], frame: &LabelFrame) -> Option<Isometry3<f64>> {
         match self {
             TargetSpace::Joints => None,
             TargetSpace::Overhead { .. } => {
                 let p = Vector3::new(label[0], label[1], label[2]);
                 let phi = label[4].atan2(label[3]) / 2.0;
                 let y = turn_z(bearing(&p)) * Vector3::new(phi.cos(), phi.sin(), 0.0);
-                Some(frame(p.into(), -Vector3::z(), y))
+                Some(crate::expert::frame(p.into(), -Vector3::z(), y))
             }
             TargetSpace::Tool {
-                reference, turned, ..
+                reference,
+                turned,
+                anchored,
+                ..
             } => {
-                let p = Vector3::new(label[0], label[1], label[2]);
-                let rot = turn_z(bearing(&p) + applied(*turned, turn))
+                let l = Vector3::new(label[0], label[1], label[2]);
+                let yaw = approach_yaw(&l, frame, *turned, *anchored);
+                let p = match (anchored, frame.anchor) {
+                    (false, _) => l,
+                    (true, Some(a)) => Vector3::from(a) + turn_z(yaw) * l,
+                    (true, None) => return None,
+                };
+                let rot = turn_z(yaw)
                     * Self::reference(reference)
                     * UnitQuaternion::from_scaled_axis(Vector3::new(label[3], label[4], label[5]));
                 Some(Isometry3::from_parts(Translation3::from(p), rot))
@@ -290,24 +382,27 @@ impl TargetSpace {
     /// pulled back onto it, and one IK cannot reach within the joint limits gives IK's nearest
     /// configuration: the arm goes as near as it can and execution decides.
     pub fn joints(&self, robot: &Robot, label: &[f64; DOF]) -> Result<JointTarget, ToolSpaceError> {
-        self.joints_at(robot, label, 0.0)
+        self.joints_at(robot, label, &LabelFrame::default())
     }
 
-    /// [`TargetSpace::joints`] of a label predicted for an image with the approach turn `turn`
-    /// (radians; see [`TargetSpace::label_at`]).
+    /// [`TargetSpace::joints`] of a label predicted for an image in which GSS measured `frame`
+    /// (see [`TargetSpace::label_at`]).
     pub fn joints_at(
         &self,
         robot: &Robot,
         label: &[f64; DOF],
-        turn: f64,
+        frame: &LabelFrame,
     ) -> Result<JointTarget, ToolSpaceError> {
         if !label.iter().all(|v| v.is_finite()) {
             return Err(ToolSpaceError::NonFinite(*label));
         }
+        if matches!(self, TargetSpace::Tool { anchored: true, .. }) && frame.anchor.is_none() {
+            return Err(ToolSpaceError::NoAnchor);
+        }
         let (
             TargetSpace::Tool { wrist_roll, .. } | TargetSpace::Overhead { wrist_roll },
             Some(mut tcp),
-        ) = (self, self.tool_frame_at(label, turn))
+        ) = (self, self.tool_frame_at(label, frame))
         else {
             return Ok(JointTarget(*label));
         };
@@ -369,7 +464,7 @@ mod tests {
             assert!(targets.len() >= 10, "{object}: {} plans", targets.len());
             let space = TargetSpace::fit_tool(&robot, &targets);
             for q in &targets {
-                let label = space.label(&robot, q);
+                let label = space.label(&robot, q).unwrap();
                 match (skill, space) {
                     // Overhead grasps: the doubled angle is a unit vector.
                     (Skill::LiftUp | Skill::TopPinch, TargetSpace::Overhead { .. }) => {
@@ -411,7 +506,8 @@ mod tests {
         let straight = expert::plan(&scene, &robot, 0, Skill::SideGrasp)
             .unwrap()
             .joints;
-        let space = TargetSpace::fit_tool_turned(&robot, &[straight], &[0.0]);
+        let at = |turn: f64| LabelFrame { turn, anchor: None };
+        let space = TargetSpace::fit_tool_framed(&robot, &[straight], &[at(0.0)], false).unwrap();
         let tcp = robot.tcp(&straight);
         for turn in [-20f64.to_radians(), 15f64.to_radians()] {
             let turned_tcp = Isometry3::from_parts(tcp.translation, turn_z(turn) * tcp.rotation);
@@ -421,17 +517,17 @@ mod tests {
                 .unwrap()
                 .joints;
             let (a, b) = (
-                space.label_at(&robot, &straight, 0.0),
-                space.label_at(&robot, &turned, turn),
+                space.label_at(&robot, &straight, &at(0.0)).unwrap(),
+                space.label_at(&robot, &turned, &at(turn)).unwrap(),
             );
             for k in 3..DOF {
                 assert!((a[k] - b[k]).abs() < 1e-3, "turn {turn}: {a:?} vs {b:?}");
             }
             // Without the turn the label differs by it.
-            let plain = space.label_at(&robot, &turned, 0.0);
+            let plain = space.label_at(&robot, &turned, &at(0.0)).unwrap();
             let d = Vector3::new(plain[3] - a[3], plain[4] - a[4], plain[5] - a[5]).norm();
             assert!((d - turn.abs()).abs() < 0.05, "turn {turn}: {d}");
-            let back = space.joints_at(&robot, &b, turn).unwrap();
+            let back = space.joints_at(&robot, &b, &at(turn)).unwrap();
             let angle = (robot.tcp(&back).rotation.inverse() * turned_tcp.rotation).angle();
             let mirrored =
                 (robot.tcp(&back).rotation.inverse() * turned_tcp.rotation * turn_z(PI)).angle();
@@ -443,9 +539,60 @@ mod tests {
         // A space fitted without turns ignores them.
         let plain = TargetSpace::fit_tool(&robot, &[straight]);
         assert_eq!(
-            plain.label_at(&robot, &straight, 0.3),
-            plain.label(&robot, &straight)
+            plain.label_at(&robot, &straight, &at(0.3)).unwrap(),
+            plain.label(&robot, &straight).unwrap()
         );
+    }
+
+    /// An anchored label is the tool's offset from the anchor in the approach frame: decoded
+    /// in the same frame it is the same grasp, and without an anchor it is an error, not a
+    /// world position.
+    #[test]
+    fn an_anchored_label_is_measured_from_the_anchor_in_the_approach_frame() {
+        let robot = Robot::default_arm().unwrap();
+        let mut demos = Vec::new();
+        let mut frames = Vec::new();
+        for s in 0..6u64 {
+            let scene = Scene::generate(&SceneConfig::new(4_500 + s, &["fanta"]), &robot).unwrap();
+            let q = expert::plan(&scene, &robot, 0, Skill::SideGrasp)
+                .unwrap()
+                .joints;
+            let p = robot.tcp(&q).translation.vector;
+            // The near face 33 mm before the tool, turned by a made-up approach turn.
+            let turn = 0.05 * s as f64 - 0.1;
+            let yaw = p.y.atan2(p.x) + turn;
+            let a = p - Vector3::new(yaw.cos(), yaw.sin(), 0.0) * 0.033;
+            demos.push(q);
+            frames.push(LabelFrame {
+                turn,
+                anchor: Some([a.x, a.y, a.z]),
+            });
+        }
+        let space = TargetSpace::fit_tool_framed(&robot, &demos, &frames, true).unwrap();
+        assert!(matches!(space, TargetSpace::Tool { anchored: true, .. }));
+        for (q, f) in demos.iter().zip(&frames) {
+            let label = space.label_at(&robot, q, f).unwrap();
+            // 33 mm along the approach, none across it or up (to within the difference of
+            // the anchor's bearing, which the frame uses, and the tool's, which placed it).
+            assert!((label[0] - 0.033).abs() < 1e-4, "{label:?}");
+            assert!(label[1].abs() < 1e-3 && label[2].abs() < 1e-9, "{label:?}");
+            let back = space.joints_at(&robot, &label, f).unwrap();
+            let d = robot.tcp(&back).translation.vector - robot.tcp(q).translation.vector;
+            assert!(d.norm() < 2e-3, "{} m", d.norm());
+        }
+        let bare = LabelFrame::default();
+        assert!(matches!(
+            space.label_at(&robot, &demos[0], &bare),
+            Err(ToolSpaceError::NoAnchor)
+        ));
+        assert!(matches!(
+            space.joints_at(&robot, &[0.033, 0.0, 0.0, 0.0, 0.0, 0.0], &bare),
+            Err(ToolSpaceError::NoAnchor)
+        ));
+        assert!(matches!(
+            TargetSpace::fit_tool_framed(&robot, &demos[..1], &[bare], true),
+            Err(ToolSpaceError::NoAnchor)
+        ));
     }
 
     #[test]
@@ -453,13 +600,13 @@ mod tests {
         let robot = Robot::default_arm().unwrap();
         let q = JointTarget([0.3, 0.5, 1.0, 0.0, 0.8, 0.1]);
         let space = TargetSpace::fit_tool(&robot, &[q]);
-        let mut label = space.label(&robot, &q);
+        let mut label = space.label(&robot, &q).unwrap();
         label[2] = f64::NAN;
         assert!(matches!(
             space.joints(&robot, &label),
             Err(ToolSpaceError::NonFinite(_))
         ));
-        assert_eq!(TargetSpace::Joints.label(&robot, &q), q.0);
+        assert_eq!(TargetSpace::Joints.label(&robot, &q).unwrap(), q.0);
         assert_eq!(TargetSpace::Joints.joints(&robot, &q.0).unwrap(), q);
     }
 }

@@ -7,6 +7,8 @@
 //! ```text
 //! cargo test --release -p rgmp --test generalisation -- --ignored --nocapture
 //! ```
+//!
+//! With `RGMP_TABLE2_TRACES=DIR` every trial and its trace go to `DIR/<method>.jsonl`.
 
 use rgmp::collect::{collect, CollectConfig, Distractors};
 use rgmp::eval::{evaluate, EvalReport, Protocol};
@@ -25,7 +27,21 @@ fn run(method: Method, library: SkillLibrary) -> EvalReport {
     let rgmp = Rgmp::new(Gss::offline(), library, Robot::default_arm().unwrap());
     let mut protocol = Protocol::new(&OBJECTS, 20, 7_000);
     protocol.keep_trials = false;
-    let report = evaluate(&rgmp, &protocol, |_, _| {}).unwrap();
+    // RGMP_TABLE2_TRACES=DIR: every trial with its trace, one JSON line each, to
+    // DIR/<method>.jsonl (for looking into the misses).
+    let traces_dir = std::env::var_os("RGMP_TABLE2_TRACES").map(std::path::PathBuf::from);
+    let mut lines: Vec<String> = Vec::new();
+    let report = evaluate(&rgmp, &protocol, |trial, trace| {
+        if traces_dir.is_some() {
+            let line = serde_json::json!({ "trial": trial, "trace": trace });
+            lines.push(line.to_string());
+        }
+    })
+    .unwrap();
+    if let Some(dir) = traces_dir {
+        std::fs::create_dir_all(&dir).unwrap();
+        std::fs::write(dir.join(format!("{method}.jsonl")), lines.join("\n")).unwrap();
+    }
     println!(
         "{method}, trained on 40 fanta side grasps:\n{}",
         report.table()
@@ -69,6 +85,11 @@ fn side_grasp_trained_on_fanta_generalises_to_unseen_objects() {
             &build.training(method),
         )
         .unwrap();
+        println!("{method} regresses {}", model.meta.target_space.describe());
+        if let Some(out) = std::env::var_os("RGMP_TABLE2_TRACES") {
+            let out = std::path::Path::new(&out).join(format!("{method}-skill"));
+            model.save(&out).unwrap();
+        }
         let library = SkillLibrary::from_models(dir.path(), vec![model]);
         let report = run(method, library);
         acc.push((method, report));

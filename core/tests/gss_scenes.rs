@@ -591,3 +591,54 @@ fn absent_named_objects_are_not_found() {
         "{refused} of {asked}: {misses:#?}"
     );
 }
+
+/// GSS's grasp anchor (the near face at mid-height, measured from depth) stands where a side
+/// grasp closes, whatever the shape: the scripted expert's tool is 30–33 mm past it along the
+/// approach on a can, a spray bottle and a hand's fingers alike (`cargo run --release -p rgmp
+/// --example anchor_probe` gives the spread over more scenes).
+#[test]
+fn the_grasp_anchor_is_the_same_grasp_on_every_side_grasp_shape() {
+    let robot = Robot::default_arm().unwrap();
+    let gss = Gss::offline();
+    for obj in ["fanta", "spray", "hand"] {
+        let offsets: Vec<[f64; 3]> = (0..8u64)
+            .into_par_iter()
+            .filter_map(|k| {
+                let sc = Scene::generate(&SceneConfig::new(9_400_000 + k, &[obj]), &robot).ok()?;
+                let plan = expert::plan(&sc, &robot, 0, Skill::SideGrasp).ok()?;
+                let f = sc.render(&robot, &RenderOptions::default());
+                let p = gss.perceive(&f.rgb, &sc.camera, Some(&f.depth)).unwrap();
+                let (i, _) = p
+                    .segmentation
+                    .instances
+                    .iter()
+                    .enumerate()
+                    .map(|(i, inst)| (i, box_iou(&inst.bbox_px, &sc.objects[0].bbox_px)))
+                    .filter(|(_, iou)| *iou >= 0.5)
+                    .max_by(|a, b| a.1.total_cmp(&b.1))?;
+                let c = &p.cues[i];
+                let a = c.grasp_anchor_world?;
+                let yaw = a[1].atan2(a[0]) + c.approach_turn_deg.unwrap().to_radians();
+                let t = robot.tcp(&plan.joints).translation.vector;
+                let (dx, dy) = (t.x - a[0], t.y - a[1]);
+                let (s, co) = yaw.sin_cos();
+                Some([co * dx + s * dy, -s * dx + co * dy, t.z - a[2]])
+            })
+            .collect();
+        assert!(
+            offsets.len() >= 7,
+            "{obj}: {} plans with anchors",
+            offsets.len()
+        );
+        let near = offsets
+            .iter()
+            .filter(|[along, across, up]| {
+                (0.025..0.040).contains(along) && across.abs() < 0.008 && up.abs() < 0.015
+            })
+            .count();
+        assert!(
+            near + 1 >= offsets.len(),
+            "{obj}: the tool from the anchor (along, across, up; m): {offsets:?}"
+        );
+    }
+}

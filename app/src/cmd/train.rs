@@ -66,6 +66,11 @@ pub struct Args {
     /// geometry of the target (footprint centre, height, axis), which it reads by default.
     #[arg(long)]
     pub no_geometry: bool,
+    /// Label a side grasp's tool position in the world frame, not from GSS's grasp anchor (the
+    /// near face of the target at mid-height, measured in each image: the default when every
+    /// demonstration has one).
+    #[arg(long)]
+    pub no_anchor: bool,
     /// Mixture components of the GMM.
     #[arg(long, default_value_t = 6)]
     pub gmm_k: usize,
@@ -142,6 +147,7 @@ pub fn run(args: Args) -> Result<()> {
         gmm_seed: args.seed,
         tool_space: !args.joint_space,
         geometry: !args.no_geometry,
+        anchored: !args.no_anchor,
         stabilize,
     };
     let sources: Vec<String> = args.demos.iter().map(|p| p.display().to_string()).collect();

@@ -13,7 +13,7 @@
 //! use rgmp::argn::geometry::TargetGeometry;
 //! let g = TargetGeometry::from_parts([0.4, 0.1], 0.12, Some([0.5, 0.0]));
 //! // Bearing features are a unit vector.
-//! assert!((g.0[3].hypot(g.0[4]) - 1.0).abs() < 1e-12);
+//! assert!((g.features[3].hypot(g.features[4]) - 1.0).abs() < 1e-12);
 //! ```
 
 use crate::gss::Cues;
@@ -25,6 +25,18 @@ pub const AXIS_FADE: [f64; 2] = [0.1, 0.2];
 
 /// Number of geometry features.
 pub const GEOMETRY_FEATURES: usize = 16;
+
+/// The smallest scale each feature is standardised by before the ridge fit: 1 cm for the
+/// lengths (centre, height, the cylinder's offset, the near-reach depth), 0.1 for the unit
+/// vectors, the flag and the turn (radians). A feature that barely varies over the
+/// demonstrations (a Fanta can's height: ±1 mm) would otherwise be scaled up a hundredfold, any
+/// label noise it happens to explain would become a large weight, and an object of another
+/// height (a spray bottle, 9 cm taller) would move the grasp by that weight times 90 σ: the
+/// paper's Table 2 protocol put the bottle's grasp 45 mm low. With the floor the ridge
+/// penalty sees the feature in physical units and gives it no weight unless it varies.
+pub const FEATURE_SCALE_FLOOR: [f64; GEOMETRY_FEATURES] = [
+    0.01, 0.01, 0.01, 0.1, 0.1, 0.1, 0.1, 0.1, 0.1, 0.1, 0.1, 0.01, 0.01, 0.1, 0.1, 0.01,
+];
 
 /// How far from the robot base a target stands before a side grasp's straight approach stops
 /// being the expert's, metres ([`TargetGeometry`]'s last feature).
@@ -56,8 +68,17 @@ pub const BEARING_AXIS: [usize; 2] = [5, 6];
 /// neighbour in the way (9 of the 28 turned Fanta grasps in 150 probe scenes, every one at
 /// 352–377 mm: `cargo run -p rgmp --example turn_probe` with `SHOW=1`), a kink in the distance
 /// that a linear readout of `x, y` cannot draw.
+///
+/// Beside the features, GSS's grasp anchor ([`Cues::grasp_anchor_world`]), which is not a
+/// readout feature but the point an anchored tool label is measured from
+/// ([`crate::tool_space::LabelFrame`]).
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct TargetGeometry(pub [f64; GEOMETRY_FEATURES]);
+pub struct TargetGeometry {
+    /// The readout's features, in the order above.
+    pub features: [f64; GEOMETRY_FEATURES],
+    /// [`Cues::grasp_anchor_world`], world frame (m); `None` when GSS measured none.
+    pub anchor: Option<[f64; 3]>,
+}
 
 impl TargetGeometry {
     /// From a footprint centre, a height and an axis (`None`, e.g. without depth: no axis); not
@@ -79,7 +100,7 @@ impl TargetGeometry {
         };
         let along = a1 * c2 + a2 * s2;
         let across = -a1 * s2 + a2 * c2;
-        TargetGeometry([
+        let features = [
             center[0],
             center[1],
             height,
@@ -96,27 +117,46 @@ impl TargetGeometry {
             0.0,
             0.0,
             (NEAR_REACH_M - center[0].hypot(center[1])).max(0.0),
-        ])
+        ];
+        TargetGeometry {
+            features,
+            anchor: None,
+        }
     }
 
     /// The same for an upright cylinder whose axis stands at `body` (world x, y).
     pub fn with_body_center(mut self, body: [f64; 2]) -> Self {
-        self.0[5..11].fill(0.0);
-        self.0[11] = body[0] - self.0[0];
-        self.0[12] = body[1] - self.0[1];
-        self.0[13] = 1.0;
+        let f = &mut self.features;
+        f[5..11].fill(0.0);
+        f[11] = body[0] - f[0];
+        f[12] = body[1] - f[1];
+        f[13] = 1.0;
         self
     }
 
     /// The same with the approach turned by `turn` (radians) to find a free way in.
     pub fn with_turn(mut self, turn: f64) -> Self {
-        self.0[14] = turn;
+        self.features[14] = turn;
+        self
+    }
+
+    /// The same with GSS's grasp anchor ([`TargetGeometry::anchor`]).
+    pub fn with_anchor(mut self, anchor: [f64; 3]) -> Self {
+        self.anchor = Some(anchor);
         self
     }
 
     /// The approach turn ([`TargetGeometry::with_turn`]), radians.
     pub fn approach_turn(&self) -> f64 {
-        self.0[14]
+        self.features[14]
+    }
+
+    /// The frame an anchored or turned tool label of this image is measured in.
+    pub fn label_frame(&self) -> crate::tool_space::LabelFrame {
+        crate::tool_space::LabelFrame {
+            turn: self.approach_turn(),
+            anchor: self.anchor,
+        }
     }
 
     /// From GSS's cues of the target; `None` when GSS measured no metric footprint.
@@ -130,9 +170,21 @@ impl TargetGeometry {
         if let Some(t) = cues.approach_turn_deg {
             g = g.with_turn(t.to_radians());
         }
-        g.0.iter().all(|v| v.is_finite()).then_some(g)
+        if let Some(a) = cues
+            .grasp_anchor_world
+            .filter(|a| a.iter().all(|v| v.is_finite()))
+        {
+            g = g.with_anchor(a);
+        }
+        g.features.iter().all(|v| v.is_finite()).then_some(g)
     }
 }
+
+/// The features that describe the target's shape rather than where it stands: the height,
+/// the footprint's axis (both frames), the cylinder's offset and flag. A readout does not
+/// extrapolate in them ([`GeometryReadout::range`]); the placement features (centre, bearing,
+/// turn, near reach) it does, as a grasp follows its object across the table.
+pub const SHAPE_FEATURES: [usize; 10] = [2, 5, 6, 7, 8, 9, 10, 11, 12, 13];
 
 /// The geometry part of a fitted readout: `label += Σ_k weights[k] · g_k`, in the label's own
 /// units (the network's standardisation undone).
@@ -140,13 +192,24 @@ impl TargetGeometry {
 pub struct GeometryReadout {
     /// One row of six per feature of [`TargetGeometry`].
     pub weights: Vec<[f64; DOF]>,
+    /// The range `[lo, hi]` of each feature over the demonstrations the readout was fitted
+    /// on. The [`SHAPE_FEATURES`] of an image are clamped to it: a weight fitted on one shape
+    /// says nothing about another, and a skill trained on Fanta cans alone (height 122 ± 1
+    /// mm: the weight on it fits the anchor's measurement noise) otherwise put a spray
+    /// bottle's grasp, 9 cm taller, 45 mm low. Empty (skills written before): no clamping.
+    #[serde(default)]
+    pub range: Vec<[f64; 2]>,
 }
 
 impl GeometryReadout {
     /// What the geometry adds to the network's label.
     pub fn contribution(&self, g: &TargetGeometry) -> [f64; DOF] {
         let mut out = [0.0; DOF];
-        for (row, v) in self.weights.iter().zip(g.0) {
+        for (k, (row, v)) in self.weights.iter().zip(g.features).enumerate() {
+            let v = match self.range.get(k) {
+                Some(&[lo, hi]) if SHAPE_FEATURES.contains(&k) => v.clamp(lo, hi),
+                _ => v,
+            };
             for j in 0..DOF {
                 out[j] += row[j] * v;
             }
@@ -154,10 +217,14 @@ impl GeometryReadout {
         out
     }
 
-    /// Whether it has a row per feature and only finite weights.
+    /// Whether it has a row per feature and only finite weights (and, when it has ranges, one
+    /// ordered range per feature).
     pub fn is_valid(&self) -> bool {
         self.weights.len() == GEOMETRY_FEATURES
             && self.weights.iter().flatten().all(|v| v.is_finite())
+            && (self.range.is_empty()
+                || (self.range.len() == GEOMETRY_FEATURES
+                    && self.range.iter().all(|[lo, hi]| lo <= hi)))
     }
 }
 
@@ -174,33 +241,49 @@ mod tests {
             0.03,
             Some([0.8 * (2.0 * b).cos(), 0.8 * (2.0 * b).sin()]),
         );
-        assert!((along.0[5] - 1.0).abs() < 1e-12 && along.0[6].abs() < 1e-12);
+        assert!((along.features[5] - 1.0).abs() < 1e-12 && along.features[6].abs() < 1e-12);
         // Across it.
         let across = TargetGeometry::from_parts(
             [0.3, 0.3],
             0.03,
             Some([-0.8 * (2.0 * b).cos(), -0.8 * (2.0 * b).sin()]),
         );
-        assert!((across.0[5] + 1.0).abs() < 1e-12);
+        assert!((across.features[5] + 1.0).abs() < 1e-12);
         // A round footprint has no axis.
         let round = TargetGeometry::from_parts([0.3, 0.3], 0.12, Some([0.05, 0.0]));
-        assert_eq!(&round.0[5..], &[0.0; 11]);
+        assert_eq!(&round.features[5..], &[0.0; 11]);
         // Near the base: how far inside the near reach.
         let near = TargetGeometry::from_parts([0.3, 0.0], 0.12, None);
-        assert!((near.0[15] - (NEAR_REACH_M - 0.3)).abs() < 1e-12);
+        assert!((near.features[15] - (NEAR_REACH_M - 0.3)).abs() < 1e-12);
         // A cylinder: its axis's offset, no footprint axis.
         let bottle = along.with_body_center([0.31, 0.29]);
-        assert!((bottle.0[11] - 0.01).abs() < 1e-12 && (bottle.0[12] + 0.01).abs() < 1e-12);
-        assert_eq!((&bottle.0[5..11], bottle.0[13]), (&[0.0; 6][..], 1.0));
-        assert_eq!(bottle.with_turn(0.35).0[14], 0.35);
-        let r = GeometryReadout {
+        assert!(
+            (bottle.features[11] - 0.01).abs() < 1e-12
+                && (bottle.features[12] + 0.01).abs() < 1e-12
+        );
+        assert_eq!(
+            (&bottle.features[5..11], bottle.features[13]),
+            (&[0.0; 6][..], 1.0)
+        );
+        assert_eq!(bottle.with_turn(0.35).features[14], 0.35);
+        let mut r = GeometryReadout {
             weights: vec![[1.0, 0.0, 0.0, 0.0, 0.0, 0.0]; GEOMETRY_FEATURES],
+            range: Vec::new(),
         };
         assert!(r.is_valid());
-        let sum: f64 = along.0.iter().sum();
+        let sum: f64 = along.features.iter().sum();
         assert!((r.contribution(&along)[0] - sum).abs() < 1e-12);
+        // Fitted on 12 cm tall objects only: a taller one counts as 12 cm tall, but one that
+        // stands further out still moves the grasp.
+        r.range = along.features.map(|v| [v, v]).to_vec();
+        assert!(r.is_valid());
+        let mut tall = along;
+        tall.features[2] = 0.21;
+        tall.features[0] += 0.1;
+        assert!((r.contribution(&tall)[0] - (sum + 0.1)).abs() < 1e-12);
         let bad = GeometryReadout {
             weights: vec![[f64::NAN; DOF]; GEOMETRY_FEATURES],
+            range: Vec::new(),
         };
         assert!(!bad.is_valid());
     }

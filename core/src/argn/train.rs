@@ -5,7 +5,9 @@
 //! count: parallel reductions are chunked per thread).
 
 use super::data::{to_planes, Augment, Normalization, Sample};
-use super::geometry::{GeometryReadout, TargetGeometry, BEARING_AXIS, GEOMETRY_FEATURES};
+use super::geometry::{
+    GeometryReadout, TargetGeometry, BEARING_AXIS, FEATURE_SCALE_FLOOR, GEOMETRY_FEATURES,
+};
 use super::optim::AdamW;
 use super::predict::Argn;
 use super::{ArgnConfig, ArgnError};
@@ -239,7 +241,7 @@ fn readout_design(
                     let g = set.geometry[i].ok_or_else(|| {
                         ArgnError::Data(format!("sample {i} has no target geometry"))
                     })?;
-                    row.extend((0..GEOMETRY_FEATURES).map(|k| (g.0[k] - mean[k]) / std[k]));
+                    row.extend((0..GEOMETRY_FEATURES).map(|k| (g.features[k] - mean[k]) / std[k]));
                 }
             }
             rows.extend(chunk_rows);
@@ -326,13 +328,13 @@ fn refit_readout(
                 .geometry
                 .iter()
                 .flatten()
-                .map(|g| g.0[k])
+                .map(|g| g.features[k])
                 .collect();
             mean_and_variance(&column)
         });
         (
             stats.map(|(m, _)| m),
-            stats.map(|(_, var)| var.sqrt().max(1e-6)),
+            std::array::from_fn(|k| stats[k].1.sqrt().max(FEATURE_SCALE_FLOOR[k])),
         )
     });
     let Some((p_all, y_all)) =
@@ -530,7 +532,19 @@ fn refit_readout(
                 full[(n - 1, j)] -= full[(c, j)] * mean[k] / std[k];
             }
         }
-        GeometryReadout { weights }
+        let seen = train_set.geometry.iter().chain(&val_set.geometry).flatten();
+        let range = seen.fold(
+            vec![[f64::INFINITY, f64::NEG_INFINITY]; GEOMETRY_FEATURES],
+            {
+                |mut r, g| {
+                    for (r, v) in r.iter_mut().zip(g.features) {
+                        *r = [r[0].min(v), r[1].max(v)];
+                    }
+                    r
+                }
+            },
+        );
+        GeometryReadout { weights, range }
     });
     let keep: Vec<usize> = (0..n).filter(|c| !geometry_cols.contains(c)).collect();
     let net = full.select_rows(&keep);

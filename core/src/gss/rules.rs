@@ -820,6 +820,7 @@ mod tests {
             clearance_m: clearance,
             blocker: clearance.map(|_| 1),
             approach_turn_deg: None,
+            grasp_anchor_world: None,
             occluded: false,
             metric_source: MetricSource::TablePlane,
         }

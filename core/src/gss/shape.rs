@@ -175,6 +175,19 @@ pub struct Cues {
     /// footprint (older traces: `None`).
     #[serde(default)]
     pub approach_turn_deg: Option<f64>,
+    /// Where a side grasp takes hold, measured on the target's own surface (world x, y, z;
+    /// after the approach turn is known): with depth, in the band of visible points
+    /// [`ANCHOR_BAND`] of the height up, the point nearest the robot along the (turned)
+    /// approach, centred across it between the outermost of the points up to
+    /// [`ANCHOR_DEPTH_M`] behind it, at half the height.
+    /// A grasp that closes a fixed depth past an object's near face at mid-height is the same
+    /// grasp on a can, a bottle and a hand's fingers: a tool pose measured from this point
+    /// carries over between shapes ([`crate::tool_space::TargetSpace::Tool`]'s `anchored`).
+    /// Without depth (or with too few points in the band), the table-plane footprint's near
+    /// edge instead: its centre less half its depth along the approach. `None` without a
+    /// metric footprint or a turn (older traces: `None`).
+    #[serde(default)]
+    pub grasp_anchor_world: Option<[f64; 3]>,
     /// The mask's lower edge touches the arm or another object: the table contact is hidden
     /// and the metric cues are less reliable.
     pub occluded: bool,
@@ -200,6 +213,9 @@ struct Metric {
     axis: Option<[f64; 2]>,
     /// See [`Cues::body_center_world`] (depth only).
     body_center: Option<[f64; 2]>,
+    /// Table positions of the visible points in [`ANCHOR_BAND`] of the height (depth only;
+    /// [`Cues::grasp_anchor_world`] is measured on them once the approach turn is known).
+    band: Vec<[f64; 2]>,
 }
 
 /// Cues for every instance (clearance needs them all). `occluders` marks pixels that hide
@@ -212,7 +228,7 @@ pub fn cues_for_all(
     robot: Option<&Mask>,
     params: &ShapeParams,
 ) -> Vec<Cues> {
-    let mut out: Vec<Cues> = masks
+    let (mut out, bands): (Vec<Cues>, Vec<Vec<[f64; 2]>>) = masks
         .iter()
         .enumerate()
         .map(|(i, m)| {
@@ -225,17 +241,78 @@ pub fn cues_for_all(
             };
             single_cues(image, m, camera, depth, &others, params)
         })
-        .collect();
+        .unzip();
     for i in 0..out.len() {
         let corridor = clearance(i, &out, params);
         out[i].clearance_m = corridor.gap;
         out[i].blocker = corridor.blocker;
         out[i].approach_turn_deg = corridor.turn_deg;
+        out[i].grasp_anchor_world = grasp_anchor(&out[i], &bands[i], params);
     }
     out
 }
 
-/// Cues of one mask; `clearance_m` is left empty (see [`cues_for_all`]).
+/// The fraction of the height, from below, of the points [`Cues::grasp_anchor_world`] is
+/// measured on: a side grasp's fingers close around the middle, and the band leaves out a
+/// bottle's head and the table.
+pub const ANCHOR_BAND: [f64; 2] = [0.3, 0.7];
+
+/// How deep past the near face the points are that centre [`Cues::grasp_anchor_world`]
+/// across the approach, metres.
+pub const ANCHOR_DEPTH_M: f64 = 0.03;
+
+/// [`Cues::grasp_anchor_world`] from the band's table positions. The extremes are the 2nd and
+/// 98th percentiles, so a few stray points at the mask's edge do not move it.
+fn grasp_anchor(c: &Cues, band: &[[f64; 2]], params: &ShapeParams) -> Option<[f64; 3]> {
+    let (centre, height, turn) = (c.center_world?, c.height_m?, c.approach_turn_deg?);
+    let centre = Vector2::new(centre[0], centre[1]);
+    let outward = centre - Vector2::from(params.robot_base_xy);
+    if outward.norm() < 1e-6 {
+        return None;
+    }
+    let b = outward.y.atan2(outward.x) + turn.to_radians();
+    let (along, across) = (
+        Vector2::new(b.cos(), b.sin()),
+        Vector2::new(-b.sin(), b.cos()),
+    );
+    if band.len() < 12 {
+        // Without depth (or too few points): the footprint's near edge, its centre less half
+        // its depth along the approach.
+        let p = centre - along * (c.depth_m? / 2.0);
+        return Some([p.x, p.y, height / 2.0]);
+    }
+    let a: Vec<f64> = band
+        .iter()
+        .map(|p| (Vector2::from(*p) - centre).dot(&along))
+        .collect();
+    let x: Vec<f64> = band
+        .iter()
+        .map(|p| (Vector2::from(*p) - centre).dot(&across))
+        .collect();
+    let pct = |v: &mut [f64], q: f64| {
+        let k = ((v.len() - 1) as f64 * q).round() as usize;
+        *v.select_nth_unstable_by(k, f64::total_cmp).1
+    };
+    let near = pct(&mut a.clone(), 0.02);
+    // Across: the middle of the points within [`ANCHOR_DEPTH_M`] of the near face, so that
+    // for an object turned from the approach (a hand) it is the middle of what the fingers
+    // first close on, not of the whole object.
+    let mut x: Vec<f64> = x
+        .into_iter()
+        .zip(&a)
+        .filter(|(_, &al)| al <= near + ANCHOR_DEPTH_M)
+        .map(|(x, _)| x)
+        .collect();
+    if x.is_empty() {
+        return None;
+    }
+    let mid = (pct(&mut x, 0.02) + pct(&mut x, 0.98)) / 2.0;
+    let p = centre + along * near + across * mid;
+    Some([p.x, p.y, height / 2.0])
+}
+
+/// Cues of one mask, and its band's points for the grasp anchor; `clearance_m`, the approach
+/// turn and the anchor are left empty (see [`cues_for_all`]).
 fn single_cues(
     image: &RgbImage,
     m: &Mask,
@@ -243,7 +320,7 @@ fn single_cues(
     depth: Option<&[f32]>,
     occluder: &dyn Fn(i64, i64) -> bool,
     params: &ShapeParams,
-) -> Cues {
+) -> (Cues, Vec<[f64; 2]>) {
     let area = m.area() as f64;
     let contour = m.outer_contour();
     let perimeter = chain_length(&contour).max(1.0);
@@ -281,7 +358,7 @@ fn single_cues(
         mm
     });
     let base = Vector2::from(params.robot_base_xy);
-    Cues {
+    let cues = Cues {
         area_px: area,
         perimeter_px: perimeter,
         circularity: 4.0 * std::f64::consts::PI * area / (perimeter * perimeter),
@@ -311,9 +388,11 @@ fn single_cues(
         clearance_m: None,
         blocker: None,
         approach_turn_deg: None,
+        grasp_anchor_world: None,
         occluded,
         metric_source,
-    }
+    };
+    (cues, metric.map(|mm| mm.band).unwrap_or_default())
 }
 
 /// Brightness variation over the mask's interior (pixels whose neighbours two pixels away are
@@ -741,6 +820,7 @@ fn metric_from_table(m: &Mask, camera: &Camera) -> Option<Metric> {
         footprint_sides: None,
         axis: None,
         body_center: None,
+        band: Vec::new(),
     })
 }
 
@@ -795,6 +875,11 @@ fn metric_from_depth(m: &Mask, camera: &Camera, depth: &[f32]) -> Option<Metric>
         footprint_sides: Some(footprint_sides(&pts)),
         axis: Some(footprint_axis(&pts)),
         body_center: body_center(&pts, height),
+        band: pts
+            .iter()
+            .filter(|p| p.z >= ANCHOR_BAND[0] * height && p.z <= ANCHOR_BAND[1] * height)
+            .map(|p| [p.x, p.y])
+            .collect(),
     })
 }
 

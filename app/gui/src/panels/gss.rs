@@ -111,6 +111,13 @@ pub fn show(state: &AppState, _cache: &mut UiCache, ui: &mut Ui) -> Vec<Action> 
                 row("solidity", format!("{:.2}", c.solidity));
                 row("posture", c.posture.as_str().to_string());
                 row("clearance", opt(c.clearance_m, "mm", 1e3));
+                row("approach turn", opt(c.approach_turn_deg, "°", 1.0));
+                row(
+                    "grasp anchor",
+                    c.grasp_anchor_world.map_or("—".into(), |[x, y, z]| {
+                        format!("({:.0}, {:.0}, {:.0}) mm", x * 1e3, y * 1e3, z * 1e3)
+                    }),
+                );
                 row("distance", opt(c.distance_m, "mm", 1e3));
                 row("area", format!("{:.0} px", c.area_px));
             });
