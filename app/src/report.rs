@@ -157,7 +157,10 @@ pub fn write_demo_report(
                 md,
                 "| {skill} | {} | {} | {} | {} ({}) | {} | {} | {} | {} | {:.0} |",
                 m.method,
-                m.demos,
+                match m.anchor_outliers {
+                    0 => m.demos.to_string(),
+                    n => format!("{} ({n} anchor outliers left out)", m.demos),
+                },
                 m.objects.join(", "),
                 m.epochs,
                 m.best_epoch,

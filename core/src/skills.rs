@@ -142,7 +142,20 @@ pub struct SkillMeta {
     /// files: `None`.
     #[serde(default)]
     pub stabilize: Option<TableEdges>,
+    /// Demonstrations left out of the network's training because their anchored label stood
+    /// over [`ANCHOR_OUTLIER_M`] from the others' median (GSS's anchor was not on the near
+    /// face: the arm hid it); they stay in the mixture. Older files: 0.
+    #[serde(default)]
+    pub anchor_outliers: usize,
 }
+
+/// How far an anchored side grasp's position label may stand from the median of its skill's
+/// labels before the demonstration is left out of the network's training, metres. The labels
+/// of every shape lie within 15 mm of each other (the tool 30–33 mm past the near face, up to
+/// 12 mm below mid-height: `cargo run --release -p rgmp --example anchor_probe`); where the arm
+/// hides a hand's fingertips GSS's near face is its palm and the label is 70–80 mm off. A readout
+/// fitted on those learns to follow a perception error, and spreads the others' grasps.
+pub const ANCHOR_OUTLIER_M: f64 = 0.03;
 
 /// A short description of a readout fit for tables and logs: the features it reads, its
 /// ridge strength and validation MSE (standardised units), or "gradient-trained".
@@ -712,6 +725,28 @@ pub fn data_hash(samples: &[Sample]) -> String {
         .collect::<String>()
 }
 
+/// `samples` (anchored labels) without those over [`ANCHOR_OUTLIER_M`] from the median label
+/// position (per coordinate); all of them when that would leave fewer than half.
+fn without_anchor_outliers(samples: Vec<Sample>) -> Vec<Sample> {
+    let median = |k: usize| {
+        let mut v: Vec<f64> = samples.iter().map(|s| s.target.0[k]).collect();
+        v.sort_by(f64::total_cmp);
+        v[v.len() / 2]
+    };
+    if samples.is_empty() {
+        return samples;
+    }
+    let m = [median(0), median(1), median(2)];
+    let near = |s: &Sample| {
+        let d: f64 = (0..3).map(|k| (s.target.0[k] - m[k]).powi(2)).sum();
+        d.sqrt() <= ANCHOR_OUTLIER_M
+    };
+    if samples.iter().filter(|s| near(s)).count() * 2 < samples.len() {
+        return samples;
+    }
+    samples.into_iter().filter(near).collect()
+}
+
 /// Trains ARGN on `samples` and fits the mixture on their joint targets.
 pub fn train_skill(
     robot: &Robot,
@@ -761,7 +796,8 @@ pub fn train_skill(
         ..cfg.train.clone()
     };
     // The harness regresses six numbers per sample: here, the label in the skill's space.
-    let labelled: Vec<Sample>;
+    let mut labelled: Vec<Sample>;
+    let mut anchor_outliers = 0;
     let train_on: &[Sample] = if target_space == TargetSpace::Joints && cfg.geometry {
         samples
     } else {
@@ -777,7 +813,12 @@ pub fn train_skill(
                     ..s.clone()
                 })
             })
-            .collect::<Result<_, SkillError>>()?;
+            .collect::<Result<Vec<_>, SkillError>>()?;
+        if matches!(target_space, TargetSpace::Tool { anchored: true, .. }) {
+            let before = labelled.len();
+            labelled = without_anchor_outliers(labelled);
+            anchor_outliers = before - labelled.len();
+        }
         &labelled
     };
     let (predictor, report) = match cfg.method.baseline() {
@@ -814,6 +855,7 @@ pub fn train_skill(
         rgmp_version: env!("CARGO_PKG_VERSION").to_string(),
         data_sha256: data_hash(samples),
         demos: samples.len(),
+        anchor_outliers,
         objects: objects.to_vec(),
         sources: sources.to_vec(),
         target_channel: cfg.argn.target_channel,
@@ -1043,6 +1085,33 @@ impl SkillLibrary {
 mod save_tests {
     use super::*;
     use crate::argn::Preset;
+
+    /// Anchored labels of three shapes stay; one whose anchor was on the palm goes, unless
+    /// most would go with it.
+    #[test]
+    fn anchor_outliers_are_left_out_of_training() {
+        let at = |p: [f64; 3]| Sample {
+            image: image::RgbImage::new(1, 1),
+            mask: None,
+            geometry: None,
+            target: JointTarget([p[0], p[1], p[2], 0.0, 0.0, 0.0]),
+        };
+        let labels = [
+            [0.033, 0.0, 0.0],
+            [0.033, 0.001, 0.0],
+            [0.030, 0.0, 0.005],
+            [0.032, -0.002, -0.012],
+            [-0.044, 0.0, -0.012],
+        ];
+        let kept = without_anchor_outliers(labels.iter().map(|&p| at(p)).collect());
+        assert_eq!(kept.len(), 4);
+        assert!(kept.iter().all(|s| s.target.0[0] > 0.0));
+        let scattered = [[0.0, 0.0, 0.0], [0.1, 0.0, 0.0], [0.2, 0.0, 0.0]];
+        assert_eq!(
+            without_anchor_outliers(scattered.iter().map(|&p| at(p)).collect()).len(),
+            3
+        );
+    }
 
     fn tiny_model() -> SkillModel {
         let mut argn = ArgnConfig::preset(Preset::Tiny);
