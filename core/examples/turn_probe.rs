@@ -8,7 +8,7 @@
 
 use rayon::prelude::*;
 use rgmp::expert;
-use rgmp::gss::{box_iou, Gss};
+use rgmp::gss::Gss;
 use rgmp::robot::Robot;
 use rgmp::scene::{RenderOptions, Scene, SceneConfig};
 use std::collections::BTreeMap;
@@ -39,14 +39,7 @@ fn main() {
             let plan = expert::plan(&sc, &robot, 0, sc.objects[0].skill).ok()?;
             let f = sc.render(&robot, &RenderOptions::default());
             let p = gss.perceive(&f.rgb, &sc.camera, Some(&f.depth)).ok()?;
-            let (i, iou) = p
-                .segmentation
-                .instances
-                .iter()
-                .enumerate()
-                .map(|(i, inst)| (i, box_iou(&inst.bbox_px, &sc.objects[0].bbox_px)))
-                .max_by(|a, b| a.1.total_cmp(&b.1))?;
-            (iou >= 0.5).then_some(())?;
+            let i = p.instance_at(&sc.objects[0].bbox_px, 0.5)?;
             let turn = p.cues[i].approach_turn_deg?;
             if std::env::var("SHOW").is_ok() && plan.yaw_offset_deg != turn {
                 // Where the neighbours stand in the target's bearing frame: towards the robot

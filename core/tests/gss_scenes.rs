@@ -608,14 +608,7 @@ fn the_grasp_anchor_is_the_same_grasp_on_every_side_grasp_shape() {
                 let plan = expert::plan(&sc, &robot, 0, Skill::SideGrasp).ok()?;
                 let f = sc.render(&robot, &RenderOptions::default());
                 let p = gss.perceive(&f.rgb, &sc.camera, Some(&f.depth)).unwrap();
-                let (i, _) = p
-                    .segmentation
-                    .instances
-                    .iter()
-                    .enumerate()
-                    .map(|(i, inst)| (i, box_iou(&inst.bbox_px, &sc.objects[0].bbox_px)))
-                    .filter(|(_, iou)| *iou >= 0.5)
-                    .max_by(|a, b| a.1.total_cmp(&b.1))?;
+                let i = p.instance_at(&sc.objects[0].bbox_px, 0.5)?;
                 let c = &p.cues[i];
                 let a = c.grasp_anchor_world?;
                 let yaw = a[1].atan2(a[0]) + c.approach_turn_deg.unwrap().to_radians();

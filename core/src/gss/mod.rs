@@ -144,6 +144,21 @@ pub struct Perception {
     pub cues_ms: f64,
 }
 
+impl Perception {
+    /// The instance whose box overlaps `bbox` most, when that overlap (IoU) is at least
+    /// `min_iou`: how a scene's object is found among the segments (tests, tuning aids).
+    pub fn instance_at(&self, bbox: &BoxPx, min_iou: f64) -> Option<usize> {
+        self.segmentation
+            .instances
+            .iter()
+            .enumerate()
+            .map(|(i, inst)| (i, box_iou(&inst.bbox_px, bbox)))
+            .filter(|(_, iou)| *iou >= min_iou)
+            .max_by(|a, b| a.1.total_cmp(&b.1))
+            .map(|(i, _)| i)
+    }
+}
+
 /// One segmented object as reported in a decision.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct InstanceSummary {
