@@ -12,7 +12,10 @@
 //! demonstrations. In that frame a side grasp's approach is nearly the same wherever the object
 //! stands, so the rotation part is small and smooth. The fingers are mirror images, so a tool
 //! turned by π about its axis is the same grasp: the label takes the one nearer the reference,
-//! and the decoding picks the wrist roll nearer the demonstrations'.
+//! and the decoding picks the wrist roll nearer the demonstrations'. A side grasp's label is
+//! measured in the frame GSS saw in its image ([`LabelFrame`]): the rotation in the bearing
+//! frame turned by the approach turn, and the position as the offset from GSS's grasp anchor
+//! (the target's near face at mid-height), which is nearly one offset for every shape.
 //!
 //! ```
 //! use rgmp::robot::Robot;
@@ -101,8 +104,9 @@ impl Default for TargetSpace {
     }
 }
 
-/// A grasp's tool pose: TCP position `[x, y, z]` (m) and the rotation vector (rad) of the tool
-/// in the bearing frame relative to the skill's reference.
+/// A grasp's tool pose: TCP position `[x, y, z]` (m; in an `anchored` space its offset from
+/// GSS's grasp anchor in the approach frame) and the rotation vector (rad) of the tool in the
+/// bearing (or approach) frame relative to the skill's reference.
 pub type ToolPose = [f64; DOF];
 
 /// Why a predicted label has no joint target.
