@@ -728,15 +728,14 @@ pub fn data_hash(samples: &[Sample]) -> String {
 /// `samples` (anchored labels) without those over [`ANCHOR_OUTLIER_M`] from the median label
 /// position (per coordinate); all of them when that would leave fewer than half.
 fn without_anchor_outliers(samples: Vec<Sample>) -> Vec<Sample> {
-    let median = |k: usize| {
-        let mut v: Vec<f64> = samples.iter().map(|s| s.target.0[k]).collect();
-        v.sort_by(f64::total_cmp);
-        v[v.len() / 2]
-    };
     if samples.is_empty() {
         return samples;
     }
-    let m = [median(0), median(1), median(2)];
+    let m: [f64; 3] = std::array::from_fn(|k| {
+        let mut v: Vec<f64> = samples.iter().map(|s| s.target.0[k]).collect();
+        v.sort_by(f64::total_cmp);
+        v[v.len() / 2]
+    });
     let near = |s: &Sample| {
         let d: f64 = (0..3).map(|k| (s.target.0[k] - m[k]).powi(2)).sum();
         d.sqrt() <= ANCHOR_OUTLIER_M

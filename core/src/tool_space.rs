@@ -242,8 +242,9 @@ impl TargetSpace {
             .enumerate()
             .map(|(i, q)| {
                 let t = robot.tcp(q);
-                let f = frame(i);
-                turn_z(-approach_yaw(&t.translation.vector, &f, true, anchored)) * t.rotation
+                let yaw =
+                    approach_yaw(&t.translation.vector, &frame(i), frames.is_some(), anchored);
+                turn_z(-yaw) * t.rotation
             })
             .collect();
         let mut reference = locals

@@ -532,18 +532,12 @@ fn refit_readout(
                 full[(n - 1, j)] -= full[(c, j)] * mean[k] / std[k];
             }
         }
-        let seen = train_set.geometry.iter().chain(&val_set.geometry).flatten();
-        let range = seen.fold(
-            vec![[f64::INFINITY, f64::NEG_INFINITY]; GEOMETRY_FEATURES],
-            {
-                |mut r, g| {
-                    for (r, v) in r.iter_mut().zip(g.features) {
-                        *r = [r[0].min(v), r[1].max(v)];
-                    }
-                    r
-                }
-            },
-        );
+        let mut range = vec![[f64::INFINITY, f64::NEG_INFINITY]; GEOMETRY_FEATURES];
+        for g in train_set.geometry.iter().chain(&val_set.geometry).flatten() {
+            for (r, v) in range.iter_mut().zip(g.features) {
+                *r = [r[0].min(v), r[1].max(v)];
+            }
+        }
         GeometryReadout { weights, range }
     });
     let keep: Vec<usize> = (0..n).filter(|c| !geometry_cols.contains(c)).collect();
