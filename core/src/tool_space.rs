@@ -84,6 +84,15 @@ pub enum TargetSpace {
         /// `false` (skills written before, or demonstrations without depth): the world position.
         #[serde(default)]
         anchored: bool,
+        /// The rotation is relative to the approach frame pitched down about its closing axis
+        /// by GSS's approach pitch ([`crate::gss::Cues::approach_pitch_deg`], in
+        /// [`LabelFrame::pitch`]): level for a grasp point high enough for a level gripper,
+        /// 45° down for a low one (a hand's fingers). A skill trained on cans alone, all
+        /// level, then grasps a hand 45° down as the expert does rather than level with its
+        /// wrist on the table. Set with `anchored` (the pitch is read from the anchor's
+        /// height). `false` (skills written before): not pitched.
+        #[serde(default)]
+        pitched: bool,
     },
 }
 
@@ -95,6 +104,8 @@ pub struct LabelFrame {
     pub turn: f64,
     /// GSS's grasp anchor, world frame (m).
     pub anchor: Option<[f64; 3]>,
+    /// GSS's approach pitch, radians down from level.
+    pub pitch: f64,
 }
 
 impl Default for TargetSpace {
@@ -150,6 +161,13 @@ fn approach_yaw(p: &Vector3<f64>, frame: &LabelFrame, turned: bool, anchored: bo
     b + applied(turned, frame.turn)
 }
 
+/// The rotation of a tool label's approach frame: turned to [`approach_yaw`], then pitched
+/// down about its closing axis (y) by the frame's pitch when the space is `pitched`.
+fn approach_frame(yaw: f64, frame: &LabelFrame, pitched: bool) -> UnitQuaternion<f64> {
+    let pitch = if pitched { frame.pitch } else { 0.0 };
+    turn_z(yaw) * UnitQuaternion::from_axis_angle(&Vector3::y_axis(), pitch)
+}
+
 /// The tool rotation in the bearing frame relative to `reference`, of the two mirror-image
 /// grasps the one nearer it.
 fn relative(reference: &UnitQuaternion<f64>, local: &UnitQuaternion<f64>) -> Vector3<f64> {
@@ -185,7 +203,7 @@ impl TargetSpace {
     /// let p = robot.tcp(&q).translation.vector;
     /// // GSS's anchor 3 cm nearer the robot base than the tool, on its bearing.
     /// let a = p - p.xy().normalize().push(0.0) * 0.03;
-    /// let frame = LabelFrame { turn: 0.2, anchor: Some([a.x, a.y, a.z]) };
+    /// let frame = LabelFrame { turn: 0.2, anchor: Some([a.x, a.y, a.z]), pitch: 0.0 };
     /// let space = TargetSpace::fit_tool_framed(&robot, &[q], &[frame], true).unwrap();
     /// // Labelled in the frame and decoded in it: the same tool pose.
     /// let label = space.label_at(&robot, &q, &frame).unwrap();
@@ -244,7 +262,7 @@ impl TargetSpace {
                 let t = robot.tcp(q);
                 let yaw =
                     approach_yaw(&t.translation.vector, &frame(i), frames.is_some(), anchored);
-                turn_z(-yaw) * t.rotation
+                approach_frame(yaw, &frame(i), anchored).inverse() * t.rotation
             })
             .collect();
         let mut reference = locals
@@ -265,6 +283,7 @@ impl TargetSpace {
             wrist_roll,
             turned: frames.is_some(),
             anchored,
+            pitched: anchored,
         }
     }
 
@@ -285,8 +304,20 @@ impl TargetSpace {
                 anchored: false,
                 ..
             } => "the tool pose, turned by GSS's approach turn (IK gives the joints)",
-            TargetSpace::Tool { anchored: true, .. } => {
+            TargetSpace::Tool {
+                anchored: true,
+                pitched: false,
+                ..
+            } => {
                 "the tool pose from GSS's grasp anchor, in the approach frame (IK gives the joints)"
+            }
+            TargetSpace::Tool {
+                anchored: true,
+                pitched: true,
+                ..
+            } => {
+                "the tool pose from GSS's grasp anchor, in the approach frame GSS turned and \
+                 pitched (IK gives the joints)"
             }
         }
     }
@@ -327,12 +358,13 @@ impl TargetSpace {
                 reference,
                 turned,
                 anchored,
+                pitched,
                 ..
             } => {
                 let t = robot.tcp(q);
                 let p = t.translation.vector;
                 let yaw = approach_yaw(&p, frame, *turned, *anchored);
-                let local = turn_z(-yaw) * t.rotation;
+                let local = approach_frame(yaw, frame, *pitched).inverse() * t.rotation;
                 let r = relative(&Self::reference(reference), &local);
                 let p = match (anchored, frame.anchor) {
                     (false, _) => p,
@@ -365,6 +397,7 @@ impl TargetSpace {
                 reference,
                 turned,
                 anchored,
+                pitched,
                 ..
             } => {
                 let l = Vector3::new(label[0], label[1], label[2]);
@@ -374,7 +407,7 @@ impl TargetSpace {
                     (true, Some(a)) => Vector3::from(a) + turn_z(yaw) * l,
                     (true, None) => return None,
                 };
-                let rot = turn_z(yaw)
+                let rot = approach_frame(yaw, frame, *pitched)
                     * Self::reference(reference)
                     * UnitQuaternion::from_scaled_axis(Vector3::new(label[3], label[4], label[5]));
                 Some(Isometry3::from_parts(Translation3::from(p), rot))
@@ -511,7 +544,11 @@ mod tests {
         let straight = expert::plan(&scene, &robot, 0, Skill::SideGrasp)
             .unwrap()
             .joints;
-        let at = |turn: f64| LabelFrame { turn, anchor: None };
+        let at = |turn: f64| LabelFrame {
+            turn,
+            anchor: None,
+            pitch: 0.0,
+        };
         let space = TargetSpace::fit_tool_framed(&robot, &[straight], &[at(0.0)], false).unwrap();
         let tcp = robot.tcp(&straight);
         for turn in [-20f64.to_radians(), 15f64.to_radians()] {
@@ -571,6 +608,7 @@ mod tests {
             frames.push(LabelFrame {
                 turn,
                 anchor: Some([a.x, a.y, a.z]),
+                pitch: 0.0,
             });
         }
         let space = TargetSpace::fit_tool_framed(&robot, &demos, &frames, true).unwrap();
@@ -598,6 +636,59 @@ mod tests {
             TargetSpace::fit_tool_framed(&robot, &demos[..1], &[bare], true),
             Err(ToolSpaceError::NoAnchor)
         ));
+    }
+
+    /// A space fitted on level can grasps labels the expert's 45° grasp of a hand's fingers,
+    /// in a frame GSS pitched by 45°, with the rotation of a level grasp; decoded in that
+    /// frame it is the pitched grasp again. Without the pitch its label is 45° off.
+    #[test]
+    fn a_pitched_grasp_in_its_pitched_frame_has_the_level_grasps_label() {
+        let robot = Robot::default_arm().unwrap();
+        // The approach turn is the tool's own heading from the anchor's bearing, as GSS's
+        // turn stands for the expert's; the anchor 33 mm before the tool along it.
+        let frame_of = |q: &JointTarget, pitch: f64| {
+            let t = robot.tcp(q);
+            let p = t.translation.vector;
+            let z = t.rotation * Vector3::z();
+            let yaw = z.y.atan2(z.x);
+            let a = p - Vector3::new(yaw.cos(), yaw.sin(), 0.0) * 0.033;
+            LabelFrame {
+                turn: wrap(yaw - a.y.atan2(a.x)),
+                anchor: Some([a.x, a.y, a.z]),
+                pitch,
+            }
+        };
+        let plan = |name: &str, seed: u64| {
+            let scene = Scene::generate(&SceneConfig::new(seed, &[name]), &robot).unwrap();
+            expert::plan(&scene, &robot, 0, Skill::SideGrasp)
+                .unwrap()
+                .joints
+        };
+        let cans: Vec<JointTarget> = (0..6).map(|s| plan("fanta", 4_600 + s)).collect();
+        let frames: Vec<LabelFrame> = cans.iter().map(|q| frame_of(q, 0.0)).collect();
+        let space = TargetSpace::fit_tool_framed(&robot, &cans, &frames, true).unwrap();
+        assert!(matches!(space, TargetSpace::Tool { pitched: true, .. }));
+        let mut checked = 0;
+        for s in 0..6 {
+            let q = plan("hand", 4_700 + s);
+            let down = -(robot.tcp(&q).rotation * Vector3::z()).z;
+            if (down.asin().to_degrees() - 45.0).abs() > 1.0 {
+                continue; // not the expert's 45° grasp
+            }
+            let f = frame_of(&q, 45f64.to_radians());
+            let label = space.label_at(&robot, &q, &f).unwrap();
+            let r = Vector3::new(label[3], label[4], label[5]).norm();
+            assert!(r < 0.05, "rotation label {r} rad in the pitched frame");
+            let level = space.label_at(&robot, &q, &frame_of(&q, 0.0)).unwrap();
+            let r0 = Vector3::new(level[3], level[4], level[5]).norm();
+            assert!((r0 - 45f64.to_radians()).abs() < 0.05, "{r0} rad unpitched");
+            let back = space.joints_at(&robot, &label, &f).unwrap();
+            let (a, b) = (robot.tcp(&back), robot.tcp(&q));
+            assert!((a.translation.vector - b.translation.vector).norm() < 2e-3);
+            assert!(a.rotation.angle_to(&b.rotation) < 0.02);
+            checked += 1;
+        }
+        assert!(checked >= 3, "{checked} hands grasped 45° down");
     }
 
     #[test]

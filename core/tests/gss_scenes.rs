@@ -594,14 +594,16 @@ fn absent_named_objects_are_not_found() {
 
 /// GSS's grasp anchor (the near face at mid-height, measured from depth) stands where a side
 /// grasp closes, whatever the shape: the scripted expert's tool is 30–33 mm past it along the
-/// approach on a can, a spray bottle and a hand's fingers alike (`cargo run --release -p rgmp
-/// --example anchor_probe` gives the spread over more scenes).
+/// approach, and within 8 mm of its height, on a can, a spray bottle and a hand's fingers
+/// alike; GSS's approach pitch is the expert's (level on the can and the bottle, 45° down on
+/// the hand's fingers, 4 cm up) (`cargo run --release -p rgmp --example anchor_probe` gives
+/// the spread over more scenes).
 #[test]
 fn the_grasp_anchor_is_the_same_grasp_on_every_side_grasp_shape() {
     let robot = Robot::default_arm().unwrap();
     let gss = Gss::offline();
     for obj in ["fanta", "spray", "hand"] {
-        let offsets: Vec<[f64; 3]> = (0..8u64)
+        let offsets: Vec<[f64; 4]> = (0..8u64)
             .into_par_iter()
             .filter_map(|k| {
                 let sc = Scene::generate(&SceneConfig::new(9_400_000 + k, &[obj]), &robot).ok()?;
@@ -612,10 +614,13 @@ fn the_grasp_anchor_is_the_same_grasp_on_every_side_grasp_shape() {
                 let c = &p.cues[i];
                 let a = c.grasp_anchor_world?;
                 let yaw = a[1].atan2(a[0]) + c.approach_turn_deg.unwrap().to_radians();
-                let t = robot.tcp(&plan.joints).translation.vector;
+                let tcp = robot.tcp(&plan.joints);
+                let t = tcp.translation.vector;
                 let (dx, dy) = (t.x - a[0], t.y - a[1]);
                 let (s, co) = yaw.sin_cos();
-                Some([co * dx + s * dy, -s * dx + co * dy, t.z - a[2]])
+                let expert_pitch = (-(tcp.rotation * Vector3::z()).z).asin().to_degrees();
+                let pitch_off = c.approach_pitch_deg.unwrap() - expert_pitch;
+                Some([co * dx + s * dy, -s * dx + co * dy, t.z - a[2], pitch_off])
             })
             .collect();
         assert!(
@@ -625,13 +630,16 @@ fn the_grasp_anchor_is_the_same_grasp_on_every_side_grasp_shape() {
         );
         let near = offsets
             .iter()
-            .filter(|[along, across, up]| {
-                (0.025..0.040).contains(along) && across.abs() < 0.008 && up.abs() < 0.015
+            .filter(|[along, across, up, pitch]| {
+                (0.025..0.040).contains(along)
+                    && across.abs() < 0.008
+                    && up.abs() < 0.008
+                    && pitch.abs() < 2.0
             })
             .count();
         assert!(
             near + 1 >= offsets.len(),
-            "{obj}: the tool from the anchor (along, across, up; m): {offsets:?}"
+            "{obj}: the tool from the anchor (along, across, up; m; pitch off, °): {offsets:?}"
         );
     }
 }

@@ -78,6 +78,8 @@ pub struct TargetGeometry {
     pub features: [f64; GEOMETRY_FEATURES],
     /// [`Cues::grasp_anchor_world`], world frame (m); `None` when GSS measured none.
     pub anchor: Option<[f64; 3]>,
+    /// [`Cues::approach_pitch_deg`], radians (0 when GSS measured none).
+    pub pitch: f64,
 }
 
 impl TargetGeometry {
@@ -121,6 +123,7 @@ impl TargetGeometry {
         TargetGeometry {
             features,
             anchor: None,
+            pitch: 0.0,
         }
     }
 
@@ -146,6 +149,12 @@ impl TargetGeometry {
         self
     }
 
+    /// The same with GSS's approach pitch ([`TargetGeometry::pitch`], radians).
+    pub fn with_pitch(mut self, pitch: f64) -> Self {
+        self.pitch = pitch;
+        self
+    }
+
     /// The approach turn ([`TargetGeometry::with_turn`]), radians.
     pub fn approach_turn(&self) -> f64 {
         self.features[14]
@@ -156,6 +165,7 @@ impl TargetGeometry {
         crate::tool_space::LabelFrame {
             turn: self.approach_turn(),
             anchor: self.anchor,
+            pitch: self.pitch,
         }
     }
 
@@ -175,6 +185,9 @@ impl TargetGeometry {
             .filter(|a| a.iter().all(|v| v.is_finite()))
         {
             g = g.with_anchor(a);
+        }
+        if let Some(p) = cues.approach_pitch_deg.filter(|p| p.is_finite()) {
+            g = g.with_pitch(p.to_radians());
         }
         g.features.iter().all(|v| v.is_finite()).then_some(g)
     }

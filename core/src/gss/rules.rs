@@ -821,6 +821,7 @@ mod tests {
             blocker: clearance.map(|_| 1),
             approach_turn_deg: None,
             grasp_anchor_world: None,
+            approach_pitch_deg: None,
             occluded: false,
             metric_source: MetricSource::TablePlane,
         }

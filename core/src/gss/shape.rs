@@ -178,16 +178,26 @@ pub struct Cues {
     /// Where a side grasp takes hold, measured on the target's own surface (world x, y, z;
     /// after the approach turn is known): with depth, in the band of visible points
     /// [`ANCHOR_BAND`] of the height up, the point nearest the robot along the (turned)
-    /// approach, centred across it between the outermost of the points up to
-    /// [`ANCHOR_DEPTH_M`] behind it, at half the height.
+    /// approach, centred across it between the outermost of the band's points up to
+    /// [`ANCHOR_DEPTH_M`] behind it, at half the height of the *near face*: of all the visible
+    /// points up to [`ANCHOR_DEPTH_M`] behind it (a hand's fingertips, 8 cm high, not its
+    /// thumb on top, 10 cm).
     /// A grasp that closes a fixed depth past an object's near face at mid-height is the same
     /// grasp on a can, a bottle and a hand's fingers: a tool pose measured from this point
     /// carries over between shapes ([`crate::tool_space::TargetSpace::Tool`]'s `anchored`).
     /// Without depth (or with too few points in the band), the table-plane footprint's near
-    /// edge instead: its centre less half its depth along the approach. `None` without a
-    /// metric footprint or a turn (older traces: `None`).
+    /// edge instead, at half the object's height: its centre less half its depth along the
+    /// approach. `None` without a metric footprint or a turn (older traces: `None`).
     #[serde(default)]
     pub grasp_anchor_world: Option<[f64; 3]>,
+    /// How far a side grasp's tool pitches down from level, degrees: the first pitch the
+    /// scripted expert tries for a grasp point at the anchor's height
+    /// ([`crate::expert::side_pitches_deg`]). Below [`crate::expert::LOW_GRASP_M`] a level
+    /// gripper puts its wrist on the table, and the grasp comes in 45° down; higher up, level.
+    /// It is the same rule because both stand for the gripper's geometry; here it reads the
+    /// height GSS measured. `None` without an anchor (older traces: `None`).
+    #[serde(default)]
+    pub approach_pitch_deg: Option<f64>,
     /// The mask's lower edge touches the arm or another object: the table contact is hidden
     /// and the metric cues are less reliable.
     pub occluded: bool,
@@ -213,9 +223,9 @@ struct Metric {
     axis: Option<[f64; 2]>,
     /// See [`Cues::body_center_world`] (depth only).
     body_center: Option<[f64; 2]>,
-    /// Table positions of the visible points in [`ANCHOR_BAND`] of the height (depth only;
-    /// [`Cues::grasp_anchor_world`] is measured on them once the approach turn is known).
-    band: Vec<[f64; 2]>,
+    /// The visible points, world frame (depth only; [`Cues::grasp_anchor_world`] is measured
+    /// on them once the approach turn is known).
+    points: Vec<[f64; 3]>,
 }
 
 /// Cues for every instance (clearance needs them all). `occluders` marks pixels that hide
@@ -228,7 +238,7 @@ pub fn cues_for_all(
     robot: Option<&Mask>,
     params: &ShapeParams,
 ) -> Vec<Cues> {
-    let (mut out, bands): (Vec<Cues>, Vec<Vec<[f64; 2]>>) = masks
+    let (mut out, points): (Vec<Cues>, Vec<Vec<[f64; 3]>>) = masks
         .iter()
         .enumerate()
         .map(|(i, m)| {
@@ -247,7 +257,10 @@ pub fn cues_for_all(
         out[i].clearance_m = corridor.gap;
         out[i].blocker = corridor.blocker;
         out[i].approach_turn_deg = corridor.turn_deg;
-        out[i].grasp_anchor_world = grasp_anchor(&out[i], &bands[i], params);
+        out[i].grasp_anchor_world = grasp_anchor(&out[i], &points[i], params);
+        out[i].approach_pitch_deg = out[i]
+            .grasp_anchor_world
+            .map(|a| crate::expert::side_pitches_deg(a[2])[0]);
     }
     out
 }
@@ -261,9 +274,9 @@ pub const ANCHOR_BAND: [f64; 2] = [0.3, 0.7];
 /// across the approach, metres.
 pub const ANCHOR_DEPTH_M: f64 = 0.03;
 
-/// [`Cues::grasp_anchor_world`] from the band's table positions. The extremes are the 2nd and
-/// 98th percentiles, so a few stray points at the mask's edge do not move it.
-fn grasp_anchor(c: &Cues, band: &[[f64; 2]], params: &ShapeParams) -> Option<[f64; 3]> {
+/// [`Cues::grasp_anchor_world`] from the target's visible points. The extremes are the 2nd
+/// and 98th percentiles, so a few stray points at the mask's edge do not move it.
+fn grasp_anchor(c: &Cues, points: &[[f64; 3]], params: &ShapeParams) -> Option<[f64; 3]> {
     let (centre, height, turn) = (c.center_world?, c.height_m?, c.approach_turn_deg?);
     let centre = Vector2::new(centre[0], centre[1]);
     let outward = centre - Vector2::from(params.robot_base_xy);
@@ -275,43 +288,54 @@ fn grasp_anchor(c: &Cues, band: &[[f64; 2]], params: &ShapeParams) -> Option<[f6
         Vector2::new(b.cos(), b.sin()),
         Vector2::new(-b.sin(), b.cos()),
     );
-    if band.len() < 12 {
+    let in_band = |p: &[f64; 3]| p[2] >= ANCHOR_BAND[0] * height && p[2] <= ANCHOR_BAND[1] * height;
+    if points.iter().filter(|p| in_band(p)).count() < 12 {
         // Without depth (or too few points): the footprint's near edge, its centre less half
         // its depth along the approach.
         let p = centre - along * (c.depth_m? / 2.0);
         return Some([p.x, p.y, height / 2.0]);
     }
-    let a: Vec<f64> = band
+    // Each point's offset from the centre along the approach and across it, and its height.
+    let offsets: Vec<[f64; 3]> = points
         .iter()
-        .map(|p| (Vector2::from(*p) - centre).dot(&along))
-        .collect();
-    let x: Vec<f64> = band
-        .iter()
-        .map(|p| (Vector2::from(*p) - centre).dot(&across))
+        .map(|p| {
+            let v = Vector2::new(p[0], p[1]) - centre;
+            [v.dot(&along), v.dot(&across), p[2]]
+        })
         .collect();
     let pct = |v: &mut [f64], q: f64| {
         let k = ((v.len() - 1) as f64 * q).round() as usize;
         *v.select_nth_unstable_by(k, f64::total_cmp).1
     };
-    let near = pct(&mut a.clone(), 0.02);
-    // Across: the middle of the points within [`ANCHOR_DEPTH_M`] of the near face, so that
-    // for an object turned from the approach (a hand) it is the middle of what the fingers
-    // first close on, not of the whole object.
-    let mut x: Vec<f64> = x
-        .into_iter()
-        .zip(&a)
-        .filter(|(_, &al)| al <= near + ANCHOR_DEPTH_M)
-        .map(|(x, _)| x)
+    let mut a: Vec<f64> = points
+        .iter()
+        .zip(&offsets)
+        .filter(|(p, _)| in_band(p))
+        .map(|(_, o)| o[0])
         .collect();
-    if x.is_empty() {
+    let near = pct(&mut a, 0.02);
+    let face = |o: &&[f64; 3]| o[0] <= near + ANCHOR_DEPTH_M;
+    // Across: the middle of the band's points within [`ANCHOR_DEPTH_M`] of the near face, so
+    // that for an object turned from the approach (a hand) it is the middle of what the
+    // fingers first close on, not of the whole object.
+    let mut x: Vec<f64> = points
+        .iter()
+        .zip(&offsets)
+        .filter(|(p, o)| in_band(p) && face(o))
+        .map(|(_, o)| o[1])
+        .collect();
+    // Up: half the near face's height, of all its points.
+    let mut z: Vec<f64> = offsets.iter().filter(face).map(|o| o[2]).collect();
+    if x.is_empty() || z.is_empty() {
         return None;
     }
     let mid = (pct(&mut x, 0.02) + pct(&mut x, 0.98)) / 2.0;
+    let top = pct(&mut z, 0.98).clamp(0.0, height);
     let p = centre + along * near + across * mid;
-    Some([p.x, p.y, height / 2.0])
+    Some([p.x, p.y, top / 2.0])
 }
 
-/// Cues of one mask, and its band's points for the grasp anchor; `clearance_m`, the approach
+/// Cues of one mask, and its visible points for the grasp anchor; `clearance_m`, the approach
 /// turn and the anchor are left empty (see [`cues_for_all`]).
 fn single_cues(
     image: &RgbImage,
@@ -320,7 +344,7 @@ fn single_cues(
     depth: Option<&[f32]>,
     occluder: &dyn Fn(i64, i64) -> bool,
     params: &ShapeParams,
-) -> (Cues, Vec<[f64; 2]>) {
+) -> (Cues, Vec<[f64; 3]>) {
     let area = m.area() as f64;
     let contour = m.outer_contour();
     let perimeter = chain_length(&contour).max(1.0);
@@ -389,10 +413,11 @@ fn single_cues(
         blocker: None,
         approach_turn_deg: None,
         grasp_anchor_world: None,
+        approach_pitch_deg: None,
         occluded,
         metric_source,
     };
-    (cues, metric.map(|mm| mm.band).unwrap_or_default())
+    (cues, metric.map(|mm| mm.points).unwrap_or_default())
 }
 
 /// Brightness variation over the mask's interior (pixels whose neighbours two pixels away are
@@ -820,7 +845,7 @@ fn metric_from_table(m: &Mask, camera: &Camera) -> Option<Metric> {
         footprint_sides: None,
         axis: None,
         body_center: None,
-        band: Vec::new(),
+        points: Vec::new(),
     })
 }
 
@@ -875,11 +900,7 @@ fn metric_from_depth(m: &Mask, camera: &Camera, depth: &[f32]) -> Option<Metric>
         footprint_sides: Some(footprint_sides(&pts)),
         axis: Some(footprint_axis(&pts)),
         body_center: body_center(&pts, height),
-        band: pts
-            .iter()
-            .filter(|p| p.z >= ANCHOR_BAND[0] * height && p.z <= ANCHOR_BAND[1] * height)
-            .map(|p| [p.x, p.y])
-            .collect(),
+        points: pts.iter().map(|p| [p.x, p.y, p.z]).collect(),
     })
 }
 

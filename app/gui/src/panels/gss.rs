@@ -112,6 +112,7 @@ pub fn show(state: &AppState, _cache: &mut UiCache, ui: &mut Ui) -> Vec<Action> 
                 row("posture", c.posture.as_str().to_string());
                 row("clearance", opt(c.clearance_m, "mm", 1e3));
                 row("approach turn", opt(c.approach_turn_deg, "°", 1.0));
+                row("approach pitch", opt(c.approach_pitch_deg, "° down", 1.0));
                 row(
                     "grasp anchor",
                     c.grasp_anchor_world.map_or("—".into(), |[x, y, z]| {
