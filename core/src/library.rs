@@ -34,6 +34,12 @@ pub struct LibraryBuild {
     pub resume: bool,
 }
 
+/// The most epochs `rgmp demo` and `rgmp paper` train a skill for. 30, not 40: with 40 the
+/// demo took 668 s on a 2-core EPYC (training 529 s of it, `lift_up` and `top_pinch` never
+/// stopping early), over its 10-minute budget; with 30, 564 s, and Acc within a trial or two
+/// per object of the 40-epoch run's (the README's evaluation, 2026-12-22).
+pub const DEFAULT_EPOCHS: usize = 30;
+
 impl LibraryBuild {
     /// `rgmp demo --quick`'s sizes: 20 demonstrations, 20 epochs, the tiny network.
     pub fn quick(out: impl Into<PathBuf>, seed: u64) -> Self {
@@ -81,13 +87,14 @@ impl LibraryBuild {
         }
     }
 
-    /// `rgmp demo`'s default sizes: 40 demonstrations, 40 epochs, the small network.
+    /// `rgmp demo`'s default sizes: 40 demonstrations, [`DEFAULT_EPOCHS`] epochs, the small
+    /// network.
     pub fn default_demo(out: impl Into<PathBuf>, seed: u64) -> Self {
         LibraryBuild {
             out: out.into(),
             seed,
             demos_per_skill: 40,
-            epochs: 40,
+            epochs: DEFAULT_EPOCHS,
             preset: Preset::Small,
             head: Head::Keypoints,
             progress_bars: false,

@@ -36,7 +36,7 @@ pub struct Args {
     /// `LibraryBuild::quick`).
     #[arg(long)]
     pub demos: Option<usize>,
-    /// Maximum training epochs per skill (default 40, quick 20).
+    /// Maximum training epochs per skill (default 30: `rgmp::library::DEFAULT_EPOCHS`; quick 20).
     #[arg(long)]
     pub epochs: Option<usize>,
     /// Network preset (default small, quick tiny).
@@ -45,7 +45,7 @@ pub struct Args {
     /// ARGN's joint readout: keypoints, spatial (the paper's Eq. 7) or pooled.
     #[arg(long, default_value = "keypoints")]
     pub head: Head,
-    /// Evaluation trials per object (default 10, quick 3).
+    /// Evaluation trials per object (default 20, quick 3).
     #[arg(long)]
     pub trials: Option<usize>,
     /// GMM refinement: none (the default, from measurements: see
@@ -88,7 +88,7 @@ pub fn run(args: Args, no_window: bool) -> Result<()> {
     build.progress_bars = true;
     build.resume = args.resume;
     let (demos, epochs, preset) = (build.demos_per_skill, build.epochs, build.preset);
-    let trials = args.trials.unwrap_or(if args.quick { 3 } else { 10 });
+    let trials = args.trials.unwrap_or(if args.quick { 3 } else { 20 });
     let out = &args.out;
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     let robot = Robot::default_arm().context("loading the embedded robot")?;

@@ -59,7 +59,7 @@ pub struct Args {
     /// Demonstrations per skill, and the smallest size of Table 5 (default 40, quick 12).
     #[arg(long)]
     pub demos: Option<usize>,
-    /// Maximum training epochs (default 40, quick 8).
+    /// Maximum training epochs (default 30: `rgmp::library::DEFAULT_EPOCHS`; quick 8).
     #[arg(long)]
     pub epochs: Option<usize>,
     /// Output folder: `paper.md`, `table5.png`, `trials.jsonl`, and the work kept for
@@ -567,7 +567,11 @@ pub fn run(args: Args) -> Result<()> {
     let settings = Settings {
         preset: preset.as_str().into(),
         demos: args.demos.unwrap_or(if quick { 12 } else { 40 }),
-        epochs: args.epochs.unwrap_or(if quick { 8 } else { 40 }),
+        epochs: args.epochs.unwrap_or(if quick {
+            8
+        } else {
+            rgmp::library::DEFAULT_EPOCHS
+        }),
         trials: args.trials.unwrap_or(if quick { 4 } else { 20 }),
         seeds: args.seeds.unwrap_or(if quick { 1 } else { 3 }),
         rgmp_version: env!("CARGO_PKG_VERSION").into(),
