@@ -14,7 +14,8 @@
 //! turned by π about its axis is the same grasp: the label takes the one nearer the reference,
 //! and the decoding picks the wrist roll nearer the demonstrations'. A side grasp's label is
 //! measured in the frame GSS saw in its image ([`LabelFrame`]): the rotation in the bearing
-//! frame turned by the approach turn, and the position as the offset from GSS's grasp anchor
+//! frame turned by the approach turn and pitched down by the approach pitch (45° for a grasp
+//! point too low for a level gripper), and the position as the offset from GSS's grasp anchor
 //! (the target's near face at mid-height), which is nearly one offset for every shape.
 //!
 //! ```

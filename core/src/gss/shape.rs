@@ -288,8 +288,8 @@ fn grasp_anchor(c: &Cues, points: &[[f64; 3]], params: &ShapeParams) -> Option<[
         Vector2::new(b.cos(), b.sin()),
         Vector2::new(-b.sin(), b.cos()),
     );
-    let in_band = |p: &[f64; 3]| p[2] >= ANCHOR_BAND[0] * height && p[2] <= ANCHOR_BAND[1] * height;
-    if points.iter().filter(|p| in_band(p)).count() < 12 {
+    let in_band = |z: f64| z >= ANCHOR_BAND[0] * height && z <= ANCHOR_BAND[1] * height;
+    if points.iter().filter(|p| in_band(p[2])).count() < 12 {
         // Without depth (or too few points): the footprint's near edge, its centre less half
         // its depth along the approach.
         let p = centre - along * (c.depth_m? / 2.0);
@@ -307,22 +307,20 @@ fn grasp_anchor(c: &Cues, points: &[[f64; 3]], params: &ShapeParams) -> Option<[
         let k = ((v.len() - 1) as f64 * q).round() as usize;
         *v.select_nth_unstable_by(k, f64::total_cmp).1
     };
-    let mut a: Vec<f64> = points
+    let mut a: Vec<f64> = offsets
         .iter()
-        .zip(&offsets)
-        .filter(|(p, _)| in_band(p))
-        .map(|(_, o)| o[0])
+        .filter(|o| in_band(o[2]))
+        .map(|o| o[0])
         .collect();
     let near = pct(&mut a, 0.02);
     let face = |o: &&[f64; 3]| o[0] <= near + ANCHOR_DEPTH_M;
     // Across: the middle of the band's points within [`ANCHOR_DEPTH_M`] of the near face, so
     // that for an object turned from the approach (a hand) it is the middle of what the
     // fingers first close on, not of the whole object.
-    let mut x: Vec<f64> = points
+    let mut x: Vec<f64> = offsets
         .iter()
-        .zip(&offsets)
-        .filter(|(p, o)| in_band(p) && face(o))
-        .map(|(_, o)| o[1])
+        .filter(|o| in_band(o[2]) && face(o))
+        .map(|o| o[1])
         .collect();
     // Up: half the near face's height, of all its points.
     let mut z: Vec<f64> = offsets.iter().filter(face).map(|o| o[2]).collect();
