@@ -4,7 +4,8 @@ use k::nalgebra::{Isometry3, Translation3, Vector3};
 use rgmp::eval;
 use rgmp::expert;
 use rgmp::robot::{IkOptions, Robot};
-use rgmp::scene::{RenderOptions, Scene, SceneConfig, SceneError, OBJECT_NAMES};
+use rgmp::scene::{RenderOptions, Scene, SceneConfig, SceneError, OBJECT_NAMES, ROBOT_ID};
+use rgmp::JointTarget;
 use rgmp::Skill;
 
 fn robot() -> Robot {
@@ -285,4 +286,57 @@ fn bad_requests_are_clear_errors() {
         Scene::generate(&SceneConfig::new(1, &["fanta"]).with_size(4, 4), &r),
         Err(SceneError::BadSize { .. })
     ));
+}
+
+/// Pixels of each object (ids 1..=n) hidden by the arm at `joints` (`None`: home).
+fn pixels_hidden_by_the_arm(r: &Robot, scene: &Scene, joints: Option<JointTarget>) -> usize {
+    let bare = scene.render(
+        r,
+        &RenderOptions {
+            draw_robot: false,
+            ..RenderOptions::default()
+        },
+    );
+    let with_arm = scene.render(
+        r,
+        &RenderOptions {
+            joints,
+            ..RenderOptions::default()
+        },
+    );
+    bare.ids
+        .iter()
+        .zip(&with_arm.ids)
+        .filter(|&(&a, &b)| a != 0 && a != ROBOT_ID && b == ROBOT_ID)
+        .count()
+}
+
+#[test]
+fn the_arm_at_home_hides_no_object() {
+    let r = robot();
+    // Targets close to the base, at every bearing: the first object of each scene, with two
+    // neighbours, over every catalog object.
+    let scenes: Vec<Scene> = (0..36u64)
+        .map(|k| {
+            let names: Vec<&str> = (0..3)
+                .map(|j| OBJECT_NAMES[(k as usize + 4 * j) % OBJECT_NAMES.len()])
+                .collect();
+            Scene::generate(&SceneConfig::new(7_700 + k, &names), &r).unwrap()
+        })
+        .collect();
+    for (k, s) in scenes.iter().enumerate() {
+        let hidden = pixels_hidden_by_the_arm(&r, s, None);
+        assert_eq!(
+            hidden, 0,
+            "scene {k}: the arm at home hides {hidden} object pixels"
+        );
+    }
+    // The check sees occlusion: the earlier home pose (shoulder −0.55 rad, the tool straight
+    // down 12 cm in front of the base) hid objects near the base.
+    let earlier = JointTarget([0.0, -0.55, 2.3, 0.0, 1.39, 0.0]);
+    let hidden: usize = scenes
+        .iter()
+        .map(|s| pixels_hidden_by_the_arm(&r, s, Some(earlier)))
+        .sum();
+    assert!(hidden > 500, "the earlier pose hid only {hidden} pixels");
 }
