@@ -15,6 +15,7 @@ use rgmp::gss::{box_iou, Gss, NamesOnlySelector, Posture};
 use rgmp::robot::Robot;
 use rgmp::scene::{
     catalog, silhouette_box, Object, Part, RenderOptions, Scene, SceneConfig, OBJECT_NAMES,
+    ROBOT_ID,
 };
 use rgmp::Skill;
 
@@ -642,4 +643,45 @@ fn the_grasp_anchor_is_the_same_grasp_on_every_side_grasp_shape() {
             "{obj}: the tool from the anchor (along, across, up; m; pitch off, °): {offsets:?}"
         );
     }
+}
+
+/// The arm at home is removed, never an instance: in scenes over the whole catalog, from RGB
+/// and with depth, every instance's pixels are mostly an object's (the renderer's ids), none
+/// mostly the arm's.
+#[test]
+fn the_arm_is_never_an_instance() {
+    let robot = Robot::default_arm().unwrap();
+    let gss = &Gss::offline();
+    let failures: Vec<String> = (0..30u64)
+        .into_par_iter()
+        .flat_map_iter(|k| {
+            let names: Vec<&str> = (0..3)
+                .map(|j| OBJECT_NAMES[(k as usize + 4 * j) % OBJECT_NAMES.len()])
+                .collect();
+            let scene = Scene::generate(&SceneConfig::new(8_800 + k, &names), &robot).unwrap();
+            let frame = scene.render(&robot, &RenderOptions::default());
+            [false, true].into_iter().filter_map(move |with_depth| {
+                let depth = with_depth.then_some(frame.depth.as_slice());
+                let p = gss.perceive(&frame.rgb, &scene.camera, depth).unwrap();
+                let bad: Vec<String> = p
+                    .segmentation
+                    .instances
+                    .iter()
+                    .filter(|inst| {
+                        let (mut arm, mut n) = (0usize, 0usize);
+                        for (x, y) in inst.mask.pixels() {
+                            n += 1;
+                            arm += usize::from(frame.id_at(x, y) == ROBOT_ID);
+                        }
+                        2 * arm >= n
+                    })
+                    .map(|inst| format!("{:?}", inst.bbox_px))
+                    .collect();
+                (!bad.is_empty()).then(|| {
+                    format!("scene {k} {names:?} (depth {with_depth}): arm instances {bad:?}")
+                })
+            })
+        })
+        .collect();
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
 }

@@ -235,8 +235,9 @@ fn run_finds_the_target_and_picks_its_skill() {
 }
 
 /// The CI floor on `rgmp demo --quick`'s evaluation (18 trials, 6 objects): GSS picks the right
-/// skill in at least 90 % of the trials (measured 18/18; it is deterministic) and at least 14
-/// trials in 18 lift their object end to end in physics (measured 16/18 and 17/18 on 2026-12-21
+/// skill in at least 90 % of the trials (measured 18/18; it is deterministic) and at least 16
+/// trials in 18 lift their object end to end in physics (17/18 on 2026-12-22 with the home
+/// pose that hides no object, 16/18 before it; 16/18 and 17/18 on 2026-12-21
 /// with the hand's demonstrations one grasp and GSS's approach turn and near-reach kink in the
 /// readout; 13/18 and 11/18 on
 /// 2026-12-20 with GSS's geometry and the faster physics; 8/18 with the tool-space label and
@@ -262,8 +263,8 @@ fn demo_quick_evaluation_reaches_its_floor() {
     assert_eq!((n, n2), (18, 18), "{r}");
     assert!(right as f64 >= 0.9 * n as f64, "Acc_s {right}/{n}");
     assert!(
-        lifted >= 14,
-        "Acc {lifted}/{n}: fewer than 14 trials lifted their object"
+        lifted >= 16,
+        "Acc {lifted}/{n}: fewer than 16 trials lifted their object"
     );
 }
 

@@ -12,7 +12,10 @@
 //! 3. **Arm removal**: the arm enters the frame from the bottom edge and is grey/white. Its
 //!    pixels are the neutral foreground pixels flood-filled from the bottom row, kept inside the
 //!    columns where the arm crosses the bottom edge and stopped where the region, after
-//!    narrowing at the arm's end, widens again (an object behind it).
+//!    narrowing at the arm's end, widens again, or where it steps up into a neutral brighter
+//!    than the table (a white or silver object behind it; the arm's greys are darker). A
+//!    component left over that lies mostly along the arm (a highlight on a link's edge) joins
+//!    the arm.
 //! 4. **Instances** = 8-connected components of what is left, holes filled, small ones dropped;
 //!    objects that touch in the image are split at the neck between them
 //!    ([`split_at_necks`]). With a depth image, objects that overlap in the image (one in front
@@ -140,6 +143,16 @@ pub struct ClassicalParams {
     pub min_area_fraction: f64,
     /// Extra columns either side of where the arm crosses the bottom edge.
     pub arm_margin_px: u32,
+    /// The arm's flood climbs into a brighter neutral pixel (the gripper's grey above the
+    /// wrist's shaded top) when it is darker than this fraction of the table's brightest:
+    /// the arm's grey parts are darker than the table, a lit white or silver object behind the
+    /// arm is far brighter.
+    pub arm_grey_ceiling: f32,
+    /// A component whose outline lies at least this fraction along the arm (within 2 px) is a
+    /// piece of the arm the flood did not enter (a highlight on a link's edge, a link seen
+    /// beside another), not an object: an object behind or beside the arm meets it along one
+    /// side only.
+    pub arm_enclosed_fraction: f32,
     /// Touching objects are split where the blob's neck is narrower than this fraction of the
     /// parts' widths (see [`split_at_necks`]).
     pub neck_ratio: f32,
@@ -164,6 +177,8 @@ impl Default for ClassicalParams {
             neutral_tolerance: 0.035,
             min_area_fraction: 0.0006,
             arm_margin_px: 3,
+            arm_grey_ceiling: 1.0,
+            arm_enclosed_fraction: 0.6,
             neck_ratio: 0.55,
             min_peak_px: 6.0,
             min_part_area: 350,
@@ -428,7 +443,7 @@ impl ClassicalSegmenter {
 
     /// The arm: neutral foreground flood-filled from the bottom row inside the columns where
     /// it crosses the bottom edge. Returns a full-image 0/1 buffer.
-    fn arm(&self, f: &PixelFeatures, fg: &[u8]) -> Vec<u8> {
+    fn arm(&self, f: &PixelFeatures, fg: &[u8], table: &TableModel) -> Vec<u8> {
         let (w, h) = (f.w, f.h);
         let p = &self.params;
         let neutral = |i: usize| {
@@ -454,7 +469,8 @@ impl ClassicalSegmenter {
             }
             let lo = start.saturating_sub(p.arm_margin_px as usize);
             let hi = (x + p.arm_margin_px as usize).min(w);
-            self.flood_arm(f, fg, &neutral, lo, hi, start, x, &mut arm);
+            let grey_ceiling = p.arm_grey_ceiling * table.max_brightness;
+            self.flood_arm(f, fg, &neutral, grey_ceiling, lo, hi, start, x, &mut arm);
         }
         arm
     }
@@ -465,6 +481,7 @@ impl ClassicalSegmenter {
         f: &PixelFeatures,
         fg: &[u8],
         neutral: &dyn Fn(usize) -> bool,
+        grey_ceiling: f32,
         lo: usize,
         hi: usize,
         seed_lo: usize,
@@ -477,7 +494,10 @@ impl ClassicalSegmenter {
         // row that is not much darker than it. The arm is shaded smoothly, and its parts get
         // darker going up (white upper arm, grey joints); an object behind it shows as a jump
         // up in brightness (a white tissue or cup rim, a can's silver top) and is not entered.
-        let step_ok = |from: usize, to: usize| f.s(to) <= f.s(from) * 1.3 + 0.03;
+        // A step up into a grey darker than `grey_ceiling` is still the arm (the gripper above
+        // the wrist's shaded top).
+        let step_ok =
+            |from: usize, to: usize| f.s(to) <= f.s(from) * 1.3 + 0.03 || f.s(to) < grey_ceiling;
         let joinable = |i: usize| fg[i] != 0 && neutral(i);
         let mut prev: Vec<u8> = vec![0; w];
         for x in seed_lo..seed_hi {
@@ -525,6 +545,41 @@ impl ClassicalSegmenter {
     }
 }
 
+/// The fraction of component `c`'s outline pixels (those with a 4-neighbour outside it) that
+/// have an arm pixel within 2 px.
+fn arm_outline_fraction(labels: &[u32], arm: &[u8], w: usize, h: usize, c: &Component) -> f32 {
+    let [x1, y1, x2, y2] = c.window.map(|v| v as usize);
+    let inside = |x: usize, y: usize| labels[y * w + x] == c.label;
+    let (mut outline, mut along_arm) = (0usize, 0usize);
+    for y in y1..y2 {
+        for x in x1..x2 {
+            if !inside(x, y) {
+                continue;
+            }
+            let edge = x == 0
+                || y == 0
+                || x + 1 == w
+                || y + 1 == h
+                || !inside(x - 1, y)
+                || !inside(x + 1, y)
+                || !inside(x, y - 1)
+                || !inside(x, y + 1);
+            if !edge {
+                continue;
+            }
+            outline += 1;
+            let near_arm = (y.saturating_sub(2)..(y + 3).min(h))
+                .any(|yy| (x.saturating_sub(2)..(x + 3).min(w)).any(|xx| arm[yy * w + xx] != 0));
+            along_arm += usize::from(near_arm);
+        }
+    }
+    if outline == 0 {
+        0.0
+    } else {
+        along_arm as f32 / outline as f32
+    }
+}
+
 impl Segmenter for ClassicalSegmenter {
     fn name(&self) -> &str {
         "classical"
@@ -553,7 +608,7 @@ impl Segmenter for ClassicalSegmenter {
         let table = self.fit_table(&f)?;
         let fg = self.foreground(&f, &table);
         let fg = dilate3(&erode3(&fg, w, h), w, h);
-        let arm = self.arm(&f, &fg);
+        let mut arm = self.arm(&f, &fg, &table);
         let mut objects: Vec<u8> = fg
             .iter()
             .zip(&arm)
@@ -576,6 +631,14 @@ impl Segmenter for ClassicalSegmenter {
         for c in comps {
             if c.area < min_area || c.window[1] == 0 {
                 continue; // too small, or the floor beyond the table's far edge
+            }
+            if arm_outline_fraction(&labels, &arm, w, h, &c) >= self.params.arm_enclosed_fraction {
+                for (a, &l) in arm.iter_mut().zip(&labels) {
+                    if l == c.label {
+                        *a = 1;
+                    }
+                }
+                continue;
             }
             let [x1, y1, x2, y2] = c.window;
             let (cw, ch) = ((x2 - x1) as usize, (y2 - y1) as usize);
