@@ -727,7 +727,7 @@ impl Robot {
 /// earlier pose, shoulder at −0.55 and the tool straight down 12 cm further forward, hid the
 /// near end of objects close to the base: a hand's fingertips, GSS's grasp anchor then on the
 /// palm).
-const HOME_POSE: [f64; DOF] = [0.0, -1.2, 2.488, 0.0, 1.068, 1.5708];
+const HOME_POSE: [f64; DOF] = [0.0, -1.2, 2.488, 0.0, 1.068, std::f64::consts::FRAC_PI_2];
 
 #[cfg(test)]
 mod tests;
