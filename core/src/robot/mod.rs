@@ -615,7 +615,7 @@ impl Robot {
         self.self_pairs.iter().copied()
     }
 
-    /// The home (rest) configuration: arm folded back, out of the camera's way.
+    /// The home (rest) configuration: arm folded back, out of the camera's view of the table.
     pub fn home(&self) -> JointTarget {
         self.home
     }
@@ -722,11 +722,12 @@ impl Robot {
 
 /// Home pose (before clamping into the URDF's limits): shoulder leaning far back (the elbow
 /// behind the head camera), the forearm about level and the tool pointing 45° down just in
-/// front of the base, turned a quarter so the gripper is no wider than the arm in the image. Seen from the head camera the arm is then only about the bottom 140 rows of a
-/// 640×480 image, below every place an object stands, so it hides no target's near face (the
-/// earlier pose, shoulder at −0.55 and the tool straight down 12 cm further forward, hid the
-/// near end of objects close to the base: a hand's fingertips, GSS's grasp anchor then on the
-/// palm).
+/// front of the base, turned a quarter so the gripper is no wider than the arm in the image.
+/// Seen from the head camera the arm is then only about the bottom 140 rows of a 640×480
+/// image, below every place an object stands, so it hides no target's near face (the earlier
+/// pose, shoulder at −0.55 and the tool straight down 12 cm further forward, hid the near end
+/// of objects close to the base: a hand's fingertips, GSS's grasp anchor then on the palm).
+/// `tests/world.rs` checks that it hides no object pixel.
 const HOME_POSE: [f64; DOF] = [0.0, -1.2, 2.488, 0.0, 1.068, std::f64::consts::FRAC_PI_2];
 
 #[cfg(test)]
