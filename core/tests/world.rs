@@ -288,7 +288,8 @@ fn bad_requests_are_clear_errors() {
     ));
 }
 
-/// Pixels of each object (ids 1..=n) hidden by the arm at `joints` (`None`: home).
+/// How many of the objects' pixels (all objects together) the arm at `joints` hides (`None`:
+/// home).
 fn pixels_hidden_by_the_arm(r: &Robot, scene: &Scene, joints: Option<JointTarget>) -> usize {
     let bare = scene.render(
         r,

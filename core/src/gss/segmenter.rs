@@ -451,6 +451,7 @@ impl ClassicalSegmenter {
             (cr - 1.0 / 3.0).abs() < p.neutral_tolerance
                 && (cb - 1.0 / 3.0).abs() < p.neutral_tolerance * 1.4
         };
+        let grey_ceiling = p.arm_grey_ceiling * table.max_brightness;
         let mut arm = vec![0u8; w * h];
         let y = h - 1;
         let mut x = 0;
@@ -469,7 +470,6 @@ impl ClassicalSegmenter {
             }
             let lo = start.saturating_sub(p.arm_margin_px as usize);
             let hi = (x + p.arm_margin_px as usize).min(w);
-            let grey_ceiling = p.arm_grey_ceiling * table.max_brightness;
             self.flood_arm(f, fg, &neutral, grey_ceiling, lo, hi, start, x, &mut arm);
         }
         arm
@@ -632,15 +632,18 @@ impl Segmenter for ClassicalSegmenter {
             if c.area < min_area || c.window[1] == 0 {
                 continue; // too small, or the floor beyond the table's far edge
             }
+            let [x1, y1, x2, y2] = c.window;
             if arm_outline_fraction(&labels, &arm, w, h, &c) >= self.params.arm_enclosed_fraction {
-                for (a, &l) in arm.iter_mut().zip(&labels) {
-                    if l == c.label {
-                        *a = 1;
+                for y in y1 as usize..y2 as usize {
+                    let row = y * w + x1 as usize..y * w + x2 as usize;
+                    for (a, &l) in arm[row.clone()].iter_mut().zip(&labels[row]) {
+                        if l == c.label {
+                            *a = 1;
+                        }
                     }
                 }
                 continue;
             }
-            let [x1, y1, x2, y2] = c.window;
             let (cw, ch) = ((x2 - x1) as usize, (y2 - y1) as usize);
             let mut local = vec![0u8; cw * ch];
             for yy in 0..ch {
