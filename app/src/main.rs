@@ -51,6 +51,7 @@ enum Command {
 }
 
 fn main() {
+    rgmp::argn::ops::tame_candle_workers();
     let cli = Cli::parse();
     let no_window = cli.no_window;
     let command = cli

@@ -98,6 +98,7 @@ fn time_ms(
 }
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
+    rgmp::argn::ops::tame_candle_workers();
     let args = parse_args()?;
     // candle's elementwise kernels use their own thread pool: size it like rayon's.
     // candle reads RAYON_NUM_THREADS on every matmul (else it re-reads /proc/cpuinfo).

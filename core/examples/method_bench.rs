@@ -18,6 +18,7 @@ fn median(mut v: Vec<f64>) -> f64 {
 }
 
 fn main() {
+    rgmp::argn::ops::tame_candle_workers();
     let args: Vec<String> = std::env::args().collect();
     let reps: usize = args
         .iter()

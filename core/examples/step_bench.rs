@@ -25,6 +25,7 @@ fn arg(name: &str) -> Option<String> {
 }
 
 fn main() {
+    rgmp::argn::ops::tame_candle_workers();
     let skills = arg("--skills").unwrap_or_else(|| "rgmp-demo/skills".into());
     let steps: usize = arg("--steps").map_or(120, |s| s.parse().expect("--steps N"));
     let library = SkillLibrary::load(std::path::Path::new(&skills))

@@ -110,33 +110,45 @@ fn valid_range(n_out: usize, n_in: usize, k: usize, s: usize, p: usize) -> (usiz
     (lo.min(hi), hi)
 }
 
-/// Unfolds one image `(Cin, H, W)` into `col (K, Ho·Wo)`, zero where the kernel hits padding.
-fn im2col<T: Real>(g: &Geom, x: &[T], col: &mut [T]) {
+/// Unfolds one image `(Cin, H, W)` into `col (K, Ho·Wo)`, zero where the kernel hits padding;
+/// with `par`, one input channel's rows of `col` per rayon task.
+fn im2col<T: Real>(g: &Geom, x: &[T], col: &mut [T], par: bool) {
+    let rows = g.kh * g.kw * g.out_plane();
+    let unfold = |(ci, dst): (usize, &mut [T])| {
+        im2col_channel(g, &x[ci * g.h * g.w..(ci + 1) * g.h * g.w], dst);
+    };
+    let col = &mut col[..g.cin * rows];
+    if par && rayon::current_num_threads() > 1 {
+        col.par_chunks_mut(rows).enumerate().for_each(unfold);
+    } else {
+        col.chunks_mut(rows).enumerate().for_each(unfold);
+    }
+}
+
+/// The `kh·kw` rows of `col` that one input channel `xc (H, W)` unfolds into.
+fn im2col_channel<T: Real>(g: &Geom, xc: &[T], col: &mut [T]) {
     let plane = g.out_plane();
-    for ci in 0..g.cin {
-        let xc = &x[ci * g.h * g.w..(ci + 1) * g.h * g.w];
-        for ky in 0..g.kh {
-            let (oy0, oy1) = g.valid_rows(ky);
-            for kx in 0..g.kw {
-                let row = (ci * g.kh + ky) * g.kw + kx;
-                let dst = &mut col[row * plane..(row + 1) * plane];
-                let (ox0, ox1) = g.valid_cols(kx);
-                dst[..oy0 * g.wo].fill(T::zero());
-                dst[oy1 * g.wo..].fill(T::zero());
-                for oy in oy0..oy1 {
-                    let iy = oy * g.stride + ky - g.pad;
-                    let src = &xc[iy * g.w..(iy + 1) * g.w];
-                    let d = &mut dst[oy * g.wo..(oy + 1) * g.wo];
-                    d[..ox0].fill(T::zero());
-                    d[ox1..].fill(T::zero());
-                    if ox1 > ox0 {
-                        let ix0 = ox0 * g.stride + kx - g.pad;
-                        if g.stride == 1 {
-                            d[ox0..ox1].copy_from_slice(&src[ix0..ix0 + ox1 - ox0]);
-                        } else {
-                            for (o, dv) in d[ox0..ox1].iter_mut().enumerate() {
-                                *dv = src[ix0 + o * g.stride];
-                            }
+    for ky in 0..g.kh {
+        let (oy0, oy1) = g.valid_rows(ky);
+        for kx in 0..g.kw {
+            let row = ky * g.kw + kx;
+            let dst = &mut col[row * plane..(row + 1) * plane];
+            let (ox0, ox1) = g.valid_cols(kx);
+            dst[..oy0 * g.wo].fill(T::zero());
+            dst[oy1 * g.wo..].fill(T::zero());
+            for oy in oy0..oy1 {
+                let iy = oy * g.stride + ky - g.pad;
+                let src = &xc[iy * g.w..(iy + 1) * g.w];
+                let d = &mut dst[oy * g.wo..(oy + 1) * g.wo];
+                d[..ox0].fill(T::zero());
+                d[ox1..].fill(T::zero());
+                if ox1 > ox0 {
+                    let ix0 = ox0 * g.stride + kx - g.pad;
+                    if g.stride == 1 {
+                        d[ox0..ox1].copy_from_slice(&src[ix0..ix0 + ox1 - ox0]);
+                    } else {
+                        for (o, dv) in d[ox0..ox1].iter_mut().enumerate() {
+                            *dv = src[ix0 + o * g.stride];
                         }
                     }
                 }
@@ -194,7 +206,7 @@ fn forward_image<T: Real>(g: &Geom, x: &[T], w: &[T], bias: Option<&[T]>, y: &mu
         gemm(dims, y, bias.is_some(), wm, Mat::rows(x, plane), par);
     } else {
         T::with_scratch(g.k() * plane, |col| {
-            im2col(g, x, col);
+            im2col(g, x, col, par);
             gemm(dims, y, bias.is_some(), wm, Mat::rows(col, plane), par);
         });
     }
@@ -257,7 +269,7 @@ fn backward_images<T: Real>(
             let need_dx = dx.is_some();
             T::with_scratch(if need_dx { 2 } else { 1 } * k * plane, |buf| {
                 let (col, dcol) = buf.split_at_mut(k * plane);
-                im2col(g, x, col);
+                im2col(g, x, col, par);
                 gemm(
                     (g.cout, k, plane),
                     dw,
