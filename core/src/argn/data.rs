@@ -13,7 +13,6 @@ use super::ArgnError;
 use crate::types::{JointTarget, DOF};
 use image::{GrayImage, RgbImage};
 use rand::Rng;
-use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
@@ -203,47 +202,37 @@ pub(crate) fn to_planes(
     let channels = 3 + usize::from(mask.is_some());
     let mut out = vec![0f32; channels * plane];
     let (xs, ys) = (Taps::triangle(w, n), Taps::triangle(h, n));
-    // Rows first: every source row to `n` columns, three channels interleaved (rows in
-    // parallel).
+    // Rows first: every source row to `n` columns, three channels interleaved.
     let src = image.as_raw();
     let mut rows = vec![0f32; h * n * 3];
-    rows.par_chunks_exact_mut(n * 3)
-        .enumerate()
-        .for_each(|(y, row)| {
-            let line = &src[y * w * 3..(y + 1) * w * 3];
-            for (ox, px) in row.chunks_exact_mut(3).enumerate() {
-                let (start, weights) = xs.of(ox);
-                let mut acc = [0f32; 3];
-                for (k, wt) in weights.iter().enumerate() {
-                    let p = &line[(start + k) * 3..(start + k) * 3 + 3];
-                    for c in 0..3 {
-                        acc[c] += wt * f32::from(p[c]);
-                    }
+    for (y, row) in rows.chunks_exact_mut(n * 3).enumerate() {
+        let line = &src[y * w * 3..(y + 1) * w * 3];
+        for (ox, px) in row.chunks_exact_mut(3).enumerate() {
+            let (start, weights) = xs.of(ox);
+            let mut acc = [0f32; 3];
+            for (k, wt) in weights.iter().enumerate() {
+                let p = &line[(start + k) * 3..(start + k) * 3 + 3];
+                for c in 0..3 {
+                    acc[c] += wt * f32::from(p[c]);
                 }
-                px.copy_from_slice(&acc);
             }
-        });
-    // Then columns, one output row per task (channels still interleaved), then into the
-    // planes.
-    let mut cols = vec![0f32; n * n * 3];
-    cols.par_chunks_exact_mut(n * 3)
-        .enumerate()
-        .for_each(|(oy, line)| {
-            let (start, weights) = ys.of(oy);
-            for (ox, px) in line.chunks_exact_mut(3).enumerate() {
-                let mut acc = [0f32; 3];
-                for (k, wt) in weights.iter().enumerate() {
-                    let p = &rows[((start + k) * n + ox) * 3..((start + k) * n + ox) * 3 + 3];
-                    for c in 0..3 {
-                        acc[c] += wt * p[c];
-                    }
+            px.copy_from_slice(&acc);
+        }
+    }
+    // Then columns, into the planes.
+    for oy in 0..n {
+        let (start, weights) = ys.of(oy);
+        for ox in 0..n {
+            let mut acc = [0f32; 3];
+            for (k, wt) in weights.iter().enumerate() {
+                let p = &rows[((start + k) * n + ox) * 3..((start + k) * n + ox) * 3 + 3];
+                for c in 0..3 {
+                    acc[c] += wt * p[c];
                 }
-                px.copy_from_slice(&acc);
             }
-        });
-    for (i, px) in cols.chunks_exact(3).enumerate() {
-        for (c, v) in px.iter().enumerate() {
-            out[c * plane + i] = (v / 255.0).clamp(0.0, 1.0);
+            for (c, v) in acc.iter().enumerate() {
+                out[c * plane + oy * n + ox] = (v / 255.0).clamp(0.0, 1.0);
+            }
         }
     }
     if let Some(mask) = mask {

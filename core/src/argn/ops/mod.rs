@@ -45,7 +45,6 @@ pub use wkv::{wkv, wkv_packed, wkv_packed_grads, wkv_reference};
 
 use candle::backend::BackendStorage;
 use candle::{CpuStorage, Layout, Result, Storage, WithDType};
-use rayon::prelude::*;
 use std::cell::RefCell;
 
 /// The float types the ops run on (f32 and f64), with the few functions they need.
@@ -278,8 +277,8 @@ pub const CANDLE_SPIN_LIMIT: u32 = 50;
 ///
 /// candle 0.11 runs large elementwise ops on a pool of its own whose workers spin for 25,000
 /// rounds waiting for the next op. Between ARGN's ops that spinning took the second of two
-/// cores from the rayon threads the convolutions and the segmenter run on: a step took as
-/// long with two threads as with one (`examples/step_bench`). Call this first thing in
+/// cores from the rayon threads gemm and ARGN's own ops run on: a step took as long with two
+/// threads as with one (`examples/step_bench`). Call this first thing in
 /// `main`, before any thread starts (it sets an environment variable, which candle reads
 /// once).
 pub fn tame_candle_workers() {
@@ -289,17 +288,7 @@ pub fn tame_candle_workers() {
     }
 }
 
-/// Rows of `dst` below which [`gemm`] does not split the product across threads: the height
-/// of gemm's f32 microkernel tile, so that no thread gets a part-empty tile.
-const SPLIT_ROWS: usize = 16;
-
-/// `dst (m×n, contiguous rows) = [dst +] a (m×k) · b (k×n)`; `parallel` lets it use every
-/// rayon thread.
-///
-/// In parallel, a product at least twice [`SPLIT_ROWS`] tall is cut into one band of rows of
-/// `a` and `dst` per thread, each a single-threaded gemm: at ARGN's sizes (m = 32–256 output
-/// channels, n ≤ 4,096 pixels) gemm's own threading left the second core idle (a step took
-/// the same time with one thread and with two). A shorter product lets gemm split it.
+/// `dst (m×n, contiguous rows) = [dst +] a (m×k) · b (k×n)`; `parallel` lets gemm use rayon.
 pub(crate) fn gemm<T: Real>(
     (m, n, k): (usize, usize, usize),
     dst: &mut [T],
@@ -314,30 +303,13 @@ pub(crate) fn gemm<T: Real>(
     if m == 0 || n == 0 {
         return;
     }
-    let threads = rayon::current_num_threads();
-    if parallel && threads > 1 && m >= 2 * SPLIT_ROWS && k > 0 {
-        let bands = threads.min(m / SPLIT_ROWS);
-        let rows = m.div_ceil(bands).next_multiple_of(SPLIT_ROWS);
-        dst[..m * n]
-            .par_chunks_mut(rows * n)
-            .enumerate()
-            .for_each(|(i, band)| {
-                let r0 = i * rows;
-                let part = Mat {
-                    data: &a.data[r0 * a.rs..],
-                    rs: a.rs,
-                    cs: a.cs,
-                };
-                gemm((band.len() / n, n, k), band, accumulate, part, b, false);
-            });
-        return;
-    }
     if k == 0 {
         if !accumulate {
             dst[..m * n].fill(T::zero());
         }
         return;
     }
+    let threads = rayon::current_num_threads();
     let parallelism = if parallel && threads > 1 {
         gemm::Parallelism::Rayon(threads)
     } else {
@@ -383,72 +355,6 @@ pub(crate) fn batch_chunks(batch: usize) -> usize {
 
 #[cfg(test)]
 mod tests {
-    /// Cut into bands of rows across two threads, a product equals the one gemm computes
-    /// alone, for a plain and a transposed left operand, with and without accumulation.
-    #[test]
-    fn gemm_split_into_row_bands_matches_one_gemm() {
-        use super::{gemm, Mat};
-        let pool = rayon::ThreadPoolBuilder::new()
-            .num_threads(2)
-            .build()
-            .unwrap();
-        let (m, n, k) = (48, 37, 29);
-        let a: Vec<f32> = (0..m * k)
-            .map(|i| ((i * 7919) % 23) as f32 / 11.0 - 1.0)
-            .collect();
-        let b: Vec<f32> = (0..k * n)
-            .map(|i| ((i * 104_729) % 17) as f32 / 8.0 - 1.0)
-            .collect();
-        let start: Vec<f32> = (0..m * n).map(|i| (i % 5) as f32).collect();
-        for transposed in [false, true] {
-            // The same matrix `a`, stored row-major or column-major.
-            let at: Vec<f32> = (0..k * m).map(|i| a[(i % m) * k + i / m]).collect();
-            let lhs = if transposed {
-                Mat::transposed(&at, m)
-            } else {
-                Mat::rows(&a, k)
-            };
-            for accumulate in [false, true] {
-                let mut serial = start.clone();
-                gemm(
-                    (m, n, k),
-                    &mut serial,
-                    accumulate,
-                    lhs,
-                    Mat::rows(&b, n),
-                    false,
-                );
-                let mut split = start.clone();
-                pool.install(|| {
-                    gemm(
-                        (m, n, k),
-                        &mut split,
-                        accumulate,
-                        lhs,
-                        Mat::rows(&b, n),
-                        true,
-                    )
-                });
-                let worst = serial
-                    .iter()
-                    .zip(&split)
-                    .map(|(x, y)| (x - y).abs())
-                    .fold(0f32, f32::max);
-                assert!(
-                    worst < 1e-4,
-                    "transposed {transposed}, accumulate {accumulate}: {worst}"
-                );
-                let expect: f32 = (0..k).map(|j| a[j] * b[j * n]).sum::<f32>()
-                    + if accumulate { start[0] } else { 0.0 };
-                assert!(
-                    (serial[0] - expect).abs() < 1e-4,
-                    "{} vs {expect}",
-                    serial[0]
-                );
-            }
-        }
-    }
-
     #[test]
     fn fast_exp_is_accurate_on_its_domain() {
         let mut worst = 0f64;
