@@ -12,6 +12,7 @@ use rgmp::gss::Gss;
 use rgmp::physics::{self, PhysicsOptions};
 use rgmp::robot::Robot;
 use rgmp::scene::{Camera, Jitter, RenderOptions, Scene, SceneConfig};
+use rgmp::skills::{train_skill, SkillTraining};
 use rgmp::{expert, Skill};
 
 /// Render size of the demonstrations (ARGN resizes to its input size anyway).
@@ -112,7 +113,13 @@ fn argn_tiny_keypoint_head_learns_side_grasp_targets_from_40_demonstrations() {
 
 /// The `paper` preset with the keypoint head (what `rgmp train` uses) on 40 demonstrations,
 /// scored by physics execution (Acc_t) on 100 new scenes; fails below `floor`. `mask` adds
-/// the target-mask channel. What any regressor from the can's position can reach on these
+/// the target-mask channel. **The network alone**: trained as a skill is (`train_skill`: the
+/// tool pose regressed, IK for the joints) but without GSS's measured geometry in the readout
+/// or its anchored label frame, and without the camera correction; so it shows what ARGN
+/// reads from the image by itself and, with `mask`, what its keypoint head's readout adds
+/// from the mask's centroid features. (Regressing the expert's joints directly, as
+/// before 2026-12-22, scored 0.05 with the mask and a fixed camera: the expert's pitched and
+/// turned grasps put the wrist on different IK branches, which no regressor averages.) What any regressor from the can's position can reach on these
 /// scenes: `cargo run --release -p rgmp --no-default-features --example argn_ceiling`.
 ///
 /// Slow (minutes each): `cargo test --release -p rgmp --no-default-features --test
@@ -141,14 +148,22 @@ fn paper_preset_execution_check(mask: bool, jitter: Jitter, floor: f64) {
         },
         ..Default::default()
     };
+    let training = SkillTraining {
+        argn: cfg,
+        train: tc,
+        geometry: false,
+        anchored: false,
+        stabilize: None,
+        ..SkillTraining::default()
+    };
     let started = std::time::Instant::now();
-    let (argn, report) = train(&cfg, &tc, &data).unwrap();
+    let model = train_skill(&robot, Skill::SideGrasp, &data, &[], &[], &training).unwrap();
     let train_seconds = started.elapsed().as_secs_f64();
     let mut passed = 0;
     let mut position_errors = Vec::new();
     for (scene, s) in &fresh {
-        let p = argn
-            .predict_with(&s.image, s.mask.as_ref(), Default::default())
+        let p = model
+            .predict(&robot, &s.image, s.mask.as_ref(), None, Default::default())
             .unwrap()
             .joints;
         let c = rgmp::eval::explain(scene, &robot, 0, Skill::SideGrasp, &p);
@@ -174,11 +189,11 @@ fn paper_preset_execution_check(mask: bool, jitter: Jitter, floor: f64) {
          error {:.1} mm",
         jitter.camera_shake,
         train_seconds,
-        report.history.len(),
-        report.best_epoch,
-        report.best_val_mse.unwrap(),
-        report.mean_baseline_val_mse.unwrap(),
-        report.readout,
+        model.meta.epochs,
+        model.meta.best_epoch,
+        model.meta.val_mse.unwrap(),
+        model.meta.mean_baseline_val_mse.unwrap(),
+        model.meta.readout,
         position_errors[50] * 1e3,
     );
     assert!(
@@ -194,7 +209,9 @@ const FIXED_CAMERA: Jitter = Jitter {
 };
 
 /// The goal: Acc_t >= 0.9 (the paper reports 0.98) with the target mask as a fourth channel (as
-/// `rgmp demo` trains) and a fixed camera, as in the paper's setting. Measured 0.96.
+/// `rgmp demo` trains) and a fixed camera, as in the paper's setting. Measured 1.00
+/// (2026-12-22, median position error 1.3 mm; the readout's position outputs lean on the
+/// mask's centroid features: the network's share of them is under 0.1 %).
 #[test]
 #[ignore]
 fn argn_paper_preset_with_target_mask_fixed_camera_execution_check_on_100_new_positions() {
@@ -204,23 +221,26 @@ fn argn_paper_preset_with_target_mask_fixed_camera_execution_check_on_100_new_po
 /// The floors below are regression guards a little under what the network reaches now, not
 /// goals. With a camera shaken by ±0.6° and ±5 mm per scene, a regressor from where the target is
 /// in the image tops out near 0.81 (`argn_ceiling`); going past it needs fixed landmarks in view.
-/// Measured 0.83.
+/// Measured 0.85 (2026-12-22, median position error 11.9 mm; 0.83 with joint labels before).
 #[test]
 #[ignore]
 fn argn_paper_preset_with_target_mask_execution_check_on_100_new_positions() {
-    paper_preset_execution_check(true, Jitter::ALL, 0.75);
+    paper_preset_execution_check(true, Jitter::ALL, 0.8);
 }
 
-/// RGB only, fixed camera: the network must find the can itself. Measured 0.46.
+/// RGB only, fixed camera: the network must find the can itself, and every output is the
+/// network's. Measured 0.74 (2026-12-22, median position error 12.8 mm; 0.46 with joint labels
+/// before).
 #[test]
 #[ignore]
 fn argn_paper_preset_fixed_camera_execution_check_on_100_new_positions() {
-    paper_preset_execution_check(false, FIXED_CAMERA, 0.4);
+    paper_preset_execution_check(false, FIXED_CAMERA, 0.65);
 }
 
-/// RGB only, shaken camera. Measured 0.37.
+/// RGB only, shaken camera. Measured 0.64 (2026-12-22, median position error 17.5 mm; 0.37
+/// with joint labels before).
 #[test]
 #[ignore]
 fn argn_paper_preset_execution_check_on_100_new_positions() {
-    paper_preset_execution_check(false, Jitter::ALL, 0.3);
+    paper_preset_execution_check(false, Jitter::ALL, 0.55);
 }
