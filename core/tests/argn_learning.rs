@@ -118,8 +118,8 @@ fn argn_tiny_keypoint_head_learns_side_grasp_targets_from_40_demonstrations() {
 /// or its anchored label frame, and without the camera correction; so it shows what ARGN
 /// reads from the image by itself and, with `mask`, what its keypoint head's readout adds
 /// from the mask's centroid features. (Regressing the expert's joints directly, as
-/// before 2026-12-22, scored 0.05 with the mask and a fixed camera: the expert's pitched and
-/// turned grasps put the wrist on different IK branches, which no regressor averages.) What any regressor from the can's position can reach on these
+/// before 2026-12-22, scored 0.05 with the mask and a fixed camera: most of its error was one
+/// wrist joint's, whose angle the expert's pitched and turned grasps spread widely.) What any regressor from the can's position can reach on these
 /// scenes: `cargo run --release -p rgmp --no-default-features --example argn_ceiling`.
 ///
 /// Slow (minutes each): `cargo test --release -p rgmp --no-default-features --test
@@ -210,8 +210,8 @@ const FIXED_CAMERA: Jitter = Jitter {
 
 /// The goal: Acc_t >= 0.9 (the paper reports 0.98) with the target mask as a fourth channel (as
 /// `rgmp demo` trains) and a fixed camera, as in the paper's setting. Measured 1.00
-/// (2026-12-22, median position error 1.3 mm; the readout's position outputs lean on the
-/// mask's centroid features: the network's share of them is under 0.1 %).
+/// (2026-12-22, median position error 1.3 mm; the readout's x and y lean on the mask's
+/// centroid features: the network's share of them is under 0.1 %).
 #[test]
 #[ignore]
 fn argn_paper_preset_with_target_mask_fixed_camera_execution_check_on_100_new_positions() {
