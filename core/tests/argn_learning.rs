@@ -117,10 +117,11 @@ fn argn_tiny_keypoint_head_learns_side_grasp_targets_from_40_demonstrations() {
 /// tool pose regressed, IK for the joints) but without GSS's measured geometry in the readout
 /// or its anchored label frame, and without the camera correction; so it shows what ARGN
 /// reads from the image by itself and, with `mask`, what its keypoint head's readout adds
-/// from the mask's centroid features. (Regressing the expert's joints directly, as
-/// before 2026-12-22, scored 0.05 with the mask and a fixed camera: most of its error was one
-/// wrist joint's, whose angle the expert's pitched and turned grasps spread widely.) What any regressor from the can's position can reach on these
-/// scenes: `cargo run --release -p rgmp --no-default-features --example argn_ceiling`.
+/// from the mask's centroid features. (Regressing the expert's joints directly, as before
+/// 2026-12-22, scored 0.05 with the mask and a fixed camera: most of its error was one wrist
+/// joint's, whose angle the expert's pitched and turned grasps spread widely.) What any
+/// regressor from the can's position can reach on these scenes: `cargo run --release -p rgmp
+/// --no-default-features --example argn_ceiling`.
 ///
 /// Slow (minutes each): `cargo test --release -p rgmp --no-default-features --test
 /// argn_learning -- --ignored --nocapture --test-threads 1`.
