@@ -13,6 +13,7 @@ use super::ArgnError;
 use crate::types::{JointTarget, DOF};
 use image::{GrayImage, RgbImage};
 use rand::Rng;
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
@@ -205,36 +206,38 @@ pub(crate) fn to_planes(
     // Rows first: every source row to `n` columns, three channels interleaved.
     let src = image.as_raw();
     let mut rows = vec![0f32; h * n * 3];
-    for (y, row) in rows.chunks_exact_mut(n * 3).enumerate() {
-        let line = &src[y * w * 3..(y + 1) * w * 3];
-        for (ox, px) in row.chunks_exact_mut(3).enumerate() {
-            let (start, weights) = xs.of(ox);
-            let mut acc = [0f32; 3];
-            for (k, wt) in weights.iter().enumerate() {
-                let p = &line[(start + k) * 3..(start + k) * 3 + 3];
-                for c in 0..3 {
-                    acc[c] += wt * f32::from(p[c]);
+    rows.par_chunks_exact_mut(n * 3)
+        .enumerate()
+        .for_each(|(y, row)| {
+            let line = &src[y * w * 3..(y + 1) * w * 3];
+            for (ox, px) in row.chunks_exact_mut(3).enumerate() {
+                let (start, weights) = xs.of(ox);
+                let mut acc = [0f32; 3];
+                for (k, wt) in weights.iter().enumerate() {
+                    let p = &line[(start + k) * 3..(start + k) * 3 + 3];
+                    for c in 0..3 {
+                        acc[c] += wt * f32::from(p[c]);
+                    }
                 }
+                px.copy_from_slice(&acc);
             }
-            px.copy_from_slice(&acc);
-        }
-    }
-    // Then columns, into the planes.
-    for oy in 0..n {
-        let (start, weights) = ys.of(oy);
-        for ox in 0..n {
-            let mut acc = [0f32; 3];
-            for (k, wt) in weights.iter().enumerate() {
-                let p = &rows[((start + k) * n + ox) * 3..((start + k) * n + ox) * 3 + 3];
-                for c in 0..3 {
-                    acc[c] += wt * p[c];
+        });
+    // Then columns, into the planes: each plane's output rows in parallel.
+    let (colour, _) = out.split_at_mut(3 * plane);
+    colour
+        .par_chunks_exact_mut(n)
+        .enumerate()
+        .for_each(|(r, line)| {
+            let (c, oy) = (r / n, r % n);
+            let (start, weights) = ys.of(oy);
+            for (ox, o) in line.iter_mut().enumerate() {
+                let mut acc = 0f32;
+                for (k, wt) in weights.iter().enumerate() {
+                    acc += wt * rows[((start + k) * n + ox) * 3 + c];
                 }
+                *o = (acc / 255.0).clamp(0.0, 1.0);
             }
-            for (c, v) in acc.iter().enumerate() {
-                out[c * plane + oy * n + ox] = (v / 255.0).clamp(0.0, 1.0);
-            }
-        }
-    }
+        });
     if let Some(mask) = mask {
         if mask.dimensions() != image.dimensions() {
             return Err(ArgnError::Data(format!(

@@ -143,15 +143,25 @@ pub fn classify_colour(r: f32, g: f32, b: f32) -> Colour {
     let h = h.rem_euclid(360.0).to_radians();
     let (px, py) = (s * h.cos(), s * h.sin());
     let mut best = (f32::MAX, Colour::Red);
-    for (c, ph, ps) in PROTOTYPES {
-        let ph = ph.to_radians();
-        let (qx, qy) = (ps * ph.cos(), ps * ph.sin());
+    for &(c, qx, qy) in prototype_points() {
         let dist = (px - qx).powi(2) + (py - qy).powi(2);
         if dist < best.0 {
             best = (dist, c);
         }
     }
     best.1
+}
+
+/// [`PROTOTYPES`] as points `(s·cos h, s·sin h)` of the hue–saturation disc, computed once
+/// (the segmenter classifies every labelled pixel).
+fn prototype_points() -> &'static [(Colour, f32, f32); 11] {
+    static POINTS: std::sync::OnceLock<[(Colour, f32, f32); 11]> = std::sync::OnceLock::new();
+    POINTS.get_or_init(|| {
+        PROTOTYPES.map(|(c, ph, ps)| {
+            let ph = ph.to_radians();
+            (c, ps * ph.cos(), ps * ph.sin())
+        })
+    })
 }
 
 /// Colour statistics of one instance.

@@ -6,6 +6,7 @@
 //! segmenters.
 
 use crate::scene::BoxPx;
+use rayon::prelude::*;
 use serde::Serialize;
 
 /// A binary mask over a window `[x0, x0 + w) × [y0, y0 + h)` of an image of `image_size`.
@@ -689,23 +690,24 @@ pub fn split_at_depth_jumps(
         let (a, b) = (depth[i], depth[j]);
         !(a.is_finite() && b.is_finite()) || (a - b).abs() > jump
     };
-    let mut keep: Vec<u8> = fg.iter().map(|&v| (v != 0) as u8).collect();
-    for y in 0..h {
-        for x in 0..w {
-            let i = y * w + x;
-            if fg[i] == 0 {
-                continue;
+    // A set pixel is cut out when a set 4-neighbour lies across a jump (rows in parallel).
+    let mut keep = vec![0u8; n];
+    keep.par_chunks_mut(w.max(1))
+        .enumerate()
+        .for_each(|(y, row)| {
+            for (x, k) in row.iter_mut().enumerate() {
+                let i = y * w + x;
+                if fg[i] == 0 {
+                    continue;
+                }
+                let cut = |j: usize| fg[j] != 0 && far_apart(i, j);
+                let cut = (x > 0 && cut(i - 1))
+                    || (x + 1 < w && cut(i + 1))
+                    || (y > 0 && cut(i - w))
+                    || (y + 1 < h && cut(i + w));
+                *k = (!cut) as u8;
             }
-            if x + 1 < w && fg[i + 1] != 0 && far_apart(i, i + 1) {
-                keep[i] = 0;
-                keep[i + 1] = 0;
-            }
-            if y + 1 < h && fg[i + w] != 0 && far_apart(i, i + w) {
-                keep[i] = 0;
-                keep[i + w] = 0;
-            }
-        }
-    }
+        });
     let (mut labels, comps) = connected_components(&keep, w, h);
     // Small pieces are not objects of their own: free their pixels.
     let small: Vec<bool> = comps.iter().map(|c| c.area < min_piece).collect();
@@ -766,14 +768,23 @@ pub fn split_at_depth_jumps(
 /// Renumber the labels of the set pixels of `fg` 1, 2, … in raster order of each label's
 /// first pixel and measure each labelled region.
 pub fn relabel(fg: &[u8], mut labels: Vec<u32>, w: usize, h: usize) -> (Vec<u32>, Vec<Component>) {
-    let mut map: std::collections::HashMap<u32, u32> = std::collections::HashMap::new();
+    // Old label → new label (0 = not seen yet), indexed by the old label.
+    let top = (0..w * h)
+        .filter(|&i| fg[i] != 0)
+        .map(|i| labels[i])
+        .max()
+        .unwrap_or(0);
+    let mut map = vec![0u32; top as usize + 1];
     let mut out: Vec<Component> = Vec::new();
     for i in 0..w * h {
         if fg[i] == 0 {
             continue;
         }
-        let next = map.len() as u32 + 1;
-        let l = *map.entry(labels[i]).or_insert(next);
+        let slot = &mut map[labels[i] as usize];
+        if *slot == 0 {
+            *slot = out.len() as u32 + 1;
+        }
+        let l = *slot;
         labels[i] = l;
         if l as usize > out.len() {
             out.push(Component {

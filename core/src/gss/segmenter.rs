@@ -29,6 +29,7 @@ use super::mask::{
 };
 use crate::scene::BoxPx;
 use image::RgbImage;
+use rayon::prelude::*;
 use serde::Serialize;
 
 /// One segmented object.
@@ -287,28 +288,47 @@ impl ClassicalSegmenter {
         if k < 2 {
             return (labels, comps);
         }
-        let mut hist = vec![[0u32; 13]; k];
-        let mut contacts: std::collections::HashMap<(u32, u32), u32> = Default::default();
-        for y in 0..h {
-            for x in 0..w {
-                let i = y * w + x;
-                let l = labels[i];
-                if l == 0 {
-                    continue;
-                }
-                let [r, g, b] = f.linear(i);
-                hist[l as usize - 1][classify_colour(r, g, b) as usize] += 1;
-                for j in [(x + 1 < w).then_some(i + 1), (y + 1 < h).then_some(i + w)]
-                    .into_iter()
-                    .flatten()
-                {
-                    let m = labels[j];
-                    if m != 0 && m != l {
-                        *contacts.entry((l.min(m), l.max(m))).or_default() += 1;
+        // Per piece, the histogram of its pixels' colours; per pair of pieces, the number of
+        // 4-neighbour pixel pairs where they touch (rows in parallel, then summed).
+        type Contacts = std::collections::HashMap<(u32, u32), u32>;
+        let (hist, contacts) = (0..h)
+            .into_par_iter()
+            .fold(
+                || (vec![[0u32; 13]; k], Contacts::default()),
+                |(mut hist, mut contacts), y| {
+                    for x in 0..w {
+                        let i = y * w + x;
+                        let l = labels[i];
+                        if l == 0 {
+                            continue;
+                        }
+                        let [r, g, b] = f.linear(i);
+                        hist[l as usize - 1][classify_colour(r, g, b) as usize] += 1;
+                        for j in [(x + 1 < w).then_some(i + 1), (y + 1 < h).then_some(i + w)]
+                            .into_iter()
+                            .flatten()
+                        {
+                            let m = labels[j];
+                            if m != 0 && m != l {
+                                *contacts.entry((l.min(m), l.max(m))).or_default() += 1;
+                            }
+                        }
                     }
-                }
-            }
-        }
+                    (hist, contacts)
+                },
+            )
+            .reduce(
+                || (vec![[0u32; 13]; k], Contacts::default()),
+                |(mut hist, mut contacts), (other_hist, other_contacts)| {
+                    for (a, b) in hist.iter_mut().zip(&other_hist) {
+                        a.iter_mut().zip(b).for_each(|(a, b)| *a += b);
+                    }
+                    for (pair, n) in other_contacts {
+                        *contacts.entry(pair).or_default() += n;
+                    }
+                    (hist, contacts)
+                },
+            );
         let overlap = |a: usize, b: usize| -> f32 {
             let (na, nb) = (comps[a].area.max(1) as f32, comps[b].area.max(1) as f32);
             (0..13)
@@ -350,22 +370,36 @@ impl ClassicalSegmenter {
     /// brightness range of the pixels near it.
     fn fit_table(&self, f: &PixelFeatures) -> Result<TableModel, SegmentError> {
         const BINS: usize = 128;
-        let mut hist = vec![0u32; BINS * BINS];
         let n = f.w * f.h;
         let stride = 3;
-        let mut counted = 0u32;
         // Every third pixel: (chromaticity r, b, brightness) of the pixels bright enough.
-        let samples: Vec<[f32; 3]> = (0..n)
-            .step_by(stride)
-            .map(|i| f.feat(i))
+        let samples: Vec<[f32; 3]> = (0..n.div_ceil(stride))
+            .into_par_iter()
+            .map(|k| f.feat(k * stride))
             .filter(|v| v[2] >= 0.05)
             .collect();
-        for v in &samples {
+        let counted = samples.len();
+        let bin = |v: &[f32; 3]| {
             let a = ((v[0] * BINS as f32) as usize).min(BINS - 1);
             let b = ((v[1] * BINS as f32) as usize).min(BINS - 1);
-            hist[a * BINS + b] += 1;
-            counted += 1;
-        }
+            a * BINS + b
+        };
+        let hist = samples
+            .par_chunks(8192)
+            .fold(
+                || vec![0u32; BINS * BINS],
+                |mut h, chunk| {
+                    chunk.iter().for_each(|v| h[bin(v)] += 1);
+                    h
+                },
+            )
+            .reduce(
+                || vec![0u32; BINS * BINS],
+                |mut h, other| {
+                    h.iter_mut().zip(&other).for_each(|(a, b)| *a += b);
+                    h
+                },
+            );
         // Mode over 3×3 bin neighbourhoods.
         let mut best = (0u32, 0usize, 0usize);
         for a in 1..BINS - 1 {
@@ -385,33 +419,33 @@ impl ClassicalSegmenter {
             (best.1 as f32 + 0.5) / BINS as f32,
             (best.2 as f32 + 0.5) / BINS as f32,
         ];
-        // Refine: mean and spread of the pixels within 2.5 bins of the mode.
+        // Refine: mean and spread of the pixels within 2.5 bins of the mode (summed in
+        // sample order, so the figures do not depend on the thread count).
         let r0 = 2.5 / BINS as f32;
-        let (mut sa, mut sb, mut cnt) = (0f64, 0f64, 0u32);
-        let mut near = Vec::with_capacity(samples.len());
-        for v in &samples {
-            let (da, db) = (v[0] - mode[0], v[1] - mode[1]);
-            if da * da + db * db <= r0 * r0 {
-                sa += v[0] as f64;
-                sb += v[1] as f64;
-                cnt += 1;
-                near.push(*v);
-            }
-        }
+        let near: Vec<[f32; 3]> = samples
+            .par_iter()
+            .filter(|v| {
+                let (da, db) = (v[0] - mode[0], v[1] - mode[1]);
+                da * da + db * db <= r0 * r0
+            })
+            .copied()
+            .collect();
+        let cnt = near.len();
         let fraction = cnt as f64 / counted.max(1) as f64;
         if fraction < 0.25 {
             return Err(SegmentError::NoTable {
                 fraction: fraction * 100.0,
             });
         }
+        let (sa, sb) = near.iter().fold((0f64, 0f64), |(sa, sb), v| {
+            (sa + v[0] as f64, sb + v[1] as f64)
+        });
         let mean = [(sa / cnt as f64) as f32, (sb / cnt as f64) as f32];
-        let mut var = 0f64;
-        let mut bright: Vec<f32> = Vec::with_capacity(near.len());
-        for v in &near {
+        let var = near.iter().fold(0f64, |var, v| {
             let (da, db) = (v[0] - mean[0], v[1] - mean[1]);
-            var += (da * da + db * db) as f64;
-            bright.push(v[2]);
-        }
+            var + (da * da + db * db) as f64
+        });
+        let mut bright: Vec<f32> = near.iter().map(|v| v[2]).collect();
         let sigma = ((var / cnt as f64 / 2.0).sqrt() as f32).max(0.002);
         let k = (bright.len() as f64 * 0.995) as usize;
         let k = k.min(bright.len() - 1);
@@ -430,14 +464,16 @@ impl ClassicalSegmenter {
         let tol = (p.chroma_sigmas * t.chroma_sigma).max(p.chroma_floor);
         let max_b = t.max_brightness * p.brightness_margin;
         let mut fg = vec![0u8; f.w * f.h];
-        for (i, out) in fg.iter_mut().enumerate() {
-            let [cr, cb, s] = f.feat(i);
-            // Quantisation makes the chromaticity of dark pixels noisy: widen the tolerance.
-            let tol_i = tol + 0.002 / s.max(0.02);
-            let (da, db) = (cr - t.chroma[0], cb - t.chroma[1]);
-            let table = da * da + db * db <= tol_i * tol_i && s <= max_b && s > 0.03;
-            *out = (!table) as u8;
-        }
+        fg.par_chunks_mut(f.w).enumerate().for_each(|(y, row)| {
+            for (x, out) in row.iter_mut().enumerate() {
+                let [cr, cb, s] = f.feat(y * f.w + x);
+                // Quantisation makes the chromaticity of dark pixels noisy: widen the tolerance.
+                let tol_i = tol + 0.002 / s.max(0.02);
+                let (da, db) = (cr - t.chroma[0], cb - t.chroma[1]);
+                let table = da * da + db * db <= tol_i * tol_i && s <= max_b && s > 0.03;
+                *out = (!table) as u8;
+            }
+        });
         fg
     }
 
@@ -676,9 +712,12 @@ impl Segmenter for ClassicalSegmenter {
                 }
             }
         }
-        let robot = Mask::from_fn(size, [0, 0, size[0], size[1]], |x, y| {
-            arm[y as usize * w + x as usize] != 0
-        });
+        // The arm's rows and columns first: the mask is built over its window only.
+        let arm_rows = arm.chunks_exact(w).map(|row| row.contains(&1));
+        let y_lo = arm_rows.clone().position(|set| set).unwrap_or(0);
+        let y_hi = h - arm_rows.rev().position(|set| set).unwrap_or(h);
+        let window = [0, y_lo as u32, size[0], y_hi as u32];
+        let robot = Mask::from_fn(size, window, |x, y| arm[y as usize * w + x as usize] != 0);
         if let Some(r) = roi {
             instances = restrict_to_roi(instances, r, min_area);
         }

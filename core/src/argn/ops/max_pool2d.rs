@@ -44,6 +44,31 @@ fn argmax<T: Real>(plane: &[T], h: usize, w: usize, oy: usize, ox: usize) -> usi
     best
 }
 
+/// The pooled plane `y (Ho, Wo)` of `x (H, W)`, separably: the maximum of each window's
+/// columns along every row, then of those along each window's rows (the same values as
+/// [`argmax`]'s windows for finite inputs; the forward keeps no indices).
+fn pool_plane<T: Real>(x: &[T], h: usize, w: usize, y: &mut [T]) {
+    let wo = out_size(w);
+    let span = |o: usize, n: usize| (o * S).saturating_sub(P)..(o * S + K - P).min(n);
+    let max = |a: T, b: T| if b > a { b } else { a };
+    let mut across = vec![T::zero(); h * wo];
+    for (row, out) in x.chunks_exact(w).zip(across.chunks_exact_mut(wo)) {
+        for (ox, o) in out.iter_mut().enumerate() {
+            let r = &row[span(ox, w)];
+            *o = r[1..].iter().fold(r[0], |m, &v| max(m, v));
+        }
+    }
+    for (oy, out) in y.chunks_exact_mut(wo).enumerate() {
+        let rows = span(oy, h);
+        out.copy_from_slice(&across[rows.start * wo..(rows.start + 1) * wo]);
+        for r in rows.start + 1..rows.end {
+            for (o, &v) in out.iter_mut().zip(&across[r * wo..(r + 1) * wo]) {
+                *o = max(*o, v);
+            }
+        }
+    }
+}
+
 struct MaxPool;
 
 impl CustomOp1 for MaxPool {
@@ -57,13 +82,7 @@ impl CustomOp1 for MaxPool {
             let mut y = vec![T::zero(); x.len() / (h * w) * ho * wo];
             y.par_chunks_mut(ho * wo)
                 .zip(x.par_chunks(h * w))
-                .for_each(|(y, x)| {
-                    for oy in 0..ho {
-                        for ox in 0..wo {
-                            y[oy * wo + ox] = x[argmax(x, h, w, oy, ox)];
-                        }
-                    }
-                });
+                .for_each(|(y, x)| pool_plane(x, h, w, y));
             y
         }
         let (b, c, h, w) = l.shape().dims4()?;
