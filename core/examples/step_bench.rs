@@ -62,7 +62,8 @@ fn main() {
     }
     let (mut calib, mut gss, mut argn, mut network, mut gmm, mut fk, mut total) =
         (vec![], vec![], vec![], vec![], vec![], vec![], vec![]);
-    let (mut segment, mut cues, mut ground, mut resize) = (vec![], vec![], vec![], vec![]);
+    let (mut segment, mut cues, mut ground, mut resize, mut assemble) =
+        (vec![], vec![], vec![], vec![], vec![]);
     for i in 0..steps {
         let (text, obs) = &observations[i % observations.len()];
         let t = Instant::now();
@@ -75,7 +76,8 @@ fn main() {
         ground.push(tr.gss.timings.ground_ms + tr.gss.timings.select_ms);
         argn.push(tr.timings.argn_ms);
         network.push(tr.timings.argn_network_ms);
-        resize.push(tr.timings.argn_preprocess_ms);
+        resize.push(tr.timings.resize_ms);
+        assemble.push(tr.timings.argn_preprocess_ms);
         gmm.push(tr.timings.gmm_ms);
         fk.push(tr.timings.fk_ms);
     }
@@ -91,8 +93,10 @@ fn main() {
     println!(
         "{steps} steps on 640x480 with depth ({} threads, ARGN widths {preset}): median total \
          {:.1} ms (goal <= 16 ms): camera correction {:.1} ms, GSS {:.1} ms \
-         (segmentation {:.1} ms, shape cues {:.1} ms, grounding and rules {:.1} ms), ARGN {:.1} ms \
-         (network {:.1} ms of which the input's resize {:.1} ms, readout and IK {:.1} ms), GMM {:.3} ms, FK {:.3} ms",
+         (segmentation {:.1} ms, shape cues {:.1} ms, grounding and rules {:.1} ms; beside it \
+         the image's resize to the network's input {:.1} ms), ARGN {:.1} ms (network {:.1} ms \
+         of which assembling its input {:.1} ms, readout and IK {:.1} ms), GMM {:.3} ms, FK \
+         {:.3} ms",
         rayon::current_num_threads(),
         median(total),
         median(calib),
@@ -100,9 +104,10 @@ fn main() {
         median(segment),
         median(cues),
         median(ground),
+        median(resize),
         median(argn.clone()),
         median(network.clone()),
-        median(resize),
+        median(assemble),
         median(argn.iter().zip(&network).map(|(a, n)| a - n).collect()),
         median(gmm),
         median(fk)

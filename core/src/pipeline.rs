@@ -5,7 +5,7 @@
 //! report, JSON) read traces and never call back into the pipeline.
 
 use crate::argn::geometry::TargetGeometry;
-use crate::argn::{ArgnError, DecayMap, PredictOptions};
+use crate::argn::{ArgnError, DecayMap, PredictOptions, ResizedImage};
 use crate::eval::{self, Explanation};
 use crate::expert;
 use crate::gmm::{RefineMode, Refinement};
@@ -83,13 +83,17 @@ impl Default for PipelineConfig {
 pub struct StepTimings {
     /// Measuring the camera's mounting error and warping the image ([`crate::calib`]).
     pub calib_ms: f64,
+    /// GSS, with the image's resize to the network's input beside it.
     pub gss_ms: f64,
+    /// The image's resize to the network's input ([`ResizedImage`]), run beside GSS.
+    pub resize_ms: f64,
     /// The network and its readout to a_in in joints ([`crate::skills::SkillModel::predict`]).
     pub argn_ms: f64,
     /// Of `argn_ms`, the network: the image's resize and normalisation and the forward pass;
     /// the rest is the geometry readout and, for a tool-pose skill, the IK to joints.
     pub argn_network_ms: f64,
-    /// Of `argn_network_ms`, the image's resize to the network's input and normalisation.
+    /// Of `argn_network_ms`, assembling the network's input: the resized image, the target
+    /// mask's plane, the normalisation (and the resize, when it could not run beside GSS).
     pub argn_preprocess_ms: f64,
     pub gmm_ms: f64,
     pub fk_ms: f64,
@@ -245,11 +249,26 @@ impl Rgmp {
         };
         timings.calib_ms = ms(t);
 
+        // The image's resize to ARGN's input needs nothing from GSS: it runs beside it (on
+        // the other core; a failed resize is redone, and reported, by the prediction).
         let t = Instant::now();
-        let gss = self
-            .gss
-            .select_with_depth(instruction, rgb, &obs.camera, depth)?;
+        let (gss, (resized, resize_ms)) = rayon::join(
+            || {
+                self.gss
+                    .select_with_depth(instruction, rgb, &obs.camera, depth)
+            },
+            || {
+                let t = Instant::now();
+                let resized = self
+                    .skills
+                    .argn_input_size()
+                    .and_then(|s| ResizedImage::new(rgb, s as u32).ok());
+                (resized, ms(t))
+            },
+        );
+        let gss = gss?;
         timings.gss_ms = ms(t);
+        timings.resize_ms = resize_ms;
 
         let skill = gss.skill;
         let model = self.skills.get(skill)?;
@@ -257,9 +276,10 @@ impl Rgmp {
         let used_mask = model.meta.target_channel;
         let mask = used_mask.then(|| gss.mask.to_image());
         let prediction = model
-            .predict(
+            .predict_resized(
                 &self.robot,
                 rgb,
+                resized.as_ref(),
                 mask.as_ref(),
                 TargetGeometry::from_cues(&gss.cues).as_ref(),
                 PredictOptions::default(),

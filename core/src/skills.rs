@@ -40,7 +40,7 @@
 use crate::argn::geometry::TargetGeometry;
 use crate::argn::{
     self, Argn, ArgnConfig, ArgnError, EpochStats, PredictOptions, Prediction, ReadoutFit,
-    ReadoutMode, Sample, Timings, TrainConfig,
+    ReadoutMode, ResizedImage, Sample, Timings, TrainConfig,
 };
 use crate::baselines::{self, Baseline, BaselineConfig, BaselineKind};
 use crate::calib::TableEdges;
@@ -365,15 +365,22 @@ pub enum Predictor {
 
 impl Predictor {
     /// The joint target for an image and, for networks with the target channel, the GSS mask.
+    /// `resized`, the image already resized, is used when it has ARGN's input size.
     /// Baselines have no decay maps: theirs is empty.
     pub fn predict_with(
         &self,
         image: &image::RgbImage,
+        resized: Option<&ResizedImage>,
         mask: Option<&image::GrayImage>,
         options: PredictOptions,
     ) -> Result<Prediction, ArgnError> {
         match self {
-            Predictor::Argn(a) => a.predict_with(image, mask, options),
+            Predictor::Argn(a) => {
+                match resized.filter(|r| r.size() as usize == a.config().input_size) {
+                    Some(r) => a.predict_resized(r, mask, options),
+                    None => a.predict_with(image, mask, options),
+                }
+            }
             Predictor::Baseline(b) => {
                 let start = std::time::Instant::now();
                 let joints = b.predict(image, mask)?;
@@ -632,7 +639,21 @@ impl SkillModel {
         geometry: Option<&TargetGeometry>,
         options: PredictOptions,
     ) -> Result<Prediction, ArgnError> {
-        let mut p = self.predictor.predict_with(image, mask, options)?;
+        self.predict_resized(robot, image, None, mask, geometry, options)
+    }
+
+    /// [`SkillModel::predict`] with the image also resized beforehand ([`ResizedImage`],
+    /// used when it has the network's input size): the pipeline resizes it while GSS runs.
+    pub fn predict_resized(
+        &self,
+        robot: &Robot,
+        image: &image::RgbImage,
+        resized: Option<&ResizedImage>,
+        mask: Option<&image::GrayImage>,
+        geometry: Option<&TargetGeometry>,
+        options: PredictOptions,
+    ) -> Result<Prediction, ArgnError> {
+        let mut p = self.predictor.predict_with(image, resized, mask, options)?;
         if let Some(readout) = self.meta.readout.as_ref().and_then(|r| r.geometry.as_ref()) {
             let Some(g) = geometry else {
                 return Err(ArgnError::Data(format!(
@@ -1060,6 +1081,18 @@ impl SkillLibrary {
                 ),
             }),
         }
+    }
+
+    /// The input size every ARGN skill's network shares, if they share one (what an
+    /// observation is resized to before GSS has picked the skill).
+    pub fn argn_input_size(&self) -> Option<usize> {
+        let mut sizes = self
+            .models
+            .values()
+            .filter_map(|m| m.predictor.argn())
+            .map(|a| a.config().input_size);
+        let first = sizes.next()?;
+        sizes.all(|s| s == first).then_some(first)
     }
 
     /// The model of `skill`, or an error naming the library and what it has.

@@ -181,7 +181,18 @@ pub(crate) fn check_mask(target_channel: bool, has_mask: bool) -> Result<(), Arg
 }
 
 /// Resizes an image (and mask) to `size × size` and returns its planes in [0, 1]: R, G, B and,
-/// when `mask` is given, the mask as 0/1.
+/// when `mask` is given, the mask as 0/1 ([`ResizedImage`]).
+pub(crate) fn to_planes(
+    image: &RgbImage,
+    mask: Option<&GrayImage>,
+    size: u32,
+) -> Result<Vec<f32>, ArgnError> {
+    ResizedImage::new(image, size)?.planes(mask)
+}
+
+/// An RGB image resized to a network's `size × size` input: its colour planes R, G, B in
+/// [0, 1]. It needs nothing from GSS, so the pipeline makes it while GSS runs; the target
+/// mask joins it when the network's input is assembled ([`crate::argn::Argn::predict_resized`]).
 ///
 /// The image goes through a separable triangle (tent) filter as wide as the downscale, the
 /// filter of `image::imageops::resize` with `FilterType::Triangle`, computed straight into
@@ -189,77 +200,117 @@ pub(crate) fn check_mask(target_channel: bool, has_mask: bool) -> Result<(), Arg
 /// each output pixel's centre (`FilterType::Nearest`). The same as `image`'s resize to half a
 /// grey level, in a tenth of its time: a 640×480 frame took 13 ms there, most of ARGN's step
 /// on a CPU without AVX-512.
-pub(crate) fn to_planes(
-    image: &RgbImage,
-    mask: Option<&GrayImage>,
+///
+/// ```
+/// use rgmp::argn::ResizedImage;
+/// let image = image::RgbImage::from_pixel(64, 48, image::Rgb([255, 0, 0]));
+/// let r = ResizedImage::new(&image, 16).unwrap();
+/// assert_eq!((r.size(), r.source_size()), (16, [64, 48]));
+/// assert!(ResizedImage::new(&image::RgbImage::new(0, 0), 16).is_err());
+/// ```
+#[derive(Debug, Clone, PartialEq)]
+pub struct ResizedImage {
     size: u32,
-) -> Result<Vec<f32>, ArgnError> {
-    if image.width() == 0 || image.height() == 0 || size == 0 {
-        return Err(ArgnError::Data("empty image".into()));
-    }
-    let (w, h) = (image.width() as usize, image.height() as usize);
-    let n = size as usize;
-    let plane = n * n;
-    let channels = 3 + usize::from(mask.is_some());
-    let mut out = vec![0f32; channels * plane];
-    let (xs, ys) = (Taps::triangle(w, n), Taps::triangle(h, n));
-    // Rows first: every source row to `n` columns, three channels interleaved.
-    let src = image.as_raw();
-    let mut rows = vec![0f32; h * n * 3];
-    rows.par_chunks_exact_mut(n * 3)
-        .enumerate()
-        .for_each(|(y, row)| {
-            let line = &src[y * w * 3..(y + 1) * w * 3];
-            for (ox, px) in row.chunks_exact_mut(3).enumerate() {
-                let (start, weights) = xs.of(ox);
-                let mut acc = [0f32; 3];
-                for (k, wt) in weights.iter().enumerate() {
-                    let p = &line[(start + k) * 3..(start + k) * 3 + 3];
-                    for c in 0..3 {
-                        acc[c] += wt * f32::from(p[c]);
+    source: [u32; 2],
+    /// `3 · size²` values, plane by plane.
+    colour: Vec<f32>,
+}
+
+impl ResizedImage {
+    /// Resizes `image` to `size × size`.
+    pub fn new(image: &RgbImage, size: u32) -> Result<Self, ArgnError> {
+        if image.width() == 0 || image.height() == 0 || size == 0 {
+            return Err(ArgnError::Data("empty image".into()));
+        }
+        let (w, h) = (image.width() as usize, image.height() as usize);
+        let n = size as usize;
+        let mut colour = vec![0f32; 3 * n * n];
+        let (xs, ys) = (Taps::triangle(w, n), Taps::triangle(h, n));
+        // Rows first: every source row to `n` columns, three channels interleaved.
+        let src = image.as_raw();
+        let mut rows = vec![0f32; h * n * 3];
+        rows.par_chunks_exact_mut(n * 3)
+            .enumerate()
+            .for_each(|(y, row)| {
+                let line = &src[y * w * 3..(y + 1) * w * 3];
+                for (ox, px) in row.chunks_exact_mut(3).enumerate() {
+                    let (start, weights) = xs.of(ox);
+                    let mut acc = [0f32; 3];
+                    for (k, wt) in weights.iter().enumerate() {
+                        let p = &line[(start + k) * 3..(start + k) * 3 + 3];
+                        for c in 0..3 {
+                            acc[c] += wt * f32::from(p[c]);
+                        }
                     }
+                    px.copy_from_slice(&acc);
                 }
-                px.copy_from_slice(&acc);
-            }
-        });
-    // Then columns, into the planes: each plane's output rows in parallel.
-    let (colour, _) = out.split_at_mut(3 * plane);
-    colour
-        .par_chunks_exact_mut(n)
-        .enumerate()
-        .for_each(|(r, line)| {
-            let (c, oy) = (r / n, r % n);
-            let (start, weights) = ys.of(oy);
-            for (ox, o) in line.iter_mut().enumerate() {
-                let mut acc = 0f32;
-                for (k, wt) in weights.iter().enumerate() {
-                    acc += wt * rows[((start + k) * n + ox) * 3 + c];
+            });
+        // Then columns, into the planes: each plane's output rows in parallel.
+        colour
+            .par_chunks_exact_mut(n)
+            .enumerate()
+            .for_each(|(r, line)| {
+                let (c, oy) = (r / n, r % n);
+                let (start, weights) = ys.of(oy);
+                for (ox, o) in line.iter_mut().enumerate() {
+                    let mut acc = 0f32;
+                    for (k, wt) in weights.iter().enumerate() {
+                        acc += wt * rows[((start + k) * n + ox) * 3 + c];
+                    }
+                    *o = (acc / 255.0).clamp(0.0, 1.0);
                 }
-                *o = (acc / 255.0).clamp(0.0, 1.0);
-            }
-        });
-    if let Some(mask) = mask {
-        if mask.dimensions() != image.dimensions() {
-            return Err(ArgnError::Data(format!(
-                "mask is {:?}, image is {:?}",
-                mask.dimensions(),
-                image.dimensions()
-            )));
-        }
-        let nearest = |o: usize, from: usize| {
-            let at = ((o as f32 + 0.5) * (from as f32 / n as f32)).floor() as usize;
-            at.min(from - 1)
-        };
-        let m = mask.as_raw();
-        for oy in 0..n {
-            let sy = nearest(oy, h);
-            for ox in 0..n {
-                let v = m[sy * w + nearest(ox, w)];
-                out[3 * plane + oy * n + ox] = if v > 0 { 1.0 } else { 0.0 };
-            }
-        }
+            });
+        Ok(ResizedImage {
+            size,
+            source: [image.width(), image.height()],
+            colour,
+        })
     }
-    Ok(out)
+
+    /// The side of the input it was resized to.
+    pub fn size(&self) -> u32 {
+        self.size
+    }
+
+    /// `[width, height]` of the image it was made from.
+    pub fn source_size(&self) -> [u32; 2] {
+        self.source
+    }
+
+    /// The input planes: the colour planes and, when `mask` (of the source image's size) is
+    /// given, the mask as 0/1.
+    pub(crate) fn planes(&self, mask: Option<&GrayImage>) -> Result<Vec<f32>, ArgnError> {
+        let n = self.size as usize;
+        let plane = n * n;
+        let mut out = Vec::with_capacity(self.colour.len() + plane);
+        out.extend_from_slice(&self.colour);
+        if let Some(mask) = mask {
+            let [w, h] = self.source.map(|v| v as usize);
+            if mask.dimensions() != (self.source[0], self.source[1]) {
+                return Err(ArgnError::Data(format!(
+                    "mask is {:?}, image is {:?}",
+                    mask.dimensions(),
+                    (self.source[0], self.source[1])
+                )));
+            }
+            let nearest = |o: usize, from: usize| {
+                let at = ((o as f32 + 0.5) * (from as f32 / n as f32)).floor() as usize;
+                at.min(from - 1)
+            };
+            let m = mask.as_raw();
+            for oy in 0..n {
+                let sy = nearest(oy, h);
+                out.extend((0..n).map(|ox| {
+                    if m[sy * w + nearest(ox, w)] > 0 {
+                        1.0
+                    } else {
+                        0.0
+                    }
+                }));
+            }
+        }
+        Ok(out)
+    }
 }
 
 /// The taps of a 1-D triangle filter from `from` samples to `to`: for output `i`, the first

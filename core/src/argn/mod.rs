@@ -47,7 +47,7 @@ mod view;
 pub use view::{colormap, stages_overlay};
 
 pub use config::{ArgnConfig, Head, Preset};
-pub use data::{Augment, Normalization, Sample};
+pub use data::{Augment, Normalization, ResizedImage, Sample};
 pub use predict::{Argn, DecayMap, PredictOptions, Prediction, Timings};
 pub use train::{
     train, EpochStats, OutputReadout, ReadoutFit, ReadoutInputs, ReadoutMode, TrainConfig,

@@ -784,15 +784,19 @@ impl Network {
             features.push(x.clone());
         }
         let (_, _, h1, w1) = features[0].dims4()?;
-        let p1 = self.fuse1.forward(&features[0])?;
+        let a = |i: usize| self.alpha.i(i);
+        // Each coarse map is weighted before it is upsampled (the same values: nearest
+        // upsampling copies), so the weighting runs on 1/4 and 1/16 of the pixels.
+        let p1 = self.fuse1.forward(&features[0])?.broadcast_mul(&a(0)?)?;
         let p2 = self
             .fuse2
             .forward(&features[1])?
+            .broadcast_mul(&a(1)?)?
             .upsample_nearest2d(h1, w1)?;
-        let p3 = features[2].upsample_nearest2d(h1, w1)?;
-        let a = |i: usize| self.alpha.i(i);
-        let fused = ((p1.broadcast_mul(&a(0)?)? + p2.broadcast_mul(&a(1)?)?)?
-            + p3.broadcast_mul(&a(2)?)?)?;
+        let p3 = features[2]
+            .broadcast_mul(&a(2)?)?
+            .upsample_nearest2d(h1, w1)?;
+        let fused = ((p1 + p2)? + p3)?;
         Ok((self.head_conv.forward(&fused)?, decays))
     }
 

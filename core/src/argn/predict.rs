@@ -1,7 +1,7 @@
 //! [`Argn`], a trained (or fresh) network with its normalisation, and inference:
 //! [`Argn::predict`] → [`Prediction`] with the joint target, the decay maps and timings.
 
-use super::data::{check_mask, to_planes, Normalization};
+use super::data::{check_mask, Normalization, ResizedImage};
 use super::model::{Builder, Network};
 use super::{ArgnConfig, ArgnError};
 use crate::types::{JointTarget, DOF};
@@ -126,7 +126,44 @@ impl Argn {
         options: PredictOptions,
     ) -> Result<Prediction, ArgnError> {
         let start = Instant::now();
-        let input = self.input_tensor(&[(image, mask)])?;
+        check_mask(self.config().target_channel, mask.is_some())?;
+        let resized = ResizedImage::new(image, self.config().input_size as u32)?;
+        self.predict_from(start, &resized, mask, options)
+    }
+
+    /// Predicts from an image resized beforehand to this network's input size and, for
+    /// `target_channel` configs, the target mask of the image it was made from. The timings'
+    /// `preprocess` is then the mask's plane and the normalisation only.
+    pub fn predict_resized(
+        &self,
+        resized: &ResizedImage,
+        mask: Option<&GrayImage>,
+        options: PredictOptions,
+    ) -> Result<Prediction, ArgnError> {
+        let s = self.config().input_size;
+        if resized.size() as usize != s {
+            return Err(ArgnError::Data(format!(
+                "the image was resized to {0}×{0}, the network takes {s}×{s}",
+                resized.size()
+            )));
+        }
+        self.predict_from(Instant::now(), resized, mask, options)
+    }
+
+    fn predict_from(
+        &self,
+        start: Instant,
+        resized: &ResizedImage,
+        mask: Option<&GrayImage>,
+        options: PredictOptions,
+    ) -> Result<Prediction, ArgnError> {
+        let cfg = self.config();
+        check_mask(cfg.target_channel, mask.is_some())?;
+        let s = cfg.input_size;
+        let mut planes = resized.planes(mask)?;
+        self.norm.apply(&mut planes, s * s);
+        let input = Tensor::from_vec(planes, (1, cfg.input_channels(), s, s), &Device::Cpu)?
+            .to_dtype(self.net.dtype())?;
         let preprocess = start.elapsed();
         let out = self.net.forward(&input, false)?;
         let joints = out
@@ -173,28 +210,5 @@ impl Argn {
                 total: start.elapsed(),
             },
         })
-    }
-
-    /// The normalised `(B, Cin, S, S)` input for images (and masks).
-    pub(crate) fn input_tensor(
-        &self,
-        items: &[(&RgbImage, Option<&GrayImage>)],
-    ) -> Result<Tensor, ArgnError> {
-        let cfg = self.config();
-        let s = cfg.input_size;
-        let plane = s * s;
-        let mut data = Vec::with_capacity(items.len() * cfg.input_channels() * plane);
-        for (image, mask) in items {
-            check_mask(cfg.target_channel, mask.is_some())?;
-            let mut planes = to_planes(image, *mask, s as u32)?;
-            self.norm.apply(&mut planes, plane);
-            data.extend_from_slice(&planes);
-        }
-        let t = Tensor::from_vec(
-            data,
-            (items.len(), cfg.input_channels(), s, s),
-            &Device::Cpu,
-        )?;
-        Ok(t.to_dtype(self.net.dtype())?)
     }
 }

@@ -1236,6 +1236,20 @@ mod tests {
         let p = argn
             .predict_with(&data[3].image, data[3].mask.as_ref(), Default::default())
             .unwrap();
+        // The same prediction from the image resized beforehand (the pipeline resizes it
+        // beside GSS); a resize to another size is refused, naming both.
+        let s = argn.config().input_size as u32;
+        let resized = crate::argn::ResizedImage::new(&data[3].image, s).unwrap();
+        let q = argn
+            .predict_resized(&resized, data[3].mask.as_ref(), Default::default())
+            .unwrap();
+        assert_eq!(p.joints, q.joints);
+        let other = crate::argn::ResizedImage::new(&data[3].image, s / 2).unwrap();
+        let e = argn
+            .predict_resized(&other, data[3].mask.as_ref(), Default::default())
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains(&format!("resized to {0}×{0}", s / 2)), "{e}");
         // Within a sixth of the labels' spread (each output picks its own ridge strength on
         // 4 validation samples, and may shrink a little more than the best would).
         for (a, b) in p.joints.0.iter().zip(data[3].target.0) {
