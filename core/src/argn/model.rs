@@ -783,20 +783,14 @@ impl Network {
             decays.push(stage_decays);
             features.push(x.clone());
         }
-        let (_, _, h1, w1) = features[0].dims4()?;
         let a = |i: usize| self.alpha.i(i);
         // Each coarse map is weighted before it is upsampled (the same values: nearest
-        // upsampling copies), so the weighting runs on 1/4 and 1/16 of the pixels.
+        // upsampling copies), so the weighting runs on 1/4 and 1/16 of the pixels, and the
+        // upsampling and sum are one pass.
         let p1 = self.fuse1.forward(&features[0])?.broadcast_mul(&a(0)?)?;
-        let p2 = self
-            .fuse2
-            .forward(&features[1])?
-            .broadcast_mul(&a(1)?)?
-            .upsample_nearest2d(h1, w1)?;
-        let p3 = features[2]
-            .broadcast_mul(&a(2)?)?
-            .upsample_nearest2d(h1, w1)?;
-        let fused = ((p1 + p2)? + p3)?;
+        let p2 = self.fuse2.forward(&features[1])?.broadcast_mul(&a(1)?)?;
+        let p3 = features[2].broadcast_mul(&a(2)?)?;
+        let fused = ops::upsampled_sum(&p1, &p2, &p3)?;
         Ok((self.head_conv.forward(&fused)?, decays))
     }
 

@@ -5,7 +5,9 @@
 //! - [`sigmoid`]: `σ(x)`, with a branch-free exponential;
 //! - [`srelu`]: squared ReLU `max(x, 0)²`;
 //! - [`gated_residual`]: `x + σ(gate) ⊙ act(y)` with `act` the identity (spatial mixing,
-//!   `F_res = F0 + σ(R) ⊙ WKV`) or squared ReLU (channel mixing, Eq. 5).
+//!   `F_res = F0 + σ(R) ⊙ WKV`) or squared ReLU (channel mixing, Eq. 5);
+//! - [`upsampled_sum`]: `p1 + up(q2) + up(q3)`, the three-stage fusion's sum of maps of three
+//!   resolutions.
 
 use super::{cpu_slice, float_dtype, input, output, Real};
 use candle::{CpuStorage, CustomOp1, CustomOp3, Layout, Result, Shape, Tensor};
@@ -262,6 +264,152 @@ pub fn gated_residual(x: &Tensor, gate: &Tensor, y: &Tensor, act: Activation) ->
         .apply_op3(&gate.contiguous()?, &y.contiguous()?, GatedResidual(act))
 }
 
+// ---------------------------------------------------------------------------------------------
+
+/// The integer factor by which `q (B, C, h, w)` is upsampled to `(B, C, H, W)`.
+fn factor(q: &[usize], (b, c, h, w): (usize, usize, usize, usize)) -> Option<usize> {
+    match *q {
+        [qb, qc, qh, qw] if (qb, qc) == (b, c) && qh > 0 && qw > 0 => {
+            (h % qh == 0 && w % qw == 0 && h / qh == w / qw).then_some(h / qh)
+        }
+        _ => None,
+    }
+}
+
+struct UpsampledSum;
+
+impl CustomOp3 for UpsampledSum {
+    fn name(&self) -> &'static str {
+        "argn-upsampled-sum"
+    }
+
+    fn cpu_fwd(
+        &self,
+        s1: &CpuStorage,
+        l1: &Layout,
+        s2: &CpuStorage,
+        l2: &Layout,
+        s3: &CpuStorage,
+        l3: &Layout,
+    ) -> Result<(CpuStorage, Shape)> {
+        fn run<T: Real>(
+            dims: (usize, usize),
+            [f2, f3]: [usize; 2],
+            p: &[T],
+            a: &[T],
+            z: &[T],
+        ) -> Vec<T> {
+            let (h, w) = dims;
+            let (w2, w3) = (w / f2, w / f3);
+            let (n2, n3) = ((h / f2) * w2, (h / f3) * w3);
+            let mut out = vec![T::zero(); p.len()];
+            out.par_chunks_mut(h * w)
+                .zip(p.par_chunks(h * w))
+                .enumerate()
+                .for_each(|(k, (o, p))| {
+                    let (a, z) = (&a[k * n2..(k + 1) * n2], &z[k * n3..(k + 1) * n3]);
+                    for y in 0..h {
+                        let (ar, zr) = (&a[y / f2 * w2..][..w2], &z[y / f3 * w3..][..w3]);
+                        for x in 0..w {
+                            // In the order of `(p1 + up(q2)) + up(q3)`.
+                            o[y * w + x] = (p[y * w + x] + ar[x / f2]) + zr[x / f3];
+                        }
+                    }
+                });
+            out
+        }
+        let name = self.name();
+        let dims = l1.shape().dims4()?;
+        let f = [l2, l3].map(|l| factor(l.shape().dims(), dims).unwrap_or(1));
+        let hw = (dims.2, dims.3);
+        let out = match float_dtype(name, &[s1, s2, s3])? {
+            candle::DType::F32 => output(run::<f32>(
+                hw,
+                f,
+                input(name, s1, l1)?,
+                input(name, s2, l2)?,
+                input(name, s3, l3)?,
+            )),
+            _ => output(run::<f64>(
+                hw,
+                f,
+                input(name, s1, l1)?,
+                input(name, s2, l2)?,
+                input(name, s3, l3)?,
+            )),
+        };
+        Ok((out, l1.shape().clone()))
+    }
+
+    fn bwd(
+        &self,
+        p1: &Tensor,
+        q2: &Tensor,
+        q3: &Tensor,
+        _res: &Tensor,
+        grad: &Tensor,
+    ) -> Result<(Option<Tensor>, Option<Tensor>, Option<Tensor>)> {
+        /// The gradient of an upsampled input: each of its pixels sums its `f × f` block.
+        fn pooled<T: Real>(
+            g: &[T],
+            (h, w): (usize, usize),
+            f: usize,
+            q: &Tensor,
+        ) -> Result<Tensor> {
+            let (hq, wq) = (h / f, w / f);
+            let mut d = vec![T::zero(); q.elem_count()];
+            d.par_chunks_mut(hq * wq)
+                .zip(g.par_chunks(h * w))
+                .for_each(|(d, g)| {
+                    for y in 0..h {
+                        let row = &mut d[y / f * wq..][..wq];
+                        for (x, &v) in g[y * w..(y + 1) * w].iter().enumerate() {
+                            row[x / f] += v;
+                        }
+                    }
+                });
+            Tensor::from_vec(d, q.shape(), q.device())
+        }
+        fn run<T: Real>(
+            p1: &Tensor,
+            q2: &Tensor,
+            q3: &Tensor,
+            grad: &Tensor,
+        ) -> Result<[Tensor; 2]> {
+            let dims = p1.dims4()?;
+            let grad = grad.contiguous()?;
+            let (gs, gl) = grad.storage_and_layout();
+            let g = cpu_slice::<T>(&gs, gl)?;
+            let f = |q: &Tensor| factor(q.dims(), dims).unwrap_or(1);
+            Ok([
+                pooled(g, (dims.2, dims.3), f(q2), q2)?,
+                pooled(g, (dims.2, dims.3), f(q3), q3)?,
+            ])
+        }
+        let [d2, d3] = by_dtype!(p1, "argn-upsampled-sum", run(p1, q2, q3, grad))?;
+        Ok((Some(grad.clone()), Some(d2), Some(d3)))
+    }
+}
+
+/// `p1 + up(q2) + up(q3)` in one pass: `p1 (B, C, H, W)` plus `q2` and `q3`, each `(B, C, H/f,
+/// W/f)` for an integer factor `f`, upsampled to `H × W` by nearest neighbour (ARGN's
+/// three-stage fusion; the same values as candle's `upsample_nearest2d` and adds, bit for bit).
+/// Differentiable in all three.
+pub fn upsampled_sum(p1: &Tensor, q2: &Tensor, q3: &Tensor) -> Result<Tensor> {
+    let dims = p1.dims4()?;
+    for q in [q2, q3] {
+        if factor(q.dims(), dims).is_none() {
+            candle::bail!(
+                "upsampled_sum: {:?} does not upsample to {:?} by an integer factor",
+                q.dims(),
+                p1.dims()
+            );
+        }
+    }
+    p1.contiguous()?
+        .apply_op3(&q2.contiguous()?, &q3.contiguous()?, UpsampledSum)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -302,6 +450,42 @@ mod tests {
             let got = gated_residual(&x, &g, &y, Activation::SquaredRelu).unwrap();
             assert!(max_diff(&got, &want) < 1e-5);
         }
+    }
+
+    #[test]
+    fn upsampled_sum_is_candles_upsample_and_adds_bit_for_bit() {
+        let dev = Device::Cpu;
+        for dtype in [DType::F32, DType::F64] {
+            let p1 = random_tensor((2, 3, 8, 8), -1.0, 1.0, 11, dtype, &dev);
+            let q2 = random_tensor((2, 3, 4, 4), -1.0, 1.0, 12, dtype, &dev);
+            let q3 = random_tensor((2, 3, 2, 2), -1.0, 1.0, 13, dtype, &dev);
+            let want = ((&p1 + q2.upsample_nearest2d(8, 8).unwrap()).unwrap()
+                + q3.upsample_nearest2d(8, 8).unwrap())
+            .unwrap();
+            let got = upsampled_sum(&p1, &q2, &q3).unwrap();
+            assert_eq!(max_diff(&got, &want), 0.0);
+        }
+        // Factors must be integers, and equal across rows and columns.
+        let t = |d: (usize, usize, usize, usize)| Tensor::zeros(d, DType::F32, &dev).unwrap();
+        for bad in [(1, 2, 3, 3), (1, 2, 4, 2), (1, 3, 4, 4)] {
+            let e = upsampled_sum(&t((1, 2, 8, 8)), &t(bad), &t((1, 2, 2, 2))).unwrap_err();
+            assert!(e.to_string().contains("integer factor"), "{e}");
+        }
+    }
+
+    #[test]
+    fn upsampled_sum_gradient_check_f64() {
+        let dev = Device::Cpu;
+        let t = |d: (usize, usize, usize, usize), seed| {
+            random_tensor(d, -1.0, 1.0, seed, DType::F64, &dev)
+        };
+        let (p1, q2, q3) = (
+            t((2, 2, 8, 8), 21),
+            t((2, 2, 4, 4), 22),
+            t((2, 2, 1, 1), 23),
+        );
+        let err = check_gradients(&[p1, q2, q3], |x| upsampled_sum(&x[0], &x[1], &x[2]), 40);
+        assert!(err <= 1e-6, "relative gradient error {err}");
     }
 
     #[test]

@@ -35,7 +35,7 @@ mod wkv;
 pub(crate) mod gradcheck;
 
 pub use conv2d::conv2d;
-pub use fused::{gated_residual, sigmoid, srelu, Activation};
+pub use fused::{gated_residual, sigmoid, srelu, upsampled_sum, Activation};
 pub use max_pool2d::max_pool2d;
 #[allow(unused_imports)]
 pub(crate) use norm::channel_moments;
