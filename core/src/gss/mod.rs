@@ -50,6 +50,7 @@ pub use vlm::{BoxConvention, VlmClient, VlmConfig, VlmError, VlmGrounder};
 use crate::scene::{BoxPx, Camera};
 use crate::types::Skill;
 use image::RgbImage;
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use std::time::Instant;
 
@@ -288,7 +289,7 @@ impl Gss {
         );
         let appearance = segmentation
             .instances
-            .iter()
+            .par_iter()
             .map(|i| Appearance::measure(image, &i.mask))
             .collect();
         Ok(Perception {

@@ -22,6 +22,7 @@ use super::mask::{chain_length, convex_hull, min_area_rect, polygon_area, Mask};
 use crate::scene::Camera;
 use image::RgbImage;
 use k::nalgebra::{Point3, Vector2, Vector3};
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 /// How an object stands on the table.
@@ -238,8 +239,11 @@ pub fn cues_for_all(
     robot: Option<&Mask>,
     params: &ShapeParams,
 ) -> Vec<Cues> {
+    // Each instance's own cues, then the corridors (which read the others' positions and
+    // sizes only), then the grasp anchors (which read the instance's corridor): each step
+    // over the instances in parallel.
     let (mut out, points): (Vec<Cues>, Vec<Vec<[f64; 3]>>) = masks
-        .iter()
+        .par_iter()
         .enumerate()
         .map(|(i, m)| {
             let others = |x: i64, y: i64| {
@@ -252,16 +256,21 @@ pub fn cues_for_all(
             single_cues(image, m, camera, depth, &others, params)
         })
         .unzip();
-    for i in 0..out.len() {
-        let corridor = clearance(i, &out, params);
-        out[i].clearance_m = corridor.gap;
-        out[i].blocker = corridor.blocker;
-        out[i].approach_turn_deg = corridor.turn_deg;
-        out[i].grasp_anchor_world = grasp_anchor(&out[i], &points[i], params);
-        out[i].approach_pitch_deg = out[i]
+    let corridors: Vec<Corridor> = (0..out.len())
+        .into_par_iter()
+        .map(|i| clearance(i, &out, params))
+        .collect();
+    for (c, corridor) in out.iter_mut().zip(corridors) {
+        c.clearance_m = corridor.gap;
+        c.blocker = corridor.blocker;
+        c.approach_turn_deg = corridor.turn_deg;
+    }
+    out.par_iter_mut().zip(&points).for_each(|(c, points)| {
+        c.grasp_anchor_world = grasp_anchor(c, points, params);
+        c.approach_pitch_deg = c
             .grasp_anchor_world
             .map(|a| crate::expert::side_pitches_deg(a[2])[0]);
-    }
+    });
     out
 }
 
