@@ -89,8 +89,8 @@ pub struct StepTimings {
     pub resize_ms: f64,
     /// The network and its readout to a_in in joints ([`crate::skills::SkillModel::predict`]).
     pub argn_ms: f64,
-    /// Of `argn_ms`, the network: the image's resize and normalisation and the forward pass;
-    /// the rest is the geometry readout and, for a tool-pose skill, the IK to joints.
+    /// Of `argn_ms`, the network: assembling its input and the forward pass; the rest is the
+    /// geometry readout and, for a tool-pose skill, the IK to joints.
     pub argn_network_ms: f64,
     /// Of `argn_network_ms`, assembling the network's input: the resized image, the target
     /// mask's plane, the normalisation (and the resize, when it could not run beside GSS).

@@ -365,8 +365,8 @@ pub enum Predictor {
 
 impl Predictor {
     /// The joint target for an image and, for networks with the target channel, the GSS mask.
-    /// `resized`, the image already resized, is used when it has ARGN's input size.
-    /// Baselines have no decay maps: theirs is empty.
+    /// `resized`, the image already resized, is used when it has ARGN's input size and was
+    /// made from an image of this one's size. Baselines have no decay maps: theirs is empty.
     pub fn predict_with(
         &self,
         image: &image::RgbImage,
@@ -376,7 +376,11 @@ impl Predictor {
     ) -> Result<Prediction, ArgnError> {
         match self {
             Predictor::Argn(a) => {
-                match resized.filter(|r| r.size() as usize == a.config().input_size) {
+                let fits = |r: &&ResizedImage| {
+                    r.size() as usize == a.config().input_size
+                        && r.source_size() == [image.width(), image.height()]
+                };
+                match resized.filter(fits) {
                     Some(r) => a.predict_resized(r, mask, options),
                     None => a.predict_with(image, mask, options),
                 }
