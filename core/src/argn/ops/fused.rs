@@ -276,7 +276,10 @@ fn factor(q: &[usize], (b, c, h, w): (usize, usize, usize, usize)) -> Option<usi
     }
 }
 
-struct UpsampledSum;
+/// The op, with the upsampling factors of `q2` and `q3` ([`upsampled_sum`] checks them).
+struct UpsampledSum {
+    factors: [usize; 2],
+}
 
 impl CustomOp3 for UpsampledSum {
     fn name(&self) -> &'static str {
@@ -319,9 +322,8 @@ impl CustomOp3 for UpsampledSum {
             out
         }
         let name = self.name();
-        let dims = l1.shape().dims4()?;
-        let f = [l2, l3].map(|l| factor(l.shape().dims(), dims).unwrap_or(1));
-        let hw = (dims.2, dims.3);
+        let (_, _, h, w) = l1.shape().dims4()?;
+        let (hw, f) = ((h, w), self.factors);
         let out = match float_dtype(name, &[s1, s2, s3])? {
             candle::DType::F32 => output(run::<f32>(
                 hw,
@@ -371,22 +373,23 @@ impl CustomOp3 for UpsampledSum {
             Tensor::from_vec(d, q.shape(), q.device())
         }
         fn run<T: Real>(
+            [f2, f3]: [usize; 2],
             p1: &Tensor,
             q2: &Tensor,
             q3: &Tensor,
             grad: &Tensor,
         ) -> Result<[Tensor; 2]> {
-            let dims = p1.dims4()?;
+            let (_, _, h, w) = p1.dims4()?;
             let grad = grad.contiguous()?;
             let (gs, gl) = grad.storage_and_layout();
             let g = cpu_slice::<T>(&gs, gl)?;
-            let f = |q: &Tensor| factor(q.dims(), dims).unwrap_or(1);
-            Ok([
-                pooled(g, (dims.2, dims.3), f(q2), q2)?,
-                pooled(g, (dims.2, dims.3), f(q3), q3)?,
-            ])
+            Ok([pooled(g, (h, w), f2, q2)?, pooled(g, (h, w), f3, q3)?])
         }
-        let [d2, d3] = by_dtype!(p1, "argn-upsampled-sum", run(p1, q2, q3, grad))?;
+        let [d2, d3] = by_dtype!(
+            p1,
+            "argn-upsampled-sum",
+            run(self.factors, p1, q2, q3, grad)
+        )?;
         Ok((Some(grad.clone()), Some(d2), Some(d3)))
     }
 }
@@ -397,17 +400,21 @@ impl CustomOp3 for UpsampledSum {
 /// Differentiable in all three.
 pub fn upsampled_sum(p1: &Tensor, q2: &Tensor, q3: &Tensor) -> Result<Tensor> {
     let dims = p1.dims4()?;
-    for q in [q2, q3] {
-        if factor(q.dims(), dims).is_none() {
-            candle::bail!(
+    let factor_of = |q: &Tensor| {
+        factor(q.dims(), dims).ok_or_else(|| {
+            candle::Error::Msg(format!(
                 "upsampled_sum: {:?} does not upsample to {:?} by an integer factor",
                 q.dims(),
                 p1.dims()
-            );
-        }
-    }
-    p1.contiguous()?
-        .apply_op3(&q2.contiguous()?, &q3.contiguous()?, UpsampledSum)
+            ))
+        })
+    };
+    let factors = [factor_of(q2)?, factor_of(q3)?];
+    p1.contiguous()?.apply_op3(
+        &q2.contiguous()?,
+        &q3.contiguous()?,
+        UpsampledSum { factors },
+    )
 }
 
 #[cfg(test)]
