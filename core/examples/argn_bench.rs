@@ -5,7 +5,8 @@
 //!
 //! ```text
 //! CARGO_TARGET_DIR=... cargo run --release -p rgmp --example argn_bench -- \
-//!     [--preset paper] [--threads 2] [--iters 10] [--torch bench/argn_torch.py]
+//!     [--preset paper] [--threads 2] [--iters 10] [--torch bench/argn_torch.py] \
+//!     [--input-size 96] [--widths 24,48,96] [--like-demo]
 //! ```
 
 use candle::{Device, Tensor, Var};
@@ -23,6 +24,9 @@ struct Args {
     warmup: usize,
     torch: Option<String>,
     skip: Vec<String>,
+    input_size: Option<usize>,
+    widths: Option<[usize; 3]>,
+    like_demo: bool,
 }
 
 fn parse_args() -> Result<Args, String> {
@@ -33,6 +37,9 @@ fn parse_args() -> Result<Args, String> {
         warmup: 2,
         torch: None,
         skip: vec![],
+        input_size: None,
+        widths: None,
+        like_demo: false,
     };
     let mut it = std::env::args().skip(1);
     while let Some(a) = it.next() {
@@ -44,8 +51,28 @@ fn parse_args() -> Result<Args, String> {
             "--warmup" => args.warmup = val()?.parse().map_err(|e| format!("--warmup: {e}"))?,
             "--torch" => args.torch = Some(val()?),
             "--skip" => args.skip.push(val()?),
+            "--input-size" => {
+                args.input_size = Some(val()?.parse().map_err(|e| format!("--input-size: {e}"))?)
+            }
+            "--widths" => {
+                let v: Vec<usize> = val()?
+                    .split(',')
+                    .map(|w| w.parse().map_err(|e| format!("--widths: {e}")))
+                    .collect::<Result<_, _>>()?;
+                args.widths = Some(v.try_into().map_err(|_| "--widths needs A,B,C")?);
+            }
+            "--like-demo" => args.like_demo = true,
             other => return Err(format!("unknown argument {other}")),
         }
+    }
+    if args.torch.is_some()
+        && (args.input_size.is_some() || args.widths.is_some() || args.like_demo)
+    {
+        return Err(
+            "--torch compares the presets as they are: drop --input-size, --widths and \
+             --like-demo"
+                .into(),
+        );
     }
     Ok(args)
 }
@@ -107,19 +134,34 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     rayon::ThreadPoolBuilder::new()
         .num_threads(args.threads)
         .build_global()?;
-    let cfg = ArgnConfig::preset(args.preset);
+    let mut cfg = ArgnConfig::preset(args.preset);
+    if let Some(size) = args.input_size {
+        cfg.input_size = size;
+    }
+    if let Some(widths) = args.widths {
+        cfg.widths = widths;
+    }
+    if args.like_demo {
+        // The demo's skills: the GSS target mask as a fourth channel, the keypoint head.
+        cfg.target_channel = true;
+        cfg.head = rgmp::argn::Head::Keypoints;
+    }
+    cfg.validate()?;
     let s = cfg.input_size;
+    let c = cfg.input_channels();
     let argn = Argn::new(&cfg, Normalization::default(), 0)?;
     println!(
-        "ARGN `{}` preset, {s}x{s}, {} parameters, {} threads",
+        "ARGN `{}` preset, {s}x{s}, widths {:?}, {:?} head, {c} input channels, {} parameters, {} threads",
         args.preset,
+        cfg.widths,
+        cfg.head,
         argn.parameter_count(),
         args.threads
     );
     let mut results: Vec<(&str, (f64, f64))> = vec![];
 
     if !args.skip.iter().any(|s| s == "forward") {
-        let x1 = random(&[1, 3, s, s], 1)?;
+        let x1 = random(&[1, c, s, s], 1)?;
         let ms = time_ms((args.warmup, args.iters), || {
             argn.forward(&x1, false).map_err(candle::Error::wrap)?;
             Ok(())
@@ -132,7 +174,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     }
 
     if !args.skip.iter().any(|s| s == "train") {
-        let x8 = random(&[8, 3, s, s], 2)?;
+        let x8 = random(&[8, c, s, s], 2)?;
         let y8 = random(&[8, 6], 3)?;
         let mut opt = AdamW::new(argn.trainable_vars(), ParamsAdamW::default())?;
         let ms = time_ms((args.warmup, args.iters), || {

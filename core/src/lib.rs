@@ -23,6 +23,7 @@ pub mod gss;
 pub mod image_input;
 pub mod library;
 pub mod motion;
+pub mod parallel;
 pub mod physics;
 pub mod pipeline;
 pub mod record;

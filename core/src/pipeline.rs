@@ -218,6 +218,18 @@ impl Rgmp {
         obs: &Observation,
         truth: Option<GroundTruth<'_>>,
     ) -> Result<Trace, PipelineError> {
+        // The step's parallel operations start from one of rayon's workers, not from the
+        // caller's thread ([`crate::parallel`]): ARGN's forward took 8.7–9.2 ms from `main`
+        // and 7.0–7.4 ms from a worker (the demo's side grasp, 2 threads, 2026-12-24).
+        crate::parallel::on_worker(|| self.step_on_worker(instruction, obs, truth))
+    }
+
+    fn step_on_worker(
+        &self,
+        instruction: &str,
+        obs: &Observation,
+        truth: Option<GroundTruth<'_>>,
+    ) -> Result<Trace, PipelineError> {
         let t0 = Instant::now();
         let (w, h) = obs.rgb.dimensions();
         if let Some(d) = &obs.depth {

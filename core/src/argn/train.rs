@@ -949,6 +949,15 @@ pub fn train(
     tc: &TrainConfig,
     data: &[Sample],
 ) -> Result<(Argn, TrainReport), ArgnError> {
+    // Thousands of parallel operations: start them from a worker ([`crate::parallel`]).
+    crate::parallel::on_worker(|| train_on_worker(config, tc, data))
+}
+
+fn train_on_worker(
+    config: &ArgnConfig,
+    tc: &TrainConfig,
+    data: &[Sample],
+) -> Result<(Argn, TrainReport), ArgnError> {
     config.validate()?;
     check(config, tc, data)?;
     let (train_set, val_set, norm) = split_and_prepare(tc, data, config.input_size)?;

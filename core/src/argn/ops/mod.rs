@@ -272,19 +272,31 @@ impl<'a, T> Mat<'a, T> {
 /// default is 25,000).
 pub const CANDLE_SPIN_LIMIT: u32 = 50;
 
-/// Lets candle's elementwise worker threads park as soon as an op ends, unless the user set
-/// `CANDLE_BARRIER_POOL_SPIN_LIMIT`.
+/// Settles two of candle's thread choices before any thread starts, each unless the user set
+/// its variable:
 ///
-/// candle 0.11 runs large elementwise ops on a pool of its own whose workers spin for 25,000
-/// rounds waiting for the next op. Between ARGN's ops that spinning took the second of two
-/// cores from the rayon threads gemm and ARGN's own ops run on: a step took as long with two
-/// threads as with one (`examples/step_bench`). Call this first thing in
-/// `main`, before any thread starts (it sets an environment variable, which candle reads
-/// once).
+/// - candle's elementwise worker threads park as soon as an op ends
+///   (`CANDLE_BARRIER_POOL_SPIN_LIMIT`). candle 0.11 runs large elementwise ops on a pool of
+///   its own whose workers spin for 25,000 rounds waiting for the next op. Between ARGN's ops
+///   that spinning took the second of two cores from the rayon threads gemm and ARGN's own
+///   ops run on: a step took as long with two threads as with one (`examples/step_bench`).
+/// - `RAYON_NUM_THREADS` is set to the number of threads rayon's pool starts with anyway
+///   ([`std::thread::available_parallelism`]). Without it candle works out its matmuls'
+///   thread count anew for every product, reading `/proc/cpuinfo` each time; in the
+///   pipeline's step (two threads, 2026-12-24) that cost the forward pass 0.3–1 ms.
+///
+/// Call this first thing in `main`: it sets environment variables, which candle and rayon
+/// read when they start their pools.
 pub fn tame_candle_workers() {
-    const VAR: &str = "CANDLE_BARRIER_POOL_SPIN_LIMIT";
-    if std::env::var_os(VAR).is_none() {
-        std::env::set_var(VAR, CANDLE_SPIN_LIMIT.to_string());
+    const SPIN: &str = "CANDLE_BARRIER_POOL_SPIN_LIMIT";
+    if std::env::var_os(SPIN).is_none() {
+        std::env::set_var(SPIN, CANDLE_SPIN_LIMIT.to_string());
+    }
+    const THREADS: &str = "RAYON_NUM_THREADS";
+    if std::env::var_os(THREADS).is_none() {
+        if let Ok(n) = std::thread::available_parallelism() {
+            std::env::set_var(THREADS, n.to_string());
+        }
     }
 }
 
