@@ -372,32 +372,38 @@ impl ClassicalSegmenter {
         const BINS: usize = 128;
         let n = f.w * f.h;
         let stride = 3;
-        // Every third pixel: (chromaticity r, b, brightness) of the pixels bright enough.
-        let samples: Vec<[f32; 3]> = (0..n.div_ceil(stride))
-            .into_par_iter()
-            .map(|k| f.feat(k * stride))
-            .filter(|v| v[2] >= 0.05)
-            .collect();
-        let counted = samples.len();
+        // Every third pixel: (chromaticity r, b, brightness) of the pixels bright enough. The
+        // samples are read straight from the image twice (their histogram, then those near
+        // its mode), in chunks of consecutive samples.
+        const CHUNK: usize = 8192;
+        let samples = n.div_ceil(stride);
+        let chunk = |c: usize| {
+            (c * CHUNK..((c + 1) * CHUNK).min(samples))
+                .map(|k| f.feat(k * stride))
+                .filter(|v| v[2] >= 0.05)
+        };
         let bin = |v: &[f32; 3]| {
             let a = ((v[0] * BINS as f32) as usize).min(BINS - 1);
             let b = ((v[1] * BINS as f32) as usize).min(BINS - 1);
             a * BINS + b
         };
-        let hist = samples
-            .par_chunks(8192)
+        let (hist, counted) = (0..samples.div_ceil(CHUNK))
+            .into_par_iter()
             .fold(
-                || vec![0u32; BINS * BINS],
-                |mut h, chunk| {
-                    chunk.iter().for_each(|v| h[bin(v)] += 1);
-                    h
+                || (vec![0u32; BINS * BINS], 0usize),
+                |(mut h, mut counted), c| {
+                    for v in chunk(c) {
+                        h[bin(&v)] += 1;
+                        counted += 1;
+                    }
+                    (h, counted)
                 },
             )
             .reduce(
-                || vec![0u32; BINS * BINS],
-                |mut h, other| {
-                    h.iter_mut().zip(&other).for_each(|(a, b)| *a += b);
-                    h
+                || (vec![0u32; BINS * BINS], 0),
+                |(mut h, a), (other, b)| {
+                    h.iter_mut().zip(&other).for_each(|(x, y)| *x += y);
+                    (h, a + b)
                 },
             );
         // Mode over 3×3 bin neighbourhoods.
@@ -419,17 +425,21 @@ impl ClassicalSegmenter {
             (best.1 as f32 + 0.5) / BINS as f32,
             (best.2 as f32 + 0.5) / BINS as f32,
         ];
-        // Refine: mean and spread of the pixels within 2.5 bins of the mode (summed in
-        // sample order, so the figures do not depend on the thread count).
+        // Refine: mean and spread of the samples within 2.5 bins of the mode (in sample order,
+        // so the sums do not depend on the thread count).
         let r0 = 2.5 / BINS as f32;
-        let near: Vec<[f32; 3]> = samples
-            .par_iter()
-            .filter(|v| {
-                let (da, db) = (v[0] - mode[0], v[1] - mode[1]);
-                da * da + db * db <= r0 * r0
+        let near: Vec<[f32; 3]> = (0..samples.div_ceil(CHUNK))
+            .into_par_iter()
+            .map(|c| {
+                chunk(c)
+                    .filter(|v| {
+                        let (da, db) = (v[0] - mode[0], v[1] - mode[1]);
+                        da * da + db * db <= r0 * r0
+                    })
+                    .collect::<Vec<_>>()
             })
-            .copied()
-            .collect();
+            .collect::<Vec<_>>()
+            .concat();
         let cnt = near.len();
         let fraction = cnt as f64 / counted.max(1) as f64;
         if fraction < 0.25 {
