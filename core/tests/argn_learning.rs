@@ -211,8 +211,8 @@ const FIXED_CAMERA: Jitter = Jitter {
 
 /// The goal: Acc_t >= 0.9 (the paper reports 0.98) with the target mask as a fourth channel (as
 /// `rgmp demo` trains) and a fixed camera, as in the paper's setting. Measured 1.00
-/// (2026-12-22, median position error 1.3 mm; the readout's x and y lean on the mask's
-/// centroid features: the network's share of them is under 0.1 %).
+/// (2026-12-22 and 2026-12-24, median position error 1.3 mm; the readout's x and y lean on
+/// the mask's centroid features: the network's share of them is under 0.1 %).
 #[test]
 #[ignore]
 fn argn_paper_preset_with_target_mask_fixed_camera_execution_check_on_100_new_positions() {
@@ -222,7 +222,8 @@ fn argn_paper_preset_with_target_mask_fixed_camera_execution_check_on_100_new_po
 /// The floors below are regression guards a little under what the network reaches now, not
 /// goals. With a camera shaken by ±0.6° and ±5 mm per scene, a regressor from where the target is
 /// in the image tops out near 0.81 (`argn_ceiling`); going past it needs fixed landmarks in view.
-/// Measured 0.85 (2026-12-22, median position error 11.9 mm; 0.83 with joint labels before).
+/// Measured 0.85 (2026-12-22, median position error 11.9 mm; 0.83 with joint labels before)
+/// and 0.89 (2026-12-24, 11.8 mm).
 #[test]
 #[ignore]
 fn argn_paper_preset_with_target_mask_execution_check_on_100_new_positions() {
@@ -231,7 +232,7 @@ fn argn_paper_preset_with_target_mask_execution_check_on_100_new_positions() {
 
 /// RGB only, fixed camera: the network must find the can itself, and every output is the
 /// network's. Measured 0.74 (2026-12-22, median position error 12.8 mm; 0.46 with joint labels
-/// before).
+/// before) and 0.93 (2026-12-24, 7.8 mm: the same code trained with another rounding order).
 #[test]
 #[ignore]
 fn argn_paper_preset_fixed_camera_execution_check_on_100_new_positions() {
@@ -239,7 +240,7 @@ fn argn_paper_preset_fixed_camera_execution_check_on_100_new_positions() {
 }
 
 /// RGB only, shaken camera. Measured 0.64 (2026-12-22, median position error 17.5 mm; 0.37
-/// with joint labels before).
+/// with joint labels before) and 0.70 (2026-12-24, 15.1 mm).
 #[test]
 #[ignore]
 fn argn_paper_preset_execution_check_on_100_new_positions() {
