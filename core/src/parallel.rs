@@ -23,3 +23,18 @@ pub fn on_worker<R: Send>(f: impl FnOnce() -> R + Send) -> R {
         rayon::scope(|_| f())
     }
 }
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn runs_on_a_worker_and_inline_when_already_on_one() {
+        // The test harness's threads are not rayon's.
+        assert!(rayon::current_thread_index().is_none());
+        let (outer, inner) = super::on_worker(|| {
+            let outer = rayon::current_thread_index();
+            (outer, super::on_worker(rayon::current_thread_index))
+        });
+        assert!(outer.is_some());
+        assert_eq!(outer, inner, "a nested call runs on the same worker");
+    }
+}

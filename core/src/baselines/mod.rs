@@ -396,6 +396,15 @@ pub fn train(
     tc: &TrainConfig,
     data: &[Sample],
 ) -> Result<(Baseline, TrainReport), ArgnError> {
+    // As ARGN's training: its parallel operations start from a worker ([`crate::parallel`]).
+    crate::parallel::on_worker(|| train_on_worker(cfg, tc, data))
+}
+
+fn train_on_worker(
+    cfg: &BaselineConfig,
+    tc: &TrainConfig,
+    data: &[Sample],
+) -> Result<(Baseline, TrainReport), ArgnError> {
     cfg.validate()?;
     check_common(tc, data, cfg.target_channel)?;
     let (train_set, val_set, norm) = split_and_prepare(tc, data, cfg.input_size)?;
