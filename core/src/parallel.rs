@@ -8,8 +8,9 @@
 //! none of the work. Started from a worker, the same operations split onto the worker's own
 //! queue. [`on_worker`] moves a whole step into the pool once.
 
-/// Runs `f` on a worker thread of rayon's global pool (at once, when the current thread is
-/// one already) and returns its result.
+/// Runs `f` on a rayon worker and returns its result: at once when the current thread is a
+/// worker already (of any pool: the one the caller chose then does the work), else on a
+/// worker of the global pool, the calling thread waiting.
 ///
 /// ```
 /// let inside = rgmp::parallel::on_worker(|| rayon::current_thread_index().is_some());
