@@ -377,6 +377,7 @@ impl ClassicalSegmenter {
         // its mode), in chunks of consecutive samples.
         const CHUNK: usize = 8192;
         let samples = n.div_ceil(stride);
+        let chunks = samples.div_ceil(CHUNK);
         let chunk = |c: usize| {
             (c * CHUNK..((c + 1) * CHUNK).min(samples))
                 .map(|k| f.feat(k * stride))
@@ -387,7 +388,7 @@ impl ClassicalSegmenter {
             let b = ((v[1] * BINS as f32) as usize).min(BINS - 1);
             a * BINS + b
         };
-        let (hist, counted) = (0..samples.div_ceil(CHUNK))
+        let (hist, counted) = (0..chunks)
             .into_par_iter()
             .fold(
                 || (vec![0u32; BINS * BINS], 0usize),
@@ -428,7 +429,7 @@ impl ClassicalSegmenter {
         // Refine: mean and spread of the samples within 2.5 bins of the mode (in sample order,
         // so the sums do not depend on the thread count).
         let r0 = 2.5 / BINS as f32;
-        let near: Vec<[f32; 3]> = (0..samples.div_ceil(CHUNK))
+        let near: Vec<[f32; 3]> = (0..chunks)
             .into_par_iter()
             .map(|c| {
                 chunk(c)
