@@ -34,6 +34,9 @@ enum Command {
     Demos(cmd::demos::Args),
     /// Train a skill (ARGN + GMM) from demonstrations into a skill library.
     Train(cmd::train::Args),
+    /// Pretrain an ARGN backbone on auxiliary targets (grasp point, height, grasp axis) from
+    /// simulated scenes, for `rgmp train --init`.
+    Pretrain(cmd::pretrain::Args),
     /// One GSS → ARGN → GMM step on an image with a skill library.
     Run(cmd::run::Args),
     /// Execute a joint target on a generated scene in physics: does the grasp lift and hold?
@@ -64,6 +67,7 @@ fn main() {
         Command::Collect(args) => cmd::collect::run(args),
         Command::Demos(args) => cmd::demos::run(args),
         Command::Train(args) => cmd::train::run(args),
+        Command::Pretrain(args) => cmd::pretrain::run(args),
         Command::Run(args) => cmd::run::run(args),
         Command::Execute(args) => cmd::execute::run(args),
         Command::Eval(args) => cmd::eval::run(args),

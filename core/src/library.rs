@@ -83,7 +83,9 @@ impl LibraryBuild {
             tool_space: true,
             geometry: true,
             anchored: true,
+            top_anchored: false,
             stabilize: Some(crate::calib::TableEdges::SIMULATED),
+            init: None,
         }
     }
 

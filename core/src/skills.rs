@@ -26,7 +26,9 @@
 //!     tool_space: true,
 //!     geometry: true,
 //!     anchored: true,
+//!     top_anchored: false,
 //!     stabilize: None,
+//!     init: None,
 //! };
 //! let robot = rgmp::robot::Robot::default_arm().unwrap();
 //! let model = train_skill(&robot, Skill::LiftUp, &samples, &["squashed_coke".into()], &[], &training).unwrap();
@@ -169,10 +171,12 @@ pub fn readout_summary(fit: Option<&ReadoutFit>) -> String {
         Some(f) => {
             format!(
                 "ridge on {}{} features (λ {:.0e}{}, val MSE {:.3}{})",
-                match f.inputs {
-                    argn::ReadoutInputs::All => "all",
-                    argn::ReadoutInputs::Keypoints => "keypoint",
-                    argn::ReadoutInputs::Target => "mask-only",
+                match (f.inputs, f.gss_in_readout) {
+                    (argn::ReadoutInputs::All, true) => "all",
+                    (argn::ReadoutInputs::All, false) => "the network's",
+                    (argn::ReadoutInputs::Keypoints, true) => "keypoint",
+                    (argn::ReadoutInputs::Keypoints, false) => "the network's keypoint",
+                    (argn::ReadoutInputs::Target, _) => "mask-only",
                 },
                 if f.geometry.is_some() {
                     " + GSS geometry"
@@ -335,9 +339,18 @@ pub struct SkillTraining {
     /// grasp anchor in each image ([`TargetSpace::Tool`]'s `anchored`), when every
     /// demonstration has one; otherwise in the world frame.
     pub anchored: bool,
+    /// With `geometry` and the tool space, measure an overhead grasp's tool position (and its
+    /// closing axis's bearing frame) from GSS's top of the target
+    /// ([`crate::tool_space::LabelFrame::top`]), when every demonstration has one; otherwise
+    /// in the world frame (the default).
+    pub top_anchored: bool,
     /// The table whose edges the demonstrations' images were stabilised by (recorded in
     /// `skill.json`; pass the same to [`demo_samples`]).
     pub stabilize: Option<TableEdges>,
+    /// An ARGN checkpoint folder to start from instead of fresh weights (a backbone
+    /// pretrained on auxiliary targets, [`crate::argn::pretrain`]); its architecture must be
+    /// `argn`'s. ARGN only.
+    pub init: Option<std::path::PathBuf>,
 }
 
 impl Default for SkillTraining {
@@ -351,7 +364,9 @@ impl Default for SkillTraining {
             tool_space: true,
             geometry: true,
             anchored: true,
+            top_anchored: false,
             stabilize: Some(TableEdges::SIMULATED),
+            init: None,
         }
     }
 }
@@ -803,7 +818,17 @@ pub fn train_skill(
     };
     let target_space = if cfg.tool_space && cfg.geometry {
         let frames: Vec<LabelFrame> = samples.iter().map(frame_of).collect();
-        let anchored = cfg.anchored && frames.iter().all(|f| f.anchor.is_some());
+        // Side grasps may be measured from GSS's grasp anchor, overhead grasps from its top of
+        // the target; each needs it in every demonstration.
+        let overhead = matches!(
+            TargetSpace::fit_tool(robot, &demo_targets),
+            TargetSpace::Overhead { .. }
+        );
+        let anchored = if overhead {
+            cfg.top_anchored && frames.iter().all(|f| f.top.is_some())
+        } else {
+            cfg.anchored && frames.iter().all(|f| f.anchor.is_some())
+        };
         TargetSpace::fit_tool_framed(robot, &demo_targets, &frames, anchored)
             .map_err(|e| training(e.to_string()))?
     } else if cfg.tool_space {
@@ -815,7 +840,9 @@ pub fn train_skill(
         readout: cfg.method.readout_mode(),
         world_xy_outputs: !matches!(
             target_space,
-            TargetSpace::Joints | TargetSpace::Tool { anchored: true, .. }
+            TargetSpace::Joints
+                | TargetSpace::Tool { anchored: true, .. }
+                | TargetSpace::Overhead { anchored: true, .. }
         ),
         ..cfg.train.clone()
     };
@@ -846,7 +873,23 @@ pub fn train_skill(
         &labelled
     };
     let (predictor, report) = match cfg.method.baseline() {
-        None => argn::train(&cfg.argn, &train_cfg, train_on).map(|(a, r)| (Predictor::Argn(a), r)),
+        None => match &cfg.init {
+            None => argn::train(&cfg.argn, &train_cfg, train_on),
+            Some(dir) => {
+                let init = Argn::load(dir)
+                    .map_err(|e| training(format!("the initial weights {}: {e}", dir.display())))?;
+                if init.config() != &cfg.argn {
+                    return Err(training(format!(
+                        "the initial weights {} are of another architecture than the skill's \
+                         (their config.json: {:?})",
+                        dir.display(),
+                        init.config()
+                    )));
+                }
+                argn::train_from(&init, &train_cfg, train_on)
+            }
+        }
+        .map(|(a, r)| (Predictor::Argn(a), r)),
         Some(kind) => {
             // The same image size and input channels as ARGN's config.
             let bcfg = BaselineConfig {
@@ -1174,7 +1217,9 @@ mod save_tests {
             tool_space: true,
             geometry: true,
             anchored: true,
+            top_anchored: false,
             stabilize: None,
+            init: None,
         };
         train_skill(
             &Robot::default_arm().unwrap(),
@@ -1234,7 +1279,9 @@ mod save_tests {
             tool_space: false,
             geometry,
             anchored: true,
+            top_anchored: false,
             stabilize: None,
+            init: None,
         };
         let robot = Robot::default_arm().unwrap();
         let with = train_skill(&robot, Skill::LiftUp, &samples, &[], &[], &training(true)).unwrap();

@@ -56,6 +56,13 @@ pub enum TargetSpace {
     Overhead {
         /// As in [`TargetSpace::Tool`].
         wrist_roll: f64,
+        /// The position is measured from the top of the target as GSS measured it
+        /// ([`LabelFrame::top`]: its footprint centre at its height), in the bearing frame of
+        /// that point, `[along, across, up]`, metres; the closing axis's angle is measured in
+        /// the same frame. Where the target stands is then GSS's, and how the tool sits on it
+        /// is the network's. `false` (skills written before): the world position.
+        #[serde(default)]
+        anchored: bool,
     },
     /// The tool pose ([`ToolPose`]): IK gives the joints.
     Tool {
@@ -107,6 +114,9 @@ pub struct LabelFrame {
     pub anchor: Option<[f64; 3]>,
     /// GSS's approach pitch, radians down from level.
     pub pitch: f64,
+    /// The top of the target as GSS measured it: its footprint centre at its height, world
+    /// frame (m); what an anchored overhead label is measured from.
+    pub top: Option<[f64; 3]>,
 }
 
 impl Default for TargetSpace {
@@ -129,8 +139,9 @@ pub enum ToolSpaceError {
     #[error("inverse kinematics of the predicted tool pose: {0}")]
     Ik(IkError),
     #[error(
-        "the skill's tool labels are measured from GSS's grasp anchor, and GSS measured none \
-         for this image (it needs depth and the target's side points at mid-height)"
+        "the skill's tool labels are measured from GSS's grasp anchor (side grasps: it needs \
+         depth and the target's side points at mid-height) or its top of the target (overhead \
+         grasps: its footprint and height), and GSS measured none for this image"
     )]
     NoAnchor,
 }
@@ -150,6 +161,20 @@ fn applied(turned: bool, turn: f64) -> f64 {
 
 fn bearing(p: &Vector3<f64>) -> f64 {
     p.y.atan2(p.x)
+}
+
+/// What an overhead label at world position `p` is measured from: GSS's top of the target
+/// and its bearing when `anchored`, else the world origin and the bearing of `p`.
+fn overhead_origin(
+    p: &Vector3<f64>,
+    frame: &LabelFrame,
+    anchored: bool,
+) -> Result<(Vector3<f64>, f64), ToolSpaceError> {
+    if !anchored {
+        return Ok((Vector3::zeros(), bearing(p)));
+    }
+    let top = Vector3::from(frame.top.ok_or(ToolSpaceError::NoAnchor)?);
+    Ok((top, bearing(&top)))
 }
 
 /// The yaw of a tool label's frame: the bearing of the anchor (anchored) or of the TCP at `p`,
@@ -204,7 +229,7 @@ impl TargetSpace {
     /// let p = robot.tcp(&q).translation.vector;
     /// // GSS's anchor 3 cm nearer the robot base than the tool, on its bearing.
     /// let a = p - p.xy().normalize().push(0.0) * 0.03;
-    /// let frame = LabelFrame { turn: 0.2, anchor: Some([a.x, a.y, a.z]), pitch: 0.0 };
+    /// let frame = LabelFrame { turn: 0.2, anchor: Some([a.x, a.y, a.z]), pitch: 0.0, top: None };
     /// let space = TargetSpace::fit_tool_framed(&robot, &[q], &[frame], true).unwrap();
     /// // Labelled in the frame and decoded in it: the same tool pose.
     /// let label = space.label_at(&robot, &q, &frame).unwrap();
@@ -232,10 +257,13 @@ impl TargetSpace {
             demos.len(),
             "one label frame per demonstration"
         );
-        if anchored && frames.iter().any(|f| f.anchor.is_none()) {
+        let space = Self::fit(robot, demos, Some(frames), anchored);
+        if matches!(space, TargetSpace::Tool { anchored: true, .. })
+            && frames.iter().any(|f| f.anchor.is_none())
+        {
             return Err(ToolSpaceError::NoAnchor);
         }
-        Ok(Self::fit(robot, demos, Some(frames), anchored))
+        Ok(space)
     }
 
     fn fit(
@@ -254,7 +282,12 @@ impl TargetSpace {
             -z.z > 5f64.to_radians().cos()
         });
         if down && !demos.is_empty() {
-            return TargetSpace::Overhead { wrist_roll };
+            // Anchored when every demonstration's image gave a top to measure from.
+            let anchored = anchored && (0..demos.len()).all(|i| frame(i).top.is_some());
+            return TargetSpace::Overhead {
+                wrist_roll,
+                anchored,
+            };
         }
         let locals: Vec<UnitQuaternion<f64>> = demos
             .iter()
@@ -348,11 +381,17 @@ impl TargetSpace {
     ) -> Result<[f64; DOF], ToolSpaceError> {
         Ok(match self {
             TargetSpace::Joints => q.0,
-            TargetSpace::Overhead { .. } => {
+            TargetSpace::Overhead { anchored, .. } => {
                 let t = robot.tcp(q);
                 let p = t.translation.vector;
-                let y = turn_z(-bearing(&p)) * (t.rotation * Vector3::y());
+                let (origin, b) = overhead_origin(&p, frame, *anchored)?;
+                let y = turn_z(-b) * (t.rotation * Vector3::y());
                 let phi = y.y.atan2(y.x);
+                let p = if *anchored {
+                    turn_z(-b) * (p - origin)
+                } else {
+                    p
+                };
                 [p.x, p.y, p.z, (2.0 * phi).cos(), (2.0 * phi).sin(), 0.0]
             }
             TargetSpace::Tool {
@@ -388,10 +427,16 @@ impl TargetSpace {
     pub fn tool_frame_at(&self, label: &[f64; DOF], frame: &LabelFrame) -> Option<Isometry3<f64>> {
         match self {
             TargetSpace::Joints => None,
-            TargetSpace::Overhead { .. } => {
-                let p = Vector3::new(label[0], label[1], label[2]);
+            TargetSpace::Overhead { anchored, .. } => {
+                let l = Vector3::new(label[0], label[1], label[2]);
+                let (p, b) = if *anchored {
+                    let (origin, b) = overhead_origin(&l, frame, true).ok()?;
+                    (origin + turn_z(b) * l, b)
+                } else {
+                    (l, bearing(&l))
+                };
                 let phi = label[4].atan2(label[3]) / 2.0;
-                let y = turn_z(bearing(&p)) * Vector3::new(phi.cos(), phi.sin(), 0.0);
+                let y = turn_z(b) * Vector3::new(phi.cos(), phi.sin(), 0.0);
                 Some(crate::expert::frame(p.into(), -Vector3::z(), y))
             }
             TargetSpace::Tool {
@@ -435,11 +480,13 @@ impl TargetSpace {
         if !label.iter().all(|v| v.is_finite()) {
             return Err(ToolSpaceError::NonFinite(*label));
         }
-        if matches!(self, TargetSpace::Tool { anchored: true, .. }) && frame.anchor.is_none() {
+        if matches!(self, TargetSpace::Tool { anchored: true, .. }) && frame.anchor.is_none()
+            || matches!(self, TargetSpace::Overhead { anchored: true, .. }) && frame.top.is_none()
+        {
             return Err(ToolSpaceError::NoAnchor);
         }
         let (
-            TargetSpace::Tool { wrist_roll, .. } | TargetSpace::Overhead { wrist_roll },
+            TargetSpace::Tool { wrist_roll, .. } | TargetSpace::Overhead { wrist_roll, .. },
             Some(mut tcp),
         ) = (self, self.tool_frame_at(label, frame))
         else {
@@ -549,6 +596,7 @@ mod tests {
             turn,
             anchor: None,
             pitch: 0.0,
+            top: None,
         };
         let space = TargetSpace::fit_tool_framed(&robot, &[straight], &[at(0.0)], false).unwrap();
         let tcp = robot.tcp(&straight);
@@ -587,6 +635,69 @@ mod tests {
         );
     }
 
+    /// An overhead grasp measured from GSS's top of the target: the offset in the top's
+    /// bearing frame (the same for the same grasp of a can wherever it lies), the closing
+    /// axis in that frame, and back to the same grasp; without a top, an error.
+    #[test]
+    fn an_anchored_overhead_label_is_measured_from_the_top_in_its_bearing_frame() {
+        let robot = Robot::default_arm().unwrap();
+        let mut demos = Vec::new();
+        let mut frames = Vec::new();
+        for s in 0..6 {
+            let scene =
+                Scene::generate(&SceneConfig::new(4_700 + s, &["squashed_coke"]), &robot).unwrap();
+            let Ok(plan) = expert::plan(&scene, &robot, 0, Skill::LiftUp) else {
+                continue;
+            };
+            let p = robot.tcp(&plan.joints).translation.vector;
+            // A top 1 cm above the tool and 2 cm farther out along its bearing.
+            let b = p.y.atan2(p.x);
+            let top = p + Vector3::new(b.cos(), b.sin(), 0.0) * 0.02 + Vector3::z() * 0.01;
+            demos.push(plan.joints);
+            frames.push(LabelFrame {
+                top: Some([top.x, top.y, top.z]),
+                ..LabelFrame::default()
+            });
+        }
+        assert!(demos.len() >= 4);
+        let space = TargetSpace::fit_tool_framed(&robot, &demos, &frames, true).unwrap();
+        assert!(matches!(
+            space,
+            TargetSpace::Overhead { anchored: true, .. }
+        ));
+        for (q, f) in demos.iter().zip(&frames) {
+            let label = space.label_at(&robot, q, f).unwrap();
+            assert!(
+                (label[0] + 0.02).abs() < 1e-3 && label[1].abs() < 1e-3,
+                "{label:?}"
+            );
+            assert!((label[2] + 0.01).abs() < 1e-9, "{label:?}");
+            assert!((label[3].hypot(label[4]) - 1.0).abs() < 1e-9);
+            let back = space.joints_at(&robot, &label, f).unwrap();
+            let d = robot.tcp(&back).translation.vector - robot.tcp(q).translation.vector;
+            assert!(d.norm() < 2e-3, "{} m", d.norm());
+        }
+        let bare = LabelFrame::default();
+        assert!(matches!(
+            space.label_at(&robot, &demos[0], &bare),
+            Err(ToolSpaceError::NoAnchor)
+        ));
+        assert!(matches!(
+            space.joints_at(&robot, &[0.0; DOF], &bare),
+            Err(ToolSpaceError::NoAnchor)
+        ));
+        // Without a top in every image: the world position, as before.
+        let unanchored =
+            TargetSpace::fit_tool_framed(&robot, &demos, &vec![bare; demos.len()], true);
+        assert!(matches!(
+            unanchored,
+            Ok(TargetSpace::Overhead {
+                anchored: false,
+                ..
+            })
+        ));
+    }
+
     /// An anchored label is the tool's offset from the anchor in the approach frame: decoded
     /// in the same frame it is the same grasp, and without an anchor it is an error, not a
     /// world position.
@@ -610,6 +721,7 @@ mod tests {
                 turn,
                 anchor: Some([a.x, a.y, a.z]),
                 pitch: 0.0,
+                top: None,
             });
         }
         let space = TargetSpace::fit_tool_framed(&robot, &demos, &frames, true).unwrap();
@@ -657,6 +769,7 @@ mod tests {
                 turn: wrap(yaw - a.y.atan2(a.x)),
                 anchor: Some([a.x, a.y, a.z]),
                 pitch,
+                top: None,
             }
         };
         let plan = |name: &str, seed: u64| {

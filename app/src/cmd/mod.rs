@@ -10,6 +10,7 @@ pub mod execute;
 pub mod gmm;
 pub mod gss;
 pub mod paper;
+pub mod pretrain;
 pub mod run;
 pub mod scene;
 pub mod train;

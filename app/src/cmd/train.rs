@@ -66,11 +66,26 @@ pub struct Args {
     /// geometry of the target (footprint centre, height, axis), which it reads by default.
     #[arg(long)]
     pub no_geometry: bool,
+    /// Fit ARGN's readout on the network's own features only: the target mask's features and
+    /// GSS's geometry reach the prediction only through the network (its input channel and
+    /// head), not beside it in the readout.
+    #[arg(long)]
+    pub network_readout: bool,
     /// Label a side grasp's tool position in the world frame, not from GSS's grasp anchor (the
     /// near face of the target at mid-height, measured in each image: the default when every
     /// demonstration has one).
     #[arg(long)]
     pub no_anchor: bool,
+    /// Label an overhead grasp's tool position from GSS's top of the target (its footprint
+    /// centre at its height, measured in each image) in that point's bearing frame, instead
+    /// of in the world frame.
+    #[arg(long)]
+    pub top_anchor: bool,
+    /// Start ARGN from this checkpoint folder's weights (a backbone made by `rgmp pretrain`)
+    /// instead of fresh ones; the network is then its architecture (--preset, --size, --head
+    /// and --target-channel must match it).
+    #[arg(long)]
+    pub init: Option<PathBuf>,
     /// Mixture components of the GMM.
     #[arg(long, default_value_t = 6)]
     pub gmm_k: usize,
@@ -141,6 +156,7 @@ pub fn run(args: Args) -> Result<()> {
                 view_shift_px: args.view_shift_px,
                 ..Augment::default()
             },
+            gss_in_readout: !args.network_readout,
             ..Default::default()
         },
         gmm_k: args.gmm_k,
@@ -148,8 +164,16 @@ pub fn run(args: Args) -> Result<()> {
         tool_space: !args.joint_space,
         geometry: !args.no_geometry,
         anchored: !args.no_anchor,
+        top_anchored: args.top_anchor,
         stabilize,
+        init: args.init.clone(),
     };
+    if training.init.is_some() && args.method != Method::Argn {
+        bail!(
+            "--init starts ARGN's training; --method {} trains no ARGN",
+            args.method
+        );
+    }
     let sources: Vec<String> = args.demos.iter().map(|p| p.display().to_string()).collect();
     let robot = Robot::default_arm().context("loading the embedded robot")?;
     let model = train_skill(

@@ -166,6 +166,7 @@ impl TargetGeometry {
             turn: self.approach_turn(),
             anchor: self.anchor,
             pitch: self.pitch,
+            top: Some([self.features[0], self.features[1], self.features[2]]),
         }
     }
 

@@ -41,6 +41,7 @@ pub(crate) mod model;
 pub mod ops;
 pub mod optim;
 mod predict;
+pub mod pretrain;
 pub mod train;
 mod view;
 
@@ -50,8 +51,8 @@ pub use config::{ArgnConfig, Head, Preset};
 pub use data::{Augment, Normalization, ResizedImage, Sample};
 pub use predict::{Argn, DecayMap, PredictOptions, Prediction, Timings};
 pub use train::{
-    train, EpochStats, OutputReadout, ReadoutFit, ReadoutInputs, ReadoutMode, TrainConfig,
-    TrainReport,
+    train, train_from, EpochStats, OutputReadout, ReadoutFit, ReadoutInputs, ReadoutMode,
+    TrainConfig, TrainReport,
 };
 
 use std::path::PathBuf;

@@ -62,6 +62,16 @@ pub struct TrainConfig {
     /// put a hand at bearing −38° 40–65 mm off.
     #[serde(default)]
     pub world_xy_outputs: bool,
+    /// Let ARGN's refit readout read the target mask's own features (its centroid's cubic,
+    /// size and spread) and GSS's geometry beside the network's. Off, the mask reaches the
+    /// prediction only through the network: its input channel, and the head's layer over the
+    /// keypoints and those features. The `mask-poly` baseline reads them either way.
+    #[serde(default = "default_true")]
+    pub gss_in_readout: bool,
+}
+
+fn default_true() -> bool {
+    true
 }
 
 /// What the keypoint head's joint readout is fitted on.
@@ -98,6 +108,7 @@ impl Default for TrainConfig {
             csv: None,
             readout: ReadoutMode::Network,
             world_xy_outputs: false,
+            gss_in_readout: true,
         }
     }
 }
@@ -173,6 +184,10 @@ pub struct ReadoutFit {
     /// files: empty (all six used that choice).
     #[serde(default)]
     pub per_output: Vec<OutputReadout>,
+    /// The target mask's features and GSS's geometry could join the network's
+    /// ([`TrainConfig::gss_in_readout`]). Older files: they could.
+    #[serde(default = "default_true")]
+    pub gss_in_readout: bool,
 }
 
 /// How one output of a refit readout was fitted.
@@ -304,23 +319,24 @@ fn mean_and_variance(values: &[f64]) -> (f64, f64) {
 }
 
 /// The ridge refit of [`ReadoutFit`] (or, for [`ReadoutMode::MaskPoly`], the baseline's only
-/// fit); leaves the network unchanged when it does not help.
+/// fit), by `tc`'s readout settings; leaves the network unchanged when it does not help.
 fn refit_readout(
     argn: &Argn,
     train_set: &Prepared,
     val_set: &Prepared,
-    batch: usize,
     val_mse_before: Option<f64>,
-    mode: ReadoutMode,
-    world_xy_outputs: bool,
+    tc: &TrainConfig,
 ) -> Result<Option<ReadoutFit>, ArgnError> {
+    let (batch, mode) = (tc.batch_size, tc.readout);
+    let (world_xy_outputs, gss_in_readout) = (tc.world_xy_outputs, tc.gss_in_readout);
     // GSS's geometry joins when every sample has it, each feature standardised over the
     // training split so that one ridge strength means the same for all of them.
-    let with_geometry = train_set
-        .geometry
-        .iter()
-        .chain(&val_set.geometry)
-        .all(Option::is_some)
+    let with_geometry = (gss_in_readout || mode == ReadoutMode::MaskPoly)
+        && train_set
+            .geometry
+            .iter()
+            .chain(&val_set.geometry)
+            .all(Option::is_some)
         && !train_set.geometry.is_empty();
     let geometry_scale: Option<GeometryScale> = with_geometry.then(|| {
         let stats: [(f64, f64); GEOMETRY_FEATURES] = std::array::from_fn(|k| {
@@ -357,10 +373,22 @@ fn refit_readout(
         n - 1..n - 1
     };
     let keypoints = argn.net.readout_hidden_columns().end;
+    // What GSS says about the target, for ARGN's readouts to leave out when told to.
+    let gss_own: Vec<usize> = argn
+        .net
+        .readout_target_columns()
+        .into_iter()
+        .flatten()
+        .chain(geometry_cols.clone())
+        .collect();
+    let network_only = |cols: std::ops::Range<usize>| -> Vec<usize> {
+        cols.filter(|c| gss_in_readout || !gss_own.contains(c))
+            .collect()
+    };
     let subsets: Vec<(ReadoutInputs, Vec<usize>)> = match mode {
         ReadoutMode::Network => vec![
-            (ReadoutInputs::All, (0..n).collect()),
-            (ReadoutInputs::Keypoints, (keypoints..n).collect()),
+            (ReadoutInputs::All, network_only(0..n)),
+            (ReadoutInputs::Keypoints, network_only(keypoints..n)),
         ],
         ReadoutMode::MaskPoly => {
             let Some(target) = argn.net.readout_target_columns() else {
@@ -396,7 +424,7 @@ fn refit_readout(
     };
     // ARGN's readouts may shrink the target mask's columns by their own strength.
     let target_lambdas: Vec<Option<f64>> = match (mode, &target_cols) {
-        (ReadoutMode::Network, Some(_)) => std::iter::once(None)
+        (ReadoutMode::Network, Some(_)) if gss_in_readout => std::iter::once(None)
             .chain(RIDGE_LAMBDAS.map(Some))
             .collect(),
         _ => vec![None],
@@ -551,6 +579,7 @@ fn refit_readout(
         val_mse,
         samples: p_all.nrows(),
         geometry,
+        gss_in_readout: gss_in_readout || mode == ReadoutMode::MaskPoly,
         per_output: per_output
             .iter()
             .zip(network_share)
@@ -950,32 +979,43 @@ pub fn train(
     data: &[Sample],
 ) -> Result<(Argn, TrainReport), ArgnError> {
     // Thousands of parallel operations: start them from a worker ([`crate::parallel`]).
-    crate::parallel::on_worker(|| train_on_worker(config, tc, data))
+    crate::parallel::on_worker(|| train_on_worker(config, tc, data, None))
+}
+
+/// Trains a network that starts from `init`'s weights (a pretrained backbone,
+/// [`super::pretrain`]) on `data`: the same architecture, `init`'s pixel normalisation (its
+/// features were learnt on it), targets standardised over `data`. `init` is unchanged.
+pub fn train_from(
+    init: &Argn,
+    tc: &TrainConfig,
+    data: &[Sample],
+) -> Result<(Argn, TrainReport), ArgnError> {
+    crate::parallel::on_worker(|| train_on_worker(init.config(), tc, data, Some(init)))
 }
 
 fn train_on_worker(
     config: &ArgnConfig,
     tc: &TrainConfig,
     data: &[Sample],
+    init: Option<&Argn>,
 ) -> Result<(Argn, TrainReport), ArgnError> {
     config.validate()?;
     check(config, tc, data)?;
-    let (train_set, val_set, norm) = split_and_prepare(tc, data, config.input_size)?;
+    let (train_set, val_set, mut norm) = split_and_prepare(tc, data, config.input_size)?;
+    if let Some(init) = init {
+        norm.pixel_mean = init.norm.pixel_mean;
+        norm.pixel_std = init.norm.pixel_std;
+    }
     let argn = Argn::new(config, norm, tc.seed)?;
+    if let Some(init) = init {
+        argn.restore(&init.snapshot()?)?;
+    }
     let fitted = fit(&argn, tc, trained_epochs(tc), &train_set, &val_set)?;
     let mut best_score = fitted.best_score;
     let readout = if val_set.planes.is_empty() {
         None
     } else {
-        refit_readout(
-            &argn,
-            &train_set,
-            &val_set,
-            tc.batch_size,
-            best_score,
-            tc.readout,
-            tc.world_xy_outputs,
-        )?
+        refit_readout(&argn, &train_set, &val_set, best_score, tc)?
     };
     if let Some(r) = &readout {
         best_score = Some(r.val_mse);
@@ -1132,6 +1172,40 @@ mod tests {
         assert_eq!(lines[0], "epoch,train_loss,val_mse,learning_rate,seconds");
         assert_eq!(lines.len(), 3);
         assert!(lines[1].starts_with("1,"));
+    }
+
+    #[test]
+    fn training_from_weights_starts_from_them() {
+        let data = samples(10);
+        let tc = TrainConfig {
+            epochs: 2,
+            batch_size: 4,
+            progress: false,
+            ..Default::default()
+        };
+        let (init, _) = train(&small_cfg(), &tc, &data).unwrap();
+        // No step moves an f32 weight by a learning rate of 1e-30 (nor the decoupled decay):
+        // the trained network's parameters are the initial ones, not a fresh initialisation's.
+        let frozen = TrainConfig {
+            learning_rate: 1e-30,
+            val_fraction: 0.0,
+            seed: 9,
+            ..tc.clone()
+        };
+        let values = |a: &Argn| -> Vec<Vec<f32>> {
+            a.trainable_vars()
+                .iter()
+                .map(|v| v.flatten_all().unwrap().to_vec1::<f32>().unwrap())
+                .collect()
+        };
+        let (from, _) = train_from(&init, &frozen, &data).unwrap();
+        assert_eq!(values(&from), values(&init));
+        assert_eq!(
+            from.normalization().pixel_mean,
+            init.normalization().pixel_mean
+        );
+        let (fresh, _) = train(&small_cfg(), &frozen, &data).unwrap();
+        assert_ne!(values(&fresh), values(&init));
     }
 
     #[test]

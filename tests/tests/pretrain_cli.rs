@@ -1,0 +1,101 @@
+//! `rgmp pretrain` makes a backbone that `rgmp train --init` starts from; a backbone of another
+//! architecture, or a folder that is none, is refused with the folder named.
+
+use rgmp_tests::{rgmp, run_ok};
+use std::path::Path;
+
+fn sample_mcap() -> String {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../recordings/fanta_side_grasp.mcap")
+        .display()
+        .to_string()
+}
+
+fn train_args<'a>(sample: &'a str, init: &'a str, preset: &'a str) -> Vec<&'a str> {
+    vec![
+        "train",
+        "--demos",
+        sample,
+        "--skill",
+        "side_grasp",
+        "--out",
+        "lib",
+        "--preset",
+        preset,
+        "--size",
+        "32",
+        "--target-channel",
+        "--epochs",
+        "2",
+        "--network-readout",
+        "--init",
+        init,
+        "--quiet",
+    ]
+}
+
+#[test]
+fn a_pretrained_backbone_starts_a_skills_training_and_a_mismatch_is_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let out = run_ok(
+        d,
+        &[
+            "pretrain",
+            "--out",
+            "pre",
+            "--scenes",
+            "12",
+            "--epochs",
+            "1",
+            "--preset",
+            "tiny",
+            "--size",
+            "32",
+            "--batch-size",
+            "4",
+            "--quiet",
+        ],
+    );
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(text.contains("pretrained tiny on"), "{text}");
+    for f in ["model.safetensors", "config.json", "normalization.json"] {
+        assert!(d.join("pre").join(f).is_file(), "{f}");
+    }
+
+    let sample = sample_mcap();
+    let out = run_ok(d, &train_args(&sample, "pre", "tiny"));
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(text.contains("trained side_grasp"), "{text}");
+    let meta: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(d.join("lib/side_grasp/skill.json")).unwrap(),
+    )
+    .unwrap();
+    // A refit readout, when kept, read the network's features only.
+    if !meta["readout"].is_null() {
+        assert_eq!(
+            meta["readout"]["gss_in_readout"], false,
+            "{}",
+            meta["readout"]
+        );
+    }
+
+    // The backbone is tiny; a small skill cannot start from it.
+    let out = rgmp(d)
+        .args(train_args(&sample, "pre", "small"))
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("pre") && err.contains("architecture"), "{err}");
+
+    // A folder that is no checkpoint.
+    std::fs::create_dir(d.join("empty")).unwrap();
+    let out = rgmp(d)
+        .args(train_args(&sample, "empty", "tiny"))
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("empty") && !err.contains("panicked"), "{err}");
+}
