@@ -45,7 +45,7 @@ fn a_pretrained_backbone_starts_a_skills_training_and_a_mismatch_is_refused() {
             "--out",
             "pre",
             "--scenes",
-            "12",
+            "8",
             "--epochs",
             "1",
             "--preset",
