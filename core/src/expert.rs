@@ -50,12 +50,7 @@ pub fn grasp_spec(scene: &Scene, object: usize, skill: Skill) -> GraspSpec {
     if o.grasp.skill == skill {
         return o.grasp;
     }
-    let top = o
-        .parts
-        .iter()
-        .flat_map(|p| p.shape.corners())
-        .map(|c| c.z)
-        .fold(0.0, f64::max);
+    let top = o.top();
     match skill {
         Skill::SideGrasp => GraspSpec {
             skill,

@@ -63,6 +63,12 @@ pub enum TargetSpace {
         /// is the network's. `false` (skills written before): the world position.
         #[serde(default)]
         anchored: bool,
+        /// With `anchored`: the closing axis's angle is measured from GSS's footprint axis
+        /// ([`LabelFrame::axis`]) instead of the bearing, chosen when the demonstrations'
+        /// closing axes line up with it better (a lying can: the fingers close across its
+        /// body). `false` (skills written before): from the bearing.
+        #[serde(default)]
+        axis_framed: bool,
     },
     /// The tool pose ([`ToolPose`]): IK gives the joints.
     Tool {
@@ -117,6 +123,10 @@ pub struct LabelFrame {
     /// The top of the target as GSS measured it: its footprint centre at its height, world
     /// frame (m); what an anchored overhead label is measured from.
     pub top: Option<[f64; 3]>,
+    /// The world angle of the target's footprint axis as GSS measured it (radians, a line),
+    /// when its footprint is elongated; what an `axis_framed` overhead label's closing axis
+    /// is measured from.
+    pub axis: Option<f64>,
 }
 
 impl Default for TargetSpace {
@@ -141,7 +151,8 @@ pub enum ToolSpaceError {
     #[error(
         "the skill's tool labels are measured from GSS's grasp anchor (side grasps: it needs \
          depth and the target's side points at mid-height) or its top of the target (overhead \
-         grasps: its footprint and height), and GSS measured none for this image"
+         grasps: its footprint and height, and the footprint's axis when the closing axis is \
+         measured from it), and GSS measured none for this image"
     )]
     NoAnchor,
 }
@@ -175,6 +186,16 @@ fn overhead_origin(
     }
     let top = Vector3::from(frame.top.ok_or(ToolSpaceError::NoAnchor)?);
     Ok((top, bearing(&top)))
+}
+
+/// The angle an overhead label's closing axis is measured from: GSS's footprint axis when
+/// `axis_framed`, else the bearing `b`.
+fn closing_reference(b: f64, frame: &LabelFrame, axis_framed: bool) -> Result<f64, ToolSpaceError> {
+    if axis_framed {
+        frame.axis.ok_or(ToolSpaceError::NoAnchor)
+    } else {
+        Ok(b)
+    }
 }
 
 /// The yaw of a tool label's frame: the bearing of the anchor (anchored) or of the TCP at `p`,
@@ -229,7 +250,7 @@ impl TargetSpace {
     /// let p = robot.tcp(&q).translation.vector;
     /// // GSS's anchor 3 cm nearer the robot base than the tool, on its bearing.
     /// let a = p - p.xy().normalize().push(0.0) * 0.03;
-    /// let frame = LabelFrame { turn: 0.2, anchor: Some([a.x, a.y, a.z]), pitch: 0.0, top: None };
+    /// let frame = LabelFrame { turn: 0.2, anchor: Some([a.x, a.y, a.z]), pitch: 0.0, top: None, axis: None };
     /// let space = TargetSpace::fit_tool_framed(&robot, &[q], &[frame], true).unwrap();
     /// // Labelled in the frame and decoded in it: the same tool pose.
     /// let label = space.label_at(&robot, &q, &frame).unwrap();
@@ -282,11 +303,31 @@ impl TargetSpace {
             -z.z > 5f64.to_radians().cos()
         });
         if down && !demos.is_empty() {
-            // Anchored when every demonstration's image gave a top to measure from.
+            // Anchored when every demonstration's image gave a top to measure from; measured
+            // from the footprint's axis when every one gave an axis and the closing axes
+            // agree better relative to it than to the bearing (the mean length of their
+            // doubled-angle unit vectors).
             let anchored = anchored && (0..demos.len()).all(|i| frame(i).top.is_some());
+            let agreement = |reference: &dyn Fn(usize, &Vector3<f64>) -> Option<f64>| {
+                let (mut c, mut s) = (0.0, 0.0);
+                for (i, q) in demos.iter().enumerate() {
+                    let t = robot.tcp(q);
+                    let y = t.rotation * Vector3::y();
+                    let r = reference(i, &t.translation.vector)?;
+                    let phi = y.y.atan2(y.x) - r;
+                    (c, s) = (c + (2.0 * phi).cos(), s + (2.0 * phi).sin());
+                }
+                Some(c.hypot(s) / demos.len() as f64)
+            };
+            let to_axis = agreement(&|i, _| frame(i).axis);
+            let to_bearing =
+                agreement(&|i, p| Some(frame(i).top.map_or(bearing(p), |a| a[1].atan2(a[0]))));
+            let axis_framed =
+                anchored && matches!((to_axis, to_bearing), (Some(a), Some(b)) if a > b);
             return TargetSpace::Overhead {
                 wrist_roll,
                 anchored,
+                axis_framed,
             };
         }
         let locals: Vec<UnitQuaternion<f64>> = demos
@@ -381,11 +422,16 @@ impl TargetSpace {
     ) -> Result<[f64; DOF], ToolSpaceError> {
         Ok(match self {
             TargetSpace::Joints => q.0,
-            TargetSpace::Overhead { anchored, .. } => {
+            TargetSpace::Overhead {
+                anchored,
+                axis_framed,
+                ..
+            } => {
                 let t = robot.tcp(q);
                 let p = t.translation.vector;
                 let (origin, b) = overhead_origin(&p, frame, *anchored)?;
-                let y = turn_z(-b) * (t.rotation * Vector3::y());
+                let r = closing_reference(b, frame, *axis_framed)?;
+                let y = turn_z(-r) * (t.rotation * Vector3::y());
                 let phi = y.y.atan2(y.x);
                 let p = if *anchored {
                     turn_z(-b) * (p - origin)
@@ -427,7 +473,11 @@ impl TargetSpace {
     pub fn tool_frame_at(&self, label: &[f64; DOF], frame: &LabelFrame) -> Option<Isometry3<f64>> {
         match self {
             TargetSpace::Joints => None,
-            TargetSpace::Overhead { anchored, .. } => {
+            TargetSpace::Overhead {
+                anchored,
+                axis_framed,
+                ..
+            } => {
                 let l = Vector3::new(label[0], label[1], label[2]);
                 let (p, b) = if *anchored {
                     let (origin, b) = overhead_origin(&l, frame, true).ok()?;
@@ -435,8 +485,9 @@ impl TargetSpace {
                 } else {
                     (l, bearing(&l))
                 };
+                let r = closing_reference(b, frame, *axis_framed).ok()?;
                 let phi = label[4].atan2(label[3]) / 2.0;
-                let y = turn_z(b) * Vector3::new(phi.cos(), phi.sin(), 0.0);
+                let y = turn_z(r) * Vector3::new(phi.cos(), phi.sin(), 0.0);
                 Some(crate::expert::frame(p.into(), -Vector3::z(), y))
             }
             TargetSpace::Tool {
@@ -482,6 +533,13 @@ impl TargetSpace {
         }
         if matches!(self, TargetSpace::Tool { anchored: true, .. }) && frame.anchor.is_none()
             || matches!(self, TargetSpace::Overhead { anchored: true, .. }) && frame.top.is_none()
+            || matches!(
+                self,
+                TargetSpace::Overhead {
+                    axis_framed: true,
+                    ..
+                }
+            ) && frame.axis.is_none()
         {
             return Err(ToolSpaceError::NoAnchor);
         }
@@ -526,6 +584,37 @@ mod tests {
     use super::*;
     use crate::scene::{Scene, SceneConfig};
     use crate::{expert, Skill};
+
+    /// `label`, decoded in `frame`, is `q`'s tool position again (to 2 mm).
+    fn assert_decodes_to(
+        robot: &Robot,
+        space: &TargetSpace,
+        q: &JointTarget,
+        label: &[f64; DOF],
+        frame: &LabelFrame,
+    ) {
+        let back = space.joints_at(robot, label, frame).unwrap();
+        let d = robot.tcp(&back).translation.vector - robot.tcp(q).translation.vector;
+        assert!(d.norm() < 2e-3, "{} m", d.norm());
+    }
+
+    /// Without what an anchored space measures from, `q` has no label and `label` no joints.
+    fn assert_needs_its_anchor(
+        robot: &Robot,
+        space: &TargetSpace,
+        q: &JointTarget,
+        label: &[f64; DOF],
+    ) {
+        let bare = LabelFrame::default();
+        assert!(matches!(
+            space.label_at(robot, q, &bare),
+            Err(ToolSpaceError::NoAnchor)
+        ));
+        assert!(matches!(
+            space.joints_at(robot, label, &bare),
+            Err(ToolSpaceError::NoAnchor)
+        ));
+    }
 
     /// The expert's targets of every skill, labelled and decoded again, put the tool where
     /// they did: the label loses nothing IK cannot give back.
@@ -597,6 +686,7 @@ mod tests {
             anchor: None,
             pitch: 0.0,
             top: None,
+            axis: None,
         };
         let space = TargetSpace::fit_tool_framed(&robot, &[straight], &[at(0.0)], false).unwrap();
         let tcp = robot.tcp(&straight);
@@ -633,6 +723,58 @@ mod tests {
             plain.label_at(&robot, &straight, &at(0.3)).unwrap(),
             plain.label(&robot, &straight).unwrap()
         );
+    }
+
+    /// A lying can's closing axis measured from its footprint's axis: the demonstrations line
+    /// up with it (the fingers close across the body), so the space picks it, and every label's
+    /// doubled angle is then the same; decoded, the same grasp.
+    #[test]
+    fn a_lying_cans_closing_axis_is_measured_from_its_footprint_axis() {
+        let robot = Robot::default_arm().unwrap();
+        let (mut demos, mut frames) = (Vec::new(), Vec::new());
+        for s in 0..8 {
+            let scene =
+                Scene::generate(&SceneConfig::new(4_800 + s, &["squashed_coke"]), &robot).unwrap();
+            let Ok(plan) = expert::plan(&scene, &robot, 0, Skill::LiftUp) else {
+                continue;
+            };
+            let o = &scene.objects[0];
+            let body = o.world_from_object.rotation * Vector3::x();
+            let p = o.position();
+            demos.push(plan.joints);
+            frames.push(LabelFrame {
+                top: Some([p.x, p.y, o.top()]),
+                axis: Some(body.y.atan2(body.x)),
+                ..LabelFrame::default()
+            });
+        }
+        assert!(demos.len() >= 5);
+        let space = TargetSpace::fit_tool_framed(&robot, &demos, &frames, true).unwrap();
+        assert!(
+            matches!(
+                space,
+                TargetSpace::Overhead {
+                    anchored: true,
+                    axis_framed: true,
+                    ..
+                }
+            ),
+            "{space:?}"
+        );
+        for (q, f) in demos.iter().zip(&frames) {
+            let label = space.label_at(&robot, q, f).unwrap();
+            // Across the body: 90° from the axis, a doubled angle of 180°.
+            assert!((label[3] + 1.0).abs() < 1e-3, "{label:?}");
+            assert_decodes_to(&robot, &space, q, &label, f);
+        }
+        let no_axis = LabelFrame {
+            axis: None,
+            ..frames[0]
+        };
+        assert!(matches!(
+            space.joints_at(&robot, &[0.0, 0.0, 0.0, -1.0, 0.0, 0.0], &no_axis),
+            Err(ToolSpaceError::NoAnchor)
+        ));
     }
 
     /// An overhead grasp measured from GSS's top of the target: the offset in the top's
@@ -673,19 +815,10 @@ mod tests {
             );
             assert!((label[2] + 0.01).abs() < 1e-9, "{label:?}");
             assert!((label[3].hypot(label[4]) - 1.0).abs() < 1e-9);
-            let back = space.joints_at(&robot, &label, f).unwrap();
-            let d = robot.tcp(&back).translation.vector - robot.tcp(q).translation.vector;
-            assert!(d.norm() < 2e-3, "{} m", d.norm());
+            assert_decodes_to(&robot, &space, q, &label, f);
         }
+        assert_needs_its_anchor(&robot, &space, &demos[0], &[0.0; DOF]);
         let bare = LabelFrame::default();
-        assert!(matches!(
-            space.label_at(&robot, &demos[0], &bare),
-            Err(ToolSpaceError::NoAnchor)
-        ));
-        assert!(matches!(
-            space.joints_at(&robot, &[0.0; DOF], &bare),
-            Err(ToolSpaceError::NoAnchor)
-        ));
         // Without a top in every image: the world position, as before.
         let unanchored =
             TargetSpace::fit_tool_framed(&robot, &demos, &vec![bare; demos.len()], true);
@@ -722,6 +855,7 @@ mod tests {
                 anchor: Some([a.x, a.y, a.z]),
                 pitch: 0.0,
                 top: None,
+                axis: None,
             });
         }
         let space = TargetSpace::fit_tool_framed(&robot, &demos, &frames, true).unwrap();
@@ -732,19 +866,10 @@ mod tests {
             // the anchor's bearing, which the frame uses, and the tool's, which placed it).
             assert!((label[0] - 0.033).abs() < 1e-4, "{label:?}");
             assert!(label[1].abs() < 1e-3 && label[2].abs() < 1e-9, "{label:?}");
-            let back = space.joints_at(&robot, &label, f).unwrap();
-            let d = robot.tcp(&back).translation.vector - robot.tcp(q).translation.vector;
-            assert!(d.norm() < 2e-3, "{} m", d.norm());
+            assert_decodes_to(&robot, &space, q, &label, f);
         }
+        assert_needs_its_anchor(&robot, &space, &demos[0], &[0.033, 0.0, 0.0, 0.0, 0.0, 0.0]);
         let bare = LabelFrame::default();
-        assert!(matches!(
-            space.label_at(&robot, &demos[0], &bare),
-            Err(ToolSpaceError::NoAnchor)
-        ));
-        assert!(matches!(
-            space.joints_at(&robot, &[0.033, 0.0, 0.0, 0.0, 0.0, 0.0], &bare),
-            Err(ToolSpaceError::NoAnchor)
-        ));
         assert!(matches!(
             TargetSpace::fit_tool_framed(&robot, &demos[..1], &[bare], true),
             Err(ToolSpaceError::NoAnchor)
@@ -770,6 +895,7 @@ mod tests {
                 anchor: Some([a.x, a.y, a.z]),
                 pitch,
                 top: None,
+                axis: None,
             }
         };
         let plan = |name: &str, seed: u64| {

@@ -167,7 +167,18 @@ impl TargetGeometry {
             anchor: self.anchor,
             pitch: self.pitch,
             top: Some([self.features[0], self.features[1], self.features[2]]),
+            axis: self.footprint_axis(),
         }
+    }
+
+    /// The world angle of the footprint's elongated axis (radians; a line, so ψ and ψ + π are
+    /// one), when the footprint is elongated enough for its axis to be in full
+    /// ([`AXIS_FADE`]); `None` for a round one and for an upright cylinder.
+    pub fn footprint_axis(&self) -> Option<f64> {
+        let f = &self.features;
+        let (along, across) = (f[5], f[6]);
+        let b = f[4].atan2(f[3]);
+        (along.hypot(across) > 0.999).then(|| 0.5 * (across.atan2(along) + 2.0 * b))
     }
 
     /// From GSS's cues of the target; `None` when GSS measured no metric footprint.

@@ -54,12 +54,7 @@ pub const AUX_NAMES: [&str; DOF] = [
 /// unit vector; `(0, 0)` when any yaw does (an upright can).
 pub fn auxiliary_target(object: &Object) -> [f64; DOF] {
     let g = object.world_from_object * object.grasp.point;
-    let top = object
-        .parts
-        .iter()
-        .flat_map(|p| p.shape.corners())
-        .map(|c| c.z)
-        .fold(0.0, f64::max);
+    let top = object.top();
     let axis = match (object.grasp.close_across, object.grasp.approach) {
         (Some(a), _) | (None, Approach::Fixed(a)) => Some(a),
         (None, Approach::Faces) => Some(k::nalgebra::Vector3::x()),

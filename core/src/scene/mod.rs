@@ -184,6 +184,15 @@ impl Object {
         Point3::from(self.world_from_object.translation.vector)
     }
 
+    /// Height of its highest point above the table, metres.
+    pub fn top(&self) -> f64 {
+        self.parts
+            .iter()
+            .flat_map(|p| p.shape.corners())
+            .map(|c| c.z)
+            .fold(0.0, f64::max)
+    }
+
     /// Yaw about world z, radians.
     pub fn yaw(&self) -> f64 {
         self.world_from_object.rotation.euler_angles().2
