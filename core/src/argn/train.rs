@@ -510,7 +510,9 @@ fn refit_readout(
         return Ok(None);
     };
     let val_mse = mean(&per_output.iter().map(|c| c.val_mse).collect::<Vec<_>>());
-    if val_mse_before.is_some_and(|before| val_mse >= before) {
+    // A readout told to leave GSS out is kept either way: the gradient-trained head's skip
+    // layer reads the target mask's features too.
+    if gss_in_readout && val_mse_before.is_some_and(|before| val_mse >= before) {
         return Ok(None);
     }
     // Each output's candidate, fitted again on every demonstration.
@@ -1277,10 +1279,9 @@ mod tests {
         assert!(spatial.readout.is_none());
     }
 
-    #[test]
-    fn mask_poly_fits_only_the_mask_and_trains_no_epoch() {
-        // The label is where a square mask is; the image says nothing (all the same colour).
-        let data: Vec<Sample> = (0..20)
+    /// Samples whose label is where a square mask is; the image says nothing (one colour).
+    fn square_mask_samples(n: usize) -> Vec<Sample> {
+        (0..n)
             .map(|i| {
                 let (x0, y0) = (2 + (i * 7) % 24, 3 + (i * 5) % 22);
                 let mask = image::GrayImage::from_fn(40, 40, |x, y| {
@@ -1296,7 +1297,42 @@ mod tests {
                     target: JointTarget([cx / 40.0, cy / 40.0, 0.3, cx * cy / 1600.0, 0.1, 0.2]),
                 }
             })
-            .collect();
+            .collect()
+    }
+
+    #[test]
+    fn a_readout_told_to_leave_gss_out_reads_the_networks_features_only() {
+        let data = square_mask_samples(20);
+        let mut cfg = small_cfg();
+        cfg.head = crate::argn::Head::Keypoints;
+        cfg.target_channel = true;
+        let tc = |gss_in_readout: bool| TrainConfig {
+            epochs: 2,
+            batch_size: 4,
+            progress: false,
+            gss_in_readout,
+            ..Default::default()
+        };
+        let shares = |fit: &ReadoutFit| -> Vec<f64> {
+            fit.per_output
+                .iter()
+                .map(|o| o.network_share.unwrap())
+                .collect()
+        };
+        let (_, alone) = train(&cfg, &tc(false), &data).unwrap();
+        let fit = alone.readout.expect("kept, better or not");
+        assert!(!fit.gss_in_readout);
+        assert!(shares(&fit).iter().all(|&s| s == 1.0), "{:?}", shares(&fit));
+        // Beside the mask's features, the network's lose the labels that are where the mask is.
+        let (_, beside) = train(&cfg, &tc(true), &data).unwrap();
+        let fit = beside.readout.expect("a refit");
+        assert!(fit.gss_in_readout);
+        assert!(shares(&fit).iter().any(|&s| s < 0.5), "{:?}", shares(&fit));
+    }
+
+    #[test]
+    fn mask_poly_fits_only_the_mask_and_trains_no_epoch() {
+        let data = square_mask_samples(20);
         let mut cfg = small_cfg();
         cfg.head = crate::argn::Head::Keypoints;
         cfg.target_channel = true;
