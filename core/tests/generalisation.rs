@@ -94,6 +94,32 @@ fn side_grasp_trained_on_fanta_generalises_to_unseen_objects() {
         let report = run(method, library);
         acc.push((method, report));
     }
+    // RGMP_TABLE2_INIT=CKPT: also ARGN with the network's readout alone, started from the
+    // backbone CKPT (`rgmp pretrain`), printed beside the others (README, "Can the network
+    // carry it?"); not asserted, it is not the default.
+    if let Some(init) = std::env::var_os("RGMP_TABLE2_INIT") {
+        let mut training = build.training(Method::Argn);
+        training.train.gss_in_readout = false;
+        training.top_anchored = true;
+        training.init = Some(init.into());
+        let model = train_skill(
+            &robot,
+            Skill::SideGrasp,
+            &data.samples,
+            &data.objects,
+            &[mcap.display().to_string()],
+            &training,
+        )
+        .unwrap();
+        println!(
+            "ARGN, the network's readout alone from a pretrained backbone: {}",
+            rgmp::skills::readout_summary(model.meta.readout.as_ref())
+        );
+        run(
+            Method::Argn,
+            SkillLibrary::from_models(dir.path(), vec![model]),
+        );
+    }
     let (_, argn) = &acc[0];
     let rate = |o: &str| {
         let s = argn.objects.iter().find(|x| x.object == o).unwrap();
