@@ -25,7 +25,7 @@ fn main() {
     gss.shape.corridor_half_width_m = env("HW", gss.shape.corridor_half_width_m);
     gss.shape.corridor_length_m = env("LEN", gss.shape.corridor_length_m);
     let pool = ["cup", "box", "sprite", "fanta", "spray", "hand", "coke"];
-    let rows: Vec<(i64, i64)> = (0..n)
+    let rows: Vec<(i64, i64, bool)> = (0..n)
         .into_par_iter()
         .filter_map(|k| {
             let mut names = vec![obj.as_str()];
@@ -65,19 +65,37 @@ fn main() {
                     t.x.hypot(t.y) * 1e3
                 );
             }
-            Some((plan.yaw_offset_deg.round() as i64, turn.round() as i64))
+            let t = sc.objects[0].position();
+            let near_base = t.x.hypot(t.y) < FAR_M;
+            Some((
+                plan.yaw_offset_deg.round() as i64,
+                turn.round() as i64,
+                near_base,
+            ))
         })
         .collect();
     let mut pairs: BTreeMap<(i64, i64), usize> = BTreeMap::new();
-    for r in &rows {
-        *pairs.entry(*r).or_default() += 1;
+    for (e, g, _) in &rows {
+        *pairs.entry((*e, *g)).or_default() += 1;
     }
-    let agree = rows.iter().filter(|(e, g)| e == g).count();
-    let turned = rows.iter().filter(|(e, _)| *e != 0).count();
-    let turned_agree = rows.iter().filter(|(e, g)| *e != 0 && e == g).count();
+    let agree = rows.iter().filter(|(e, g, _)| e == g).count();
+    let turned = rows.iter().filter(|(e, _, _)| *e != 0).count();
+    let turned_agree = rows.iter().filter(|(e, g, _)| *e != 0 && e == g).count();
+    let far: Vec<_> = rows.iter().filter(|r| !r.2).collect();
+    let far_agree = far.iter().filter(|(e, g, _)| e == g).count();
     println!("(expert, gss) -> scenes: {pairs:?}");
     println!(
         "{obj}: {agree}/{} agree; expert turned in {turned}, gss the same turn in {turned_agree}",
         rows.len()
     );
+    // Beyond the reach where the expert turns with no neighbour in the way (the arm folds),
+    // a turn is the neighbours' doing: what the corridor models.
+    println!(
+        "{obj}: {far_agree}/{} agree with the target {:.0} mm or more from the base",
+        far.len(),
+        FAR_M * 1e3
+    );
 }
+
+/// Nearer the base than this, the expert turns 10–20° with no neighbour in the way.
+const FAR_M: f64 = 0.38;

@@ -86,6 +86,9 @@ pub struct ShapeParams {
     /// The robot base on the table, world frame (the corridor's start), metres.
     pub robot_base_xy: [f64; 2],
     /// Half width of the approach corridor (half the open gripper plus the fingers), metres.
+    /// 65 mm: with it GSS's turn is the scripted expert's in 982 of 1042 scenes of a can, a
+    /// spray bottle, a hand or Fanta standing 38 cm or more from the base (`examples/turn_probe`,
+    /// where a turn is the neighbours' doing), against 977 with 60 mm and 975 with 70 mm.
     pub corridor_half_width_m: f64,
     /// How far in front of the target's robot-facing surface the corridor reaches (the
     /// gripper base and wrist behind the fingers), metres.
@@ -108,7 +111,7 @@ impl Default for ShapeParams {
             upright_edge_ratio: 0.45,
             narrow_width_m: 0.09,
             robot_base_xy: [0.0, 0.0],
-            corridor_half_width_m: 0.06,
+            corridor_half_width_m: 0.065,
             corridor_length_m: 0.12,
             gripper_half_height_m: 0.025,
         }
