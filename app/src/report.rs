@@ -147,7 +147,7 @@ pub fn write_demo_report(
     let _ = writeln!(md, "\n## Training\n");
     let _ = writeln!(
         md,
-        "| skill | method | demos | objects | epochs (best) | val MSE | mean predictor | readout | regresses | train s |\n|---|---|---|---|---|---|---|---|---|---|"
+        "| skill | method | demos | objects | starts from | epochs (best) | val MSE | mean predictor | readout | regresses | train s |\n|---|---|---|---|---|---|---|---|---|---|---|"
     );
     let libraries = std::iter::once(skills).chain(baselines.iter().map(|b| b.skills));
     for library in libraries {
@@ -155,13 +155,14 @@ pub fn write_demo_report(
             let m = &library.get(skill)?.meta;
             let _ = writeln!(
                 md,
-                "| {skill} | {} | {} | {} | {} ({}) | {} | {} | {} | {} | {:.0} |",
+                "| {skill} | {} | {} | {} | {} | {} ({}) | {} | {} | {} | {} | {:.0} |",
                 m.method,
                 match m.anchor_outliers {
                     0 => m.demos.to_string(),
                     n => format!("{} ({n} anchor outliers left out)", m.demos),
                 },
                 m.objects.join(", "),
+                backbone_summary(m.backbone.as_deref()),
                 m.epochs,
                 m.best_epoch,
                 m.val_mse.map_or("-".into(), |v| format!("{v:.3}")),
@@ -340,5 +341,14 @@ mod tests {
         let count = |c: [u8; 3]| img.pixels().filter(|p| p.0 == c).count();
         assert!(count(plot::BLUE) > 50);
         assert!(count(plot::ORANGE) > 50);
+    }
+}
+
+/// What a skill's network started from, for the report and the app.
+fn backbone_summary(backbone: Option<&str>) -> String {
+    match backbone {
+        None => "fresh weights".into(),
+        Some("shipped") => "the shipped backbone".into(),
+        Some(dir) => format!("backbone {dir}"),
     }
 }

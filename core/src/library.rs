@@ -3,6 +3,7 @@
 //! the GSS target mask) and the GMM trained. One implementation serves `rgmp demo` and the
 //! app's "build a quick library".
 
+use crate::argn::pretrain::Backbone;
 use crate::argn::{ArgnConfig, Augment, Head, Preset, TrainConfig};
 use crate::collect::{collect, CollectConfig, CollectError, Distractors};
 use crate::gss::Gss;
@@ -32,6 +33,14 @@ pub struct LibraryBuild {
     /// Keep what an interrupted build of the same settings in `out` finished (see
     /// [`resume_state`]) instead of starting over.
     pub resume: bool,
+    /// ARGN's readout reads the network's own features only, and an overhead skill's labels
+    /// are measured from GSS's top of the target ([`SkillTraining::top_anchored`]): GSS's
+    /// numbers shape the labels' frames but never enter the readout. `mask-poly` reads GSS's
+    /// geometry either way (it is what that baseline is).
+    pub network_readout: bool,
+    /// The backbone ARGN's training starts from; `None`: fresh weights. A shipped backbone
+    /// of another architecture than the build's is left out ([`Self::backbone_fits`]).
+    pub backbone: Option<Backbone>,
 }
 
 /// The most epochs `rgmp demo` and `rgmp paper` train a skill for. 30, not 40: with 40 the
@@ -41,7 +50,9 @@ pub struct LibraryBuild {
 pub const DEFAULT_EPOCHS: usize = 30;
 
 impl LibraryBuild {
-    /// `rgmp demo --quick`'s sizes: 20 demonstrations, 20 epochs, the tiny network.
+    /// `rgmp demo --quick`'s sizes: 20 demonstrations, 20 epochs, the tiny network, from
+    /// fresh weights (no backbone is shipped for `tiny`), its readout reading GSS's geometry
+    /// beside the network's features.
     pub fn quick(out: impl Into<PathBuf>, seed: u64) -> Self {
         LibraryBuild {
             out: out.into(),
@@ -52,6 +63,8 @@ impl LibraryBuild {
             head: Head::Keypoints,
             progress_bars: false,
             resume: false,
+            network_readout: false,
+            backbone: None,
         }
     }
 }
@@ -61,10 +74,10 @@ impl LibraryBuild {
     /// channel and the build's head, its epochs (patience half of them), batches of 8, the
     /// default augmentation, GMM K = 6.
     pub fn training(&self, method: Method) -> SkillTraining {
-        let mut argn = ArgnConfig::preset(self.preset);
-        argn.target_channel = true;
-        argn.head = self.head;
+        let argn = self.argn_config();
         let epochs = self.epochs;
+        let argn_only = method == Method::Argn;
+        let network_readout = self.network_readout && argn_only;
         SkillTraining {
             method,
             argn,
@@ -76,6 +89,7 @@ impl LibraryBuild {
                 warmup_epochs: 2.min(epochs.saturating_sub(1)),
                 progress: self.progress_bars,
                 augment: Augment::default(),
+                gss_in_readout: !network_readout,
                 ..Default::default()
             },
             gmm_k: 6,
@@ -83,14 +97,38 @@ impl LibraryBuild {
             tool_space: true,
             geometry: true,
             anchored: true,
-            top_anchored: false,
+            top_anchored: network_readout,
             stabilize: Some(crate::calib::TableEdges::SIMULATED),
-            init: None,
+            init: self
+                .backbone
+                .clone()
+                .filter(|_| argn_only && self.backbone_fits()),
         }
     }
 
-    /// `rgmp demo`'s default sizes: 40 demonstrations, [`DEFAULT_EPOCHS`] epochs, the small
-    /// network.
+    /// The build's ARGN: the preset with the GSS target mask channel and the build's head.
+    pub fn argn_config(&self) -> ArgnConfig {
+        let mut argn = ArgnConfig::preset(self.preset);
+        argn.target_channel = true;
+        argn.head = self.head;
+        argn
+    }
+
+    /// Whether the build's backbone is of its ARGN's architecture: a checkpoint folder is
+    /// taken to be (training checks it), the shipped one only for the `small` preset with
+    /// the keypoint head.
+    pub fn backbone_fits(&self) -> bool {
+        match &self.backbone {
+            Some(Backbone::Shipped) => {
+                Backbone::shipped_config().is_ok_and(|c| c == self.argn_config())
+            }
+            _ => true,
+        }
+    }
+
+    /// `rgmp demo`'s default: 40 demonstrations, [`DEFAULT_EPOCHS`] epochs, the small network
+    /// started from the shipped backbone ([`Backbone::Shipped`]), ARGN's readout on the
+    /// network's own features ([`Self::network_readout`]).
     pub fn default_demo(out: impl Into<PathBuf>, seed: u64) -> Self {
         LibraryBuild {
             out: out.into(),
@@ -101,6 +139,8 @@ impl LibraryBuild {
             head: Head::Keypoints,
             progress_bars: false,
             resume: false,
+            network_readout: true,
+            backbone: Some(Backbone::Shipped),
         }
     }
 }
@@ -178,6 +218,14 @@ struct BuildStamp {
     epochs: usize,
     preset: String,
     head: String,
+    /// `network` or `network+gss`, with the backbone (older stamps: none, i.e. `network+gss`
+    /// with fresh weights).
+    #[serde(default = "default_readout_stamp")]
+    readout: String,
+}
+
+fn default_readout_stamp() -> String {
+    "network+gss, fresh".into()
 }
 
 impl BuildStamp {
@@ -189,6 +237,18 @@ impl BuildStamp {
             epochs: cfg.epochs,
             preset: cfg.preset.as_str().to_string(),
             head: cfg.head.as_str().to_string(),
+            readout: format!(
+                "{}, {}",
+                if cfg.network_readout {
+                    "network"
+                } else {
+                    "network+gss"
+                },
+                match cfg.training(Method::Argn).init {
+                    Some(b) => format!("backbone {b}"),
+                    None => "fresh".into(),
+                }
+            ),
         }
     }
 }
@@ -246,6 +306,7 @@ pub fn resume_state(
         ("epochs", earlier.epochs.to_string(), now.epochs.to_string()),
         ("preset", earlier.preset.clone(), now.preset.clone()),
         ("head", earlier.head.clone(), now.head.clone()),
+        ("readout", earlier.readout.clone(), now.readout.clone()),
     ];
     if let Some((field, was, is)) = fields.iter().find(|(_, a, b)| a != b) {
         return Err(bad(format!(

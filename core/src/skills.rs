@@ -40,6 +40,7 @@
 //! ```
 
 use crate::argn::geometry::TargetGeometry;
+use crate::argn::pretrain::Backbone;
 use crate::argn::{
     self, Argn, ArgnConfig, ArgnError, EpochStats, PredictOptions, Prediction, ReadoutFit,
     ReadoutMode, ResizedImage, Sample, Timings, TrainConfig,
@@ -149,6 +150,10 @@ pub struct SkillMeta {
     /// face: the arm hid it); they stay in the mixture. Older files: 0.
     #[serde(default)]
     pub anchor_outliers: usize,
+    /// The backbone ARGN's training started from ([`Backbone`]'s display: `shipped` or a
+    /// checkpoint folder); `None`: fresh weights. Older files: `None`.
+    #[serde(default)]
+    pub backbone: Option<String>,
 }
 
 /// How far an anchored side grasp's position label may stand from the median of its skill's
@@ -347,10 +352,10 @@ pub struct SkillTraining {
     /// The table whose edges the demonstrations' images were stabilised by (recorded in
     /// `skill.json`; pass the same to [`demo_samples`]).
     pub stabilize: Option<TableEdges>,
-    /// An ARGN checkpoint folder to start from instead of fresh weights (a backbone
-    /// pretrained on auxiliary targets, [`crate::argn::pretrain`]); its architecture must be
-    /// `argn`'s. ARGN only.
-    pub init: Option<std::path::PathBuf>,
+    /// A backbone to start ARGN from instead of fresh weights (pretrained on auxiliary
+    /// targets, [`crate::argn::pretrain`]: the shipped one or a checkpoint folder); its
+    /// architecture must be `argn`'s. ARGN only.
+    pub init: Option<Backbone>,
 }
 
 impl Default for SkillTraining {
@@ -875,14 +880,14 @@ pub fn train_skill(
     let (predictor, report) = match cfg.method.baseline() {
         None => match &cfg.init {
             None => argn::train(&cfg.argn, &train_cfg, train_on),
-            Some(dir) => {
-                let init = Argn::load(dir)
-                    .map_err(|e| training(format!("the initial weights {}: {e}", dir.display())))?;
+            Some(backbone) => {
+                let init = backbone
+                    .load()
+                    .map_err(|e| training(format!("the initial weights {backbone}: {e}")))?;
                 if init.config() != &cfg.argn {
                     return Err(training(format!(
-                        "the initial weights {} are of another architecture than the skill's \
-                         (their config.json: {:?})",
-                        dir.display(),
+                        "the initial weights {backbone} are of another architecture than the \
+                         skill's (their config.json: {:?})",
                         init.config()
                     )));
                 }
@@ -939,6 +944,11 @@ pub fn train_skill(
         readout: report.readout,
         target_space,
         stabilize: cfg.stabilize,
+        backbone: cfg
+            .init
+            .as_ref()
+            .filter(|_| cfg.method.baseline().is_none())
+            .map(ToString::to_string),
     };
     SkillModel::new(meta, predictor, gmm)
 }

@@ -370,8 +370,24 @@ impl TargetSpace {
     pub fn describe(&self) -> &'static str {
         match self {
             TargetSpace::Joints => "the joint angles",
-            TargetSpace::Overhead { .. } => {
-                "the tool position and doubled closing-axis angle (IK gives the joints)"
+            TargetSpace::Overhead {
+                anchored: false, ..
+            } => "the tool position and doubled closing-axis angle (IK gives the joints)",
+            TargetSpace::Overhead {
+                anchored: true,
+                axis_framed: false,
+                ..
+            } => {
+                "the tool position and doubled closing-axis angle from GSS's top of the target, \
+                 in its bearing frame (IK gives the joints)"
+            }
+            TargetSpace::Overhead {
+                anchored: true,
+                axis_framed: true,
+                ..
+            } => {
+                "the tool position from GSS's top of the target and the closing axis from its \
+                 footprint axis (IK gives the joints)"
             }
             TargetSpace::Tool { turned: false, .. } => "the tool pose (IK gives the joints)",
             TargetSpace::Tool {

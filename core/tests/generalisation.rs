@@ -101,7 +101,7 @@ fn side_grasp_trained_on_fanta_generalises_to_unseen_objects() {
         let mut training = build.training(Method::Argn);
         training.train.gss_in_readout = false;
         training.top_anchored = true;
-        training.init = Some(init.into());
+        training.init = Some(rgmp::argn::pretrain::Backbone::Folder(init.into()));
         let model = train_skill(
             &robot,
             Skill::SideGrasp,

@@ -45,6 +45,14 @@ pub struct Args {
     /// ARGN's joint readout: keypoints, spatial (the paper's Eq. 7) or pooled.
     #[arg(long, default_value = "keypoints")]
     pub head: Head,
+    /// ARGN's readout also reads GSS's measured geometry beside the network's features (and
+    /// an overhead skill's labels are in the world frame): `--quick`'s, and the default before
+    /// 2026-12-25. By default it reads the network's own features only.
+    #[arg(long)]
+    pub gss_readout: bool,
+    /// Train ARGN from fresh weights, not from the shipped backbone (`rgmp pretrain`).
+    #[arg(long)]
+    pub no_backbone: bool,
     /// Evaluation trials per object (default 20, quick 3).
     #[arg(long)]
     pub trials: Option<usize>,
@@ -85,9 +93,22 @@ pub fn run(args: Args, no_window: bool) -> Result<()> {
         build.preset = super::train::parse_preset(p)?;
     }
     build.head = args.head;
+    if args.gss_readout {
+        build.network_readout = false;
+    }
+    if args.no_backbone {
+        build.backbone = None;
+    }
     build.progress_bars = true;
     build.resume = args.resume;
     let (demos, epochs, preset) = (build.demos_per_skill, build.epochs, build.preset);
+    if build.backbone.is_some() && !build.backbone_fits() {
+        eprintln!(
+            "[demo] the shipped backbone is the small preset's with the keypoint head: \
+             --preset {preset} --head {} trains ARGN from fresh weights",
+            build.head.as_str()
+        );
+    }
     let trials = args.trials.unwrap_or(if args.quick { 3 } else { 20 });
     let out = &args.out;
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
@@ -142,6 +163,19 @@ pub fn run(args: Args, no_window: bool) -> Result<()> {
         std::fs::remove_dir_all(&baseline_dir)
             .with_context(|| format!("removing {}", baseline_dir.display()))?;
     }
+    let argn_training = build.training(rgmp::skills::Method::Argn);
+    let readout = format!(
+        "{} readout, {}",
+        if build.network_readout {
+            "the network's own"
+        } else {
+            "network + GSS geometry"
+        },
+        argn_training
+            .init
+            .as_ref()
+            .map_or("fresh weights".into(), |b| format!("from the {b} backbone"))
+    );
     let mut collecting: Option<(Skill, super::common::Progress)> = None;
     let (library, times) = build_library(&build, &robot, &gss, &skills_dir, |p| match p {
         BuildProgress::Collecting { skill, done, total } => {
@@ -154,7 +188,9 @@ pub fn run(args: Args, no_window: bool) -> Result<()> {
             }
         }
         BuildProgress::Training { skill, demos } => {
-            eprintln!("[demo] training {skill}: {demos} demonstrations, {preset} network")
+            eprintln!(
+                "[demo] training {skill}: {demos} demonstrations, {preset} network, {readout}"
+            )
         }
         BuildProgress::Skipped { skill, what } => {
             eprintln!("[demo] {skill}: skipped {what} (GSS found no target)")

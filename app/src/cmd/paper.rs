@@ -415,7 +415,9 @@ impl Runner {
     }
 
     /// Trains `method` on the first `n` Fanta side grasps (ARGN edited by `edit`) for seed
-    /// `seed`.
+    /// `seed`; with `fresh`, from fresh weights whatever the build's backbone (Table 4's
+    /// variants: the shipped backbone is the complete network's, and every variant of the
+    /// table starts alike).
     fn fanta_library(
         &self,
         dir: &Path,
@@ -423,6 +425,7 @@ impl Runner {
         n: usize,
         edit: fn(&mut ArgnConfig),
         seed: usize,
+        fresh: bool,
     ) -> Result<SkillLibrary> {
         let path = self.fanta_demos()?;
         let mut episodes = read_episodes(&path, &EpisodeFilter::default().skill(Skill::SideGrasp))
@@ -431,6 +434,9 @@ impl Runner {
         let mut training = self.build_for(seed).training(method);
         let data = demo_samples(&episodes, Some(&self.gss), training.stabilize.as_ref());
         edit(&mut training.argn);
+        if fresh {
+            training.init = None;
+        }
         let model = train_skill(
             &self.robot,
             Skill::SideGrasp,
@@ -701,7 +707,9 @@ pub fn run(args: Args) -> Result<()> {
                 let n = sizes[0];
                 r.cell(
                     &id,
-                    |r: &Runner| r.library(&model, |dir| r.fanta_library(dir, m, n, |_| {}, s)),
+                    |r: &Runner| {
+                        r.library(&model, |dir| r.fanta_library(dir, m, n, |_| {}, s, false))
+                    },
                     &T2_OBJECTS,
                     Selection::Rules,
                     RefineMode::None,
@@ -720,7 +728,9 @@ pub fn run(args: Args) -> Result<()> {
                 r.cell(
                     &id,
                     |r: &Runner| {
-                        r.library(&model, |dir| r.fanta_library(dir, Method::Argn, n, edit, s))
+                        r.library(&model, |dir| {
+                            r.fanta_library(dir, Method::Argn, n, edit, s, true)
+                        })
                     },
                     &T2_OBJECTS,
                     Selection::Rules,
@@ -736,7 +746,9 @@ pub fn run(args: Args) -> Result<()> {
                     let model = format!("fanta-{m}-n{n}-s{s}");
                     r.cell(
                         &id,
-                        |r: &Runner| r.library(&model, |dir| r.fanta_library(dir, m, n, |_| {}, s)),
+                        |r: &Runner| {
+                            r.library(&model, |dir| r.fanta_library(dir, m, n, |_| {}, s, false))
+                        },
                         &["fanta"],
                         Selection::Rules,
                         RefineMode::None,
@@ -762,7 +774,9 @@ pub fn run(args: Args) -> Result<()> {
                 r.total += 1;
                 r.cell(
                     &id,
-                    |r: &Runner| r.library(&model, |dir| r.fanta_library(dir, m, n, |_| {}, s)),
+                    |r: &Runner| {
+                        r.library(&model, |dir| r.fanta_library(dir, m, n, |_| {}, s, false))
+                    },
                     &T2_OBJECTS,
                     Selection::Rules,
                     RefineMode::None,

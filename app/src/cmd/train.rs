@@ -81,11 +81,12 @@ pub struct Args {
     /// of in the world frame.
     #[arg(long)]
     pub top_anchor: bool,
-    /// Start ARGN from this checkpoint folder's weights (a backbone made by `rgmp pretrain`)
-    /// instead of fresh ones; the network is then its architecture (--preset, --size, --head
-    /// and --target-channel must match it).
-    #[arg(long)]
-    pub init: Option<PathBuf>,
+    /// Start ARGN from a backbone's weights instead of fresh ones: `shipped` (the one in the
+    /// binary, `small` with the target channel) or a checkpoint folder made by `rgmp
+    /// pretrain`; the network is then its architecture (--preset, --size, --head and
+    /// --target-channel must match it).
+    #[arg(long, value_name = "shipped|DIR")]
+    pub init: Option<rgmp::argn::pretrain::Backbone>,
     /// Mixture components of the GMM.
     #[arg(long, default_value_t = 6)]
     pub gmm_k: usize,

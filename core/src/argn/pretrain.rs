@@ -22,8 +22,8 @@
 //! assert!((aux[0] - p.x).hypot(aux[1] - p.y) < 0.04 && aux[2] < aux[3]);
 //! ```
 
-use super::data::Sample;
-use super::ArgnError;
+use super::data::{Normalization, Sample};
+use super::{Argn, ArgnConfig, ArgnError};
 use crate::calib::TableEdges;
 use crate::collect::{distractors_for, instruction_for, Distractors};
 use crate::gss::Gss;
@@ -32,6 +32,8 @@ use crate::scene::catalog::Approach;
 use crate::scene::{Camera, Object, RenderOptions, Scene, SceneConfig, OBJECT_NAMES};
 use crate::types::{JointTarget, DOF};
 use rayon::prelude::*;
+use std::fmt;
+use std::str::FromStr;
 
 /// First scene seed of pretraining scenes (scene `i` has `SEED_BASE + seed * 1_000_000 + i`).
 /// Demonstrations use `seed * 100_000 + …` and evaluation trials `seed * 1_000_003 + …`, both
@@ -153,6 +155,79 @@ pub fn samples(
         targets,
         skipped,
     })
+}
+
+/// Where a skill's network starts from instead of fresh weights
+/// ([`crate::skills::SkillTraining::init`]).
+///
+/// ```
+/// use rgmp::argn::pretrain::Backbone;
+/// use rgmp::argn::{ArgnConfig, Preset};
+/// let shipped: Backbone = "shipped".parse().unwrap();
+/// let net = shipped.load().unwrap();
+/// let mut small = ArgnConfig::preset(Preset::Small);
+/// small.target_channel = true;
+/// assert_eq!(net.config(), &small);
+/// assert_eq!("runs/pre".parse::<Backbone>().unwrap(), Backbone::Folder("runs/pre".into()));
+/// ```
+#[derive(Debug, Clone, PartialEq)]
+pub enum Backbone {
+    /// The backbone shipped with rgmp, in the binary: the `small` preset with the target
+    /// mask channel and the keypoint head, made by `rgmp pretrain --epochs 24` (seed 0, 900
+    /// scenes; `core/models/argn-small-backbone`, 4.6 MB).
+    Shipped,
+    /// A checkpoint folder (`rgmp pretrain --out`).
+    Folder(std::path::PathBuf),
+}
+
+/// The shipped backbone's files ([`Backbone::Shipped`]).
+const SHIPPED_DIR: &str = "core/models/argn-small-backbone";
+const SHIPPED_CONFIG: &str = include_str!("../../models/argn-small-backbone/config.json");
+const SHIPPED_NORM: &str = include_str!("../../models/argn-small-backbone/normalization.json");
+const SHIPPED_MODEL: &[u8] = include_bytes!("../../models/argn-small-backbone/model.safetensors");
+
+impl Backbone {
+    /// The shipped backbone's architecture.
+    pub fn shipped_config() -> Result<ArgnConfig, ArgnError> {
+        ArgnConfig::from_json_str(
+            SHIPPED_CONFIG,
+            &std::path::Path::new(SHIPPED_DIR).join("config.json"),
+        )
+    }
+
+    /// Reads and checks its weights.
+    pub fn load(&self) -> Result<Argn, ArgnError> {
+        match self {
+            Backbone::Folder(dir) => Argn::load(dir),
+            Backbone::Shipped => {
+                let dir = std::path::Path::new(SHIPPED_DIR);
+                let config = Backbone::shipped_config()?;
+                let norm =
+                    Normalization::from_json_str(SHIPPED_NORM, &dir.join("normalization.json"))?;
+                Argn::from_safetensors(&config, norm, SHIPPED_MODEL, &dir.join("model.safetensors"))
+            }
+        }
+    }
+}
+
+impl fmt::Display for Backbone {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Backbone::Shipped => f.write_str("shipped"),
+            Backbone::Folder(dir) => write!(f, "{}", dir.display()),
+        }
+    }
+}
+
+impl FromStr for Backbone {
+    type Err = std::convert::Infallible;
+    /// `shipped`, or a checkpoint folder's path.
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        Ok(match s {
+            "shipped" => Backbone::Shipped,
+            dir => Backbone::Folder(dir.into()),
+        })
+    }
 }
 
 #[cfg(test)]
