@@ -322,6 +322,15 @@ pub fn curves(skill: Skill, history: &[EpochStats]) -> Result<RgbImage> {
     .render(640, 360)
 }
 
+/// What a skill's network started from, for the report's skill table.
+fn backbone_summary(backbone: Option<&str>) -> String {
+    match backbone {
+        None => "fresh weights".into(),
+        Some("shipped") => "the shipped backbone".into(),
+        Some(dir) => format!("backbone {dir}"),
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -341,14 +350,5 @@ mod tests {
         let count = |c: [u8; 3]| img.pixels().filter(|p| p.0 == c).count();
         assert!(count(plot::BLUE) > 50);
         assert!(count(plot::ORANGE) > 50);
-    }
-}
-
-/// What a skill's network started from, for the report and the app.
-fn backbone_summary(backbone: Option<&str>) -> String {
-    match backbone {
-        None => "fresh weights".into(),
-        Some("shipped") => "the shipped backbone".into(),
-        Some(dir) => format!("backbone {dir}"),
     }
 }

@@ -583,3 +583,40 @@ pub fn record_demos(
         source,
     })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The default demo trains ARGN from the shipped backbone with the network's own readout,
+    /// and leaves `mask-poly` (GSS's geometry is what it reads) and `--quick` as they were; a
+    /// build of another architecture does not get the shipped backbone.
+    #[test]
+    fn the_default_build_starts_argn_from_the_shipped_backbone() {
+        let build = LibraryBuild::default_demo("unused", 1);
+        let argn = build.training(Method::Argn);
+        assert_eq!(argn.init, Some(Backbone::Shipped));
+        assert!(!argn.train.gss_in_readout && argn.top_anchored);
+        let shipped = Backbone::Shipped.load().unwrap();
+        assert_eq!(shipped.config(), &argn.argn);
+
+        let poly = build.training(Method::MaskPoly);
+        assert_eq!(poly.init, None);
+        assert!(poly.train.gss_in_readout && !poly.top_anchored);
+
+        let quick = LibraryBuild::quick("unused", 1).training(Method::Argn);
+        assert_eq!(quick.init, None);
+        assert!(quick.train.gss_in_readout);
+
+        let mut tiny = LibraryBuild::default_demo("unused", 1);
+        tiny.preset = Preset::Tiny;
+        assert!(!tiny.backbone_fits());
+        assert_eq!(tiny.training(Method::Argn).init, None);
+        let mut folder = tiny.clone();
+        folder.backbone = Some(Backbone::Folder("some/ckpt".into()));
+        assert!(
+            folder.backbone_fits(),
+            "a folder is checked when training loads it"
+        );
+    }
+}

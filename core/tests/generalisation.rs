@@ -1,7 +1,8 @@
 //! The paper's Table 2 protocol (`tb:grasp`): `side_grasp` trained on 40 Fanta demonstrations
 //! only, evaluated on Fanta and on three objects it never saw (Coke, spray, hand), 20 trials
-//! each, in physics, with GSS masks and the nominal camera. ARGN (the demo's settings) and the
-//! `mask-poly` baseline on the same demonstrations and scenes. The paper: 0.98 / 0.78 / 0.81 /
+//! each, in physics, with GSS masks and the nominal camera. ARGN (the demo's settings: the
+//! network's own readout, from the shipped backbone) and the `mask-poly` baseline on the same
+//! demonstrations and scenes. The paper: 0.98 / 0.78 / 0.81 /
 //! 0.90. Slow (several minutes on 2 cores): behind `#[ignore]`.
 //!
 //! ```text
@@ -94,9 +95,9 @@ fn side_grasp_trained_on_fanta_generalises_to_unseen_objects() {
         let report = run(method, library);
         acc.push((method, report));
     }
-    // RGMP_TABLE2_INIT=CKPT: also ARGN with the network's readout alone, started from the
-    // backbone CKPT (`rgmp pretrain`), printed beside the others (README, "Can the network
-    // carry it?"); not asserted, it is not the default.
+    // RGMP_TABLE2_INIT=CKPT: also ARGN as the demo trains it but started from another
+    // backbone, CKPT (`rgmp pretrain`), printed beside the others; not asserted, it is not
+    // the default.
     if let Some(init) = std::env::var_os("RGMP_TABLE2_INIT") {
         let mut training = build.training(Method::Argn);
         training.train.gss_in_readout = false;

@@ -98,4 +98,29 @@ fn a_pretrained_backbone_starts_a_skills_training_and_a_mismatch_is_refused() {
     assert!(!out.status.success());
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("empty") && !err.contains("panicked"), "{err}");
+
+    // The shipped backbone is `small` at 128²: a tiny skill at 32² is refused, naming it; its
+    // own architecture trains and says where it started.
+    let out = rgmp(d)
+        .args(train_args(&sample, "shipped", "tiny"))
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("shipped") && err.contains("architecture"),
+        "{err}"
+    );
+    let mut args = train_args(&sample, "shipped", "small");
+    let size = args.iter().position(|a| *a == "32").unwrap();
+    args[size] = "128";
+    let lib = args.iter().position(|a| *a == "lib").unwrap();
+    args[lib] = "lib2";
+    let out = run_ok(d, &args);
+    assert!(String::from_utf8_lossy(&out.stdout).contains("trained side_grasp"));
+    let meta: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(d.join("lib2/side_grasp/skill.json")).unwrap(),
+    )
+    .unwrap();
+    assert_eq!(meta["backbone"], "shipped");
 }
