@@ -73,17 +73,7 @@ fn main() {
         let run = physics::execute(&sc, &robot, 0, skill, &plan.joints, &opts).expect("run");
         ok += usize::from(run.success);
         let t = sc.objects[0].position();
-        let b = t.y.atan2(t.x);
-        let near: Vec<String> = sc.objects[1..]
-            .iter()
-            .map(|o| {
-                // In the target's bearing frame: towards the robot and to the left (mm).
-                let v = o.position() - t;
-                let to_robot = -(v.x * b.cos() + v.y * b.sin());
-                let left = -v.x * b.sin() + v.y * b.cos();
-                format!("{} ({:.0}, {:.0})", o.name, to_robot * 1e3, left * 1e3)
-            })
-            .collect();
+        let near = probe::neighbours(&sc);
         println!(
             "{seed} {}: expert ok={} turn {:.0}° (GSS {turn:?}) route={:?} r {:.0} mm; neighbours (to robot, left): {}; {}",
             names[0],

@@ -42,19 +42,8 @@ fn main() {
             let i = p.instance_at(&sc.objects[0].bbox_px, 0.5)?;
             let turn = p.cues[i].approach_turn_deg?;
             if std::env::var("SHOW").is_ok() && plan.yaw_offset_deg != turn {
-                // Where the neighbours stand in the target's bearing frame: towards the robot
-                // and to the left (mm).
                 let t = sc.objects[0].position();
-                let b = t.y.atan2(t.x);
-                let near: Vec<String> = sc.objects[1..]
-                    .iter()
-                    .map(|o| {
-                        let v = o.position() - t;
-                        let to_robot = -(v.x * b.cos() + v.y * b.sin());
-                        let left = -v.x * b.sin() + v.y * b.cos();
-                        format!("{} ({:.0}, {:.0})", o.name, to_robot * 1e3, left * 1e3)
-                    })
-                    .collect();
+                let near = probe::neighbours(&sc);
                 println!(
                     "seed {} expert {} gss {} at ({:.0}, {:.0}) mm, r {:.0}: {near:?}",
                     sc.seed,

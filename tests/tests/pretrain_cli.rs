@@ -34,6 +34,13 @@ fn train_args<'a>(sample: &'a str, init: &'a str, preset: &'a str) -> Vec<&'a st
     ]
 }
 
+/// Runs `rgmp args` in `d`, which must fail; its stderr.
+fn refused(d: &Path, args: &[&str]) -> String {
+    let out = rgmp(d).args(args).output().unwrap();
+    assert!(!out.status.success(), "{args:?} succeeded");
+    String::from_utf8_lossy(&out.stderr).into_owned()
+}
+
 #[test]
 fn a_pretrained_backbone_starts_a_skills_training_and_a_mismatch_is_refused() {
     let dir = tempfile::tempdir().unwrap();
@@ -81,32 +88,17 @@ fn a_pretrained_backbone_starts_a_skills_training_and_a_mismatch_is_refused() {
     }
 
     // The backbone is tiny; a small skill cannot start from it.
-    let out = rgmp(d)
-        .args(train_args(&sample, "pre", "small"))
-        .output()
-        .unwrap();
-    assert!(!out.status.success());
-    let err = String::from_utf8_lossy(&out.stderr);
+    let err = refused(d, &train_args(&sample, "pre", "small"));
     assert!(err.contains("pre") && err.contains("architecture"), "{err}");
 
     // A folder that is no checkpoint.
     std::fs::create_dir(d.join("empty")).unwrap();
-    let out = rgmp(d)
-        .args(train_args(&sample, "empty", "tiny"))
-        .output()
-        .unwrap();
-    assert!(!out.status.success());
-    let err = String::from_utf8_lossy(&out.stderr);
+    let err = refused(d, &train_args(&sample, "empty", "tiny"));
     assert!(err.contains("empty") && !err.contains("panicked"), "{err}");
 
     // The shipped backbone is `small` at 128²: a tiny skill at 32² is refused, naming it; its
     // own architecture trains and says where it started.
-    let out = rgmp(d)
-        .args(train_args(&sample, "shipped", "tiny"))
-        .output()
-        .unwrap();
-    assert!(!out.status.success());
-    let err = String::from_utf8_lossy(&out.stderr);
+    let err = refused(d, &train_args(&sample, "shipped", "tiny"));
     assert!(
         err.contains("shipped") && err.contains("architecture"),
         "{err}"

@@ -162,11 +162,12 @@ pub fn samples(
 ///
 /// ```
 /// use rgmp::argn::pretrain::Backbone;
-/// use rgmp::argn::{ArgnConfig, Preset};
+/// use rgmp::argn::{ArgnConfig, Head, Preset};
 /// let shipped: Backbone = "shipped".parse().unwrap();
 /// let net = shipped.load().unwrap();
 /// let mut small = ArgnConfig::preset(Preset::Small);
 /// small.target_channel = true;
+/// small.head = Head::Keypoints;
 /// assert_eq!(net.config(), &small);
 /// assert_eq!("runs/pre".parse::<Backbone>().unwrap(), Backbone::Folder("runs/pre".into()));
 /// ```
