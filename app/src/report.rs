@@ -8,7 +8,7 @@ use image::RgbImage;
 use rgmp::argn::EpochStats;
 use rgmp::eval::EvalReport;
 use rgmp::pipeline::Trace;
-use rgmp::skills::{readout_summary, Method, SkillLibrary};
+use rgmp::skills::{backbone_summary, readout_summary, Method, SkillLibrary};
 use rgmp::Skill;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
@@ -320,15 +320,6 @@ pub fn curves(skill: Skill, history: &[EpochStats]) -> Result<RgbImage> {
         ],
     }
     .render(640, 360)
-}
-
-/// What a skill's network started from, for the report's skill table.
-fn backbone_summary(backbone: Option<&str>) -> String {
-    match backbone {
-        None => "fresh weights".into(),
-        Some("shipped") => "the shipped backbone".into(),
-        Some(dir) => format!("backbone {dir}"),
-    }
 }
 
 #[cfg(test)]

@@ -8,6 +8,7 @@
 //! `cargo run -p rgmp --example scene_probe -- 3010020:coke,cup,fanta 3010027:coke,spray`
 
 use rgmp::collect::{distractors_for, Distractors};
+use rgmp::eval::protocol::trial_seed;
 use rgmp::expert;
 use rgmp::gss::Gss;
 use rgmp::physics::{self, PhysicsOptions};
@@ -32,18 +33,14 @@ fn main() {
         })
         .collect();
     if let Ok(object) = std::env::var("EVAL") {
-        let (seed, index, trials): (u64, u64, u64) =
+        let (seed, index, trials): (u64, usize, usize) =
             (env("SEED", 3), env("INDEX", 0), env("TRIALS", 20));
         let pool = Distractors::Random {
             pool: OBJECT_NAMES.iter().map(|n| n.to_string()).collect(),
             max: 2,
         };
         for trial in 0..trials {
-            // `eval::protocol`'s trial seeds.
-            let s = seed
-                .wrapping_mul(1_000_003)
-                .wrapping_add(index * 10_007)
-                .wrapping_add(trial);
+            let s = trial_seed(seed, index, trial);
             let mut names = vec![object.clone()];
             names.extend(distractors_for(&pool, &object, s));
             scenes.push((s, names));

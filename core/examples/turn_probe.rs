@@ -41,8 +41,8 @@ fn main() {
             let p = gss.perceive(&f.rgb, &sc.camera, Some(&f.depth)).ok()?;
             let i = p.instance_at(&sc.objects[0].bbox_px, 0.5)?;
             let turn = p.cues[i].approach_turn_deg?;
+            let t = sc.objects[0].position();
             if std::env::var("SHOW").is_ok() && plan.yaw_offset_deg != turn {
-                let t = sc.objects[0].position();
                 let near = probe::neighbours(&sc);
                 println!(
                     "seed {} expert {} gss {} at ({:.0}, {:.0}) mm, r {:.0}: {near:?}",
@@ -54,7 +54,6 @@ fn main() {
                     t.x.hypot(t.y) * 1e3
                 );
             }
-            let t = sc.objects[0].position();
             let near_base = t.x.hypot(t.y) < FAR_M;
             Some((
                 plan.yaw_offset_deg.round() as i64,

@@ -126,6 +126,21 @@ impl LibraryBuild {
         }
     }
 
+    /// How the build's ARGN reads out and where it starts, e.g. "the network's own readout,
+    /// from the shipped backbone" (printed by `rgmp demo`, kept in `build.json`).
+    pub fn argn_summary(&self) -> String {
+        let init = self.training(Method::Argn).init.map(|b| b.to_string());
+        format!(
+            "{} readout, from {}",
+            if self.network_readout {
+                "the network's own"
+            } else {
+                "network + GSS geometry"
+            },
+            crate::skills::backbone_summary(init.as_deref())
+        )
+    }
+
     /// `rgmp demo`'s default: 40 demonstrations, [`DEFAULT_EPOCHS`] epochs, the small network
     /// started from the shipped backbone ([`Backbone::Shipped`]), ARGN's readout on the
     /// network's own features ([`Self::network_readout`]).
@@ -218,14 +233,14 @@ struct BuildStamp {
     epochs: usize,
     preset: String,
     head: String,
-    /// `network` or `network+gss`, with the backbone (older stamps: none, i.e. `network+gss`
-    /// with fresh weights).
+    /// [`LibraryBuild::argn_summary`] (older stamps: none, i.e. GSS's geometry in the readout
+    /// and fresh weights).
     #[serde(default = "default_readout_stamp")]
     readout: String,
 }
 
 fn default_readout_stamp() -> String {
-    "network+gss, fresh".into()
+    "network + GSS geometry readout, from fresh weights".into()
 }
 
 impl BuildStamp {
@@ -237,18 +252,7 @@ impl BuildStamp {
             epochs: cfg.epochs,
             preset: cfg.preset.as_str().to_string(),
             head: cfg.head.as_str().to_string(),
-            readout: format!(
-                "{}, {}",
-                if cfg.network_readout {
-                    "network"
-                } else {
-                    "network+gss"
-                },
-                match cfg.training(Method::Argn).init {
-                    Some(b) => format!("backbone {b}"),
-                    None => "fresh".into(),
-                }
-            ),
+            readout: cfg.argn_summary(),
         }
     }
 }

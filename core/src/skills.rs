@@ -199,6 +199,22 @@ pub fn readout_summary(fit: Option<&ReadoutFit>) -> String {
     }
 }
 
+/// What a skill's network started from ([`SkillMeta::backbone`]), for the report and the app.
+///
+/// ```
+/// use rgmp::skills::backbone_summary;
+/// assert_eq!(backbone_summary(None), "fresh weights");
+/// assert_eq!(backbone_summary(Some("shipped")), "the shipped backbone");
+/// assert_eq!(backbone_summary(Some("runs/pre")), "the backbone runs/pre");
+/// ```
+pub fn backbone_summary(backbone: Option<&str>) -> String {
+    match backbone {
+        None => "fresh weights".into(),
+        Some("shipped") => "the shipped backbone".into(),
+        Some(dir) => format!("the backbone {dir}"),
+    }
+}
+
 /// The network's share of each output's variance, when recorded: `"; network 12/40/…%"`.
 fn network_shares(f: &ReadoutFit) -> String {
     let shares: Vec<String> = f

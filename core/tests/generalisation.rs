@@ -100,8 +100,6 @@ fn side_grasp_trained_on_fanta_generalises_to_unseen_objects() {
     // the default.
     if let Some(init) = std::env::var_os("RGMP_TABLE2_INIT") {
         let mut training = build.training(Method::Argn);
-        training.train.gss_in_readout = false;
-        training.top_anchored = true;
         training.init = Some(rgmp::argn::pretrain::Backbone::Folder(init.into()));
         let model = train_skill(
             &robot,

@@ -163,19 +163,7 @@ pub fn run(args: Args, no_window: bool) -> Result<()> {
         std::fs::remove_dir_all(&baseline_dir)
             .with_context(|| format!("removing {}", baseline_dir.display()))?;
     }
-    let argn_training = build.training(rgmp::skills::Method::Argn);
-    let readout = format!(
-        "{} readout, {}",
-        if build.network_readout {
-            "the network's own"
-        } else {
-            "network + GSS geometry"
-        },
-        argn_training
-            .init
-            .as_ref()
-            .map_or("fresh weights".into(), |b| format!("from the {b} backbone"))
-    );
+    let readout = build.argn_summary();
     let mut collecting: Option<(Skill, super::common::Progress)> = None;
     let (library, times) = build_library(&build, &robot, &gss, &skills_dir, |p| match p {
         BuildProgress::Collecting { skill, done, total } => {

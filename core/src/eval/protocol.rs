@@ -219,8 +219,8 @@ pub fn instruction(object: &str, trial: usize) -> String {
     }
 }
 
-/// Scene seed of trial `trial` of object number `index`.
-fn trial_seed(seed: u64, index: usize, trial: usize) -> u64 {
+/// Scene seed of trial `trial` of object number `index` (its place in the protocol's list).
+pub fn trial_seed(seed: u64, index: usize, trial: usize) -> u64 {
     seed.wrapping_mul(1_000_003)
         .wrapping_add(index as u64 * 10_007)
         .wrapping_add(trial as u64)

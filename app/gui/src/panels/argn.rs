@@ -32,10 +32,7 @@ pub fn show(state: &AppState, cache: &mut UiCache, ui: &mut Ui) -> Vec<Action> {
                 "readout: {} · regresses {} · started from {}",
                 rgmp::skills::readout_summary(m.meta.readout.as_ref()),
                 m.meta.target_space.describe(),
-                m.meta
-                    .backbone
-                    .as_deref()
-                    .map_or("fresh weights".into(), |b| format!("backbone {b}"))
+                rgmp::skills::backbone_summary(m.meta.backbone.as_deref())
             ));
         }
     }
